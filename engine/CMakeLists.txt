@@ -1,0 +1,6 @@
+target_sources(lamina_engine PRIVATE
+  ctx.c
+  mesh.c
+  topology.c
+  domain.c
+  solver.c)

@@ -1,0 +1,130 @@
+/* ctx.c — the context: options, thread budget, last error, allocation. */
+#define _GNU_SOURCE
+#include "internal.h"
+#include "kernels/clrt.h"
+
+#include <sched.h>
+#include <stdio.h>
+#include <time.h>
+
+static const struct { int code; const char *text; } lam__codes[] = {
+  {LAM_OK, "LAM_OK: success"},
+  {LAM_ENOMEM, "LAM_ENOMEM: out of memory"},
+  {LAM_EINVAL, "LAM_EINVAL: invalid argument"},
+  {LAM_EIO, "LAM_EIO: file input/output error"},
+  {LAM_EUNSUPPORTED, "LAM_EUNSUPPORTED: unsupported format"},
+  {LAM_EFORMAT, "LAM_EFORMAT: malformed file"},
+  {LAM_ETRUNCATED, "LAM_ETRUNCATED: truncated file"},
+  {LAM_ECOUNT, "LAM_ECOUNT: header counts disagree with the data"},
+  {LAM_EINDEX, "LAM_EINDEX: face index out of range"},
+  {LAM_ENONFINITE, "LAM_ENONFINITE: NaN or Inf coordinate"},
+  {LAM_EEMPTY, "LAM_EEMPTY: no faces"},
+  {LAM_ENONMANIFOLD, "LAM_ENONMANIFOLD: mesh is not a 2-manifold"},
+  {LAM_EMISMATCH, "LAM_EMISMATCH: connectivity differs"},
+  {LAM_ESOLVER, "LAM_ESOLVER: sparse solver failure"},
+  {LAM_ECL, "LAM_ECL: OpenCL failure"},
+  {LAM_EINTERNAL, "LAM_EINTERNAL: internal error"},
+  {LAM_WDEGENERATE, "LAM_WDEGENERATE: degenerate triangles treated"},
+};
+
+const char *lam_strerror(int status) {
+  for (size_t i = 0; i < sizeof lam__codes / sizeof lam__codes[0]; i++)
+    if (lam__codes[i].code == status) return lam__codes[i].text;
+  return status < 0 ? "unknown error" : "unknown warning";
+}
+
+void lam_ctx_opts_default(lam_ctx_opts *o) {
+  memset(o, 0, sizeof *o);
+  o->device = LAM_DEVICE_CL;
+}
+
+static int lam__env_int(const char *name) {
+  const char *s = getenv(name);
+  if (!s || !*s) return 0;
+  char *end;
+  long v = strtol(s, &end, 10);
+  return (*end == 0 && v > 0 && v < 1 << 16) ? (int)v : 0;
+}
+
+/* CPUs we may use: the smallest of the affinity mask, OMP_NUM_THREADS and
+ * SLURM_CPUS_PER_TASK (PoCL and OpenBLAS ignore the mask, so we must not). */
+static int lam__default_threads(void) {
+  int n = 0;
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof set, &set) == 0) n = CPU_COUNT(&set);
+  if (n <= 0) n = 1;
+  int omp = lam__env_int("OMP_NUM_THREADS");
+  if (omp > 0 && omp < n) n = omp;
+  int slurm = lam__env_int("SLURM_CPUS_PER_TASK");
+  if (slurm > 0 && slurm < n) n = slurm;
+  return n;
+}
+
+int lam_ctx_new(lam_ctx **out, const lam_ctx_opts *opts) {
+  *out = NULL;
+  lam_ctx *c = calloc(1, sizeof *c);
+  if (!c) return LAM_ENOMEM;
+  if (opts) c->opts = *opts; else lam_ctx_opts_default(&c->opts);
+  if (c->opts.device != LAM_DEVICE_CL && c->opts.device != LAM_DEVICE_C) {
+    free(c);
+    return LAM_EINVAL;
+  }
+  c->threads = c->opts.threads > 0 ? c->opts.threads : lam__default_threads();
+  *out = c;
+  return LAM_OK;
+}
+
+void lam_ctx_free(lam_ctx *ctx) {
+  if (!ctx) return;
+  lam__cl_free(ctx->cl);
+  free(ctx);
+}
+
+const char *lam_errmsg(const lam_ctx *ctx) { return ctx ? ctx->err_msg : ""; }
+int lam_errcode(const lam_ctx *ctx) { return ctx ? ctx->err_code : LAM_OK; }
+int lam_errbackend(const lam_ctx *ctx) { return ctx ? ctx->err_backend : 0; }
+void lam_errclear(lam_ctx *ctx) {
+  ctx->err_code = LAM_OK;
+  ctx->err_backend = 0;
+  ctx->err_msg[0] = 0;
+}
+lam_device lam_ctx_device(const lam_ctx *ctx) { return ctx->opts.device; }
+int lam_ctx_threads(const lam_ctx *ctx) { return ctx->threads; }
+
+int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
+               const char *fmt, ...) {
+  if (!ctx) return code;
+  ctx->err_code = code;
+  ctx->err_backend = backend;
+  ctx->err_file = file;
+  ctx->err_line = line;
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(ctx->err_msg, sizeof ctx->err_msg, fmt, ap);
+  va_end(ap);
+  return code;
+}
+
+void *lam__alloc(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
+  size_t bytes;
+  void *p = NULL;
+  if (lam__mul(n, sz, &bytes) == 0) p = malloc(bytes ? bytes : 1);
+  if (!p)
+    LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating %s (%zu x %zu bytes)",
+              what, n, sz);
+  return p;
+}
+
+void *lam__calloc(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
+  void *p = calloc(n ? n : 1, sz ? sz : 1);
+  if (!p)
+    LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating %s (%zu x %zu bytes)",
+              what, n, sz);
+  return p;
+}
+
+double lam__now_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}

@@ -1,0 +1,56 @@
+/*
+ * internal.h — library-internal helpers shared by engine/, kernels/ and io/.
+ * Nothing here is part of the public contract (lamina.h).
+ */
+#ifndef LAM_INTERNAL_H
+#define LAM_INTERNAL_H
+
+#include "lamina.h"
+
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct lam__cl; /* kernels/clrt.c */
+
+struct lam_ctx {
+  lam_ctx_opts opts;
+  int threads;              /* resolved thread count (>= 1) */
+  /* last error */
+  int err_code;
+  int err_backend;
+  const char *err_file;
+  int err_line;
+  char err_msg[1024];
+  /* OpenCL runtime, opened lazily (kernels/clrt.c) */
+  struct lam__cl *cl;
+};
+
+/* Records an error (code, backend code, printf-style message, source
+ * location) in ctx and returns code, so callers write
+ *   return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %d uses vertex %d", ...);   */
+int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
+               const char *fmt, ...) __attribute__((format(printf, 6, 7)));
+#define LAM_ERROR(ctx, code, ...) \
+  lam__error((ctx), (code), 0, __FILE__, __LINE__, __VA_ARGS__)
+#define LAM_ERROR_BACKEND(ctx, code, backend, ...) \
+  lam__error((ctx), (code), (backend), __FILE__, __LINE__, __VA_ARGS__)
+
+/* Propagate a status unchanged: `LAM_TRY(st = f(...));` jumps to cleanup on
+ * an error (negative), keeps warnings. Needs a local `int st` and `cleanup:`. */
+#define LAM_TRY(expr) do { if ((expr) < 0) goto cleanup; } while (0)
+
+/* Overflow-checked allocation of n elements of size sz; NULL on overflow or
+ * failure (then the ctx has LAM_ENOMEM with what was asked for). */
+void *lam__alloc(lam_ctx *ctx, size_t n, size_t sz, const char *what);
+void *lam__calloc(lam_ctx *ctx, size_t n, size_t sz, const char *what);
+/* a*b without overflow: returns 0 and sets *out, or -1 on overflow. */
+static inline int lam__mul(size_t a, size_t b, size_t *out) {
+  if (a && b > (size_t)-1 / a) return -1;
+  *out = a * b;
+  return 0;
+}
+
+double lam__now_ms(void);   /* monotonic clock in milliseconds */
+
+#endif

@@ -1,0 +1,392 @@
+/*
+ * lamina.h — the public contract of the lamina engine.
+ *
+ * lamina turns triangle meshes into multi-level detail stacks (DESIGN.md) and
+ * rebuilds them with a cotangent Poisson solve. This header is the whole API:
+ * every declaration states what it computes, the shape of every array, who
+ * frees what and which status codes it returns.
+ *
+ * Conventions
+ *  - Every fallible call returns an int status: LAM_OK (0), a negative error
+ *    code, or a positive warning. The message of the last error is kept in the
+ *    context (lam_errmsg) and names the input at fault.
+ *  - Arrays are flat and row-major: V is #V by 3 doubles (x,y,z per vertex),
+ *    F is #F by 3 int32 vertex indices, per-triangle 3x3 matrices are #F by 9
+ *    (row-major, M[3*r+c]).
+ *  - Objects returned through `**out` belong to the caller and have a
+ *    NULL-safe lam_<x>_free. Getters lend: the pointer lives as long as its
+ *    owner.
+ *  - The context is not thread-safe; use one per thread / batch worker.
+ */
+#ifndef LAMINA_H
+#define LAMINA_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define LAM_VERSION_MAJOR 0
+#define LAM_VERSION_MINOR 1
+#define LAM_VERSION_PATCH 0
+
+/* ------------------------------------------------------------------------ */
+/* Status codes                                                              */
+/* ------------------------------------------------------------------------ */
+
+enum lam_status {
+  LAM_OK = 0,
+  /* errors in the caller's request or the environment */
+  LAM_ENOMEM = -1,      /* out of memory (or a size that would overflow) */
+  LAM_EINVAL = -2,      /* invalid argument or option value */
+  LAM_EIO = -3,         /* a file cannot be opened, read, written or renamed */
+  LAM_EUNSUPPORTED = -4,/* unknown file extension / format variant */
+  /* errors in input data (files, meshes): each class has its own code */
+  LAM_EFORMAT = -10,    /* syntax error: bad token, bad header */
+  LAM_ETRUNCATED = -11, /* file ends before the data its header announces */
+  LAM_ECOUNT = -12,     /* header counts disagree with the data or are absurd */
+  LAM_EINDEX = -13,     /* a face references a vertex out of range */
+  LAM_ENONFINITE = -14, /* NaN or Inf coordinate */
+  LAM_EEMPTY = -15,     /* no faces (or no vertices) */
+  LAM_ENONMANIFOLD = -16,/* the operation needs a 2-manifold and the mesh is not */
+  LAM_EMISMATCH = -17,  /* two meshes that must share connectivity do not */
+  /* errors of the numerical / compute backends */
+  LAM_ESOLVER = -20,    /* CHOLMOD failed (not positive definite, ...) */
+  LAM_ECL = -21,        /* OpenCL failure (no device, build error, launch) */
+  LAM_EINTERNAL = -22,  /* a bug: an invariant of lamina itself was violated */
+  /* warnings (the result is usable; the message says what to know) */
+  LAM_WDEGENERATE = 1   /* degenerate triangles were dropped or clamped */
+};
+
+/* A static English name for a status code ("LAM_EINDEX: face index out of
+ * range"). Never NULL. */
+const char *lam_strerror(int status);
+
+/* ------------------------------------------------------------------------ */
+/* Context                                                                   */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_ctx lam_ctx;
+
+typedef enum lam_device {
+  LAM_DEVICE_CL = 0,    /* per-triangle work in OpenCL kernels (default) */
+  LAM_DEVICE_C = 1      /* the plain-C reference path (OpenMP) */
+} lam_device;
+
+typedef struct lam_ctx_opts {
+  lam_device device;    /* default LAM_DEVICE_CL */
+  int threads;          /* threads for OpenMP, CHOLMOD/BLAS and PoCL; 0 = the
+                           CPUs this process may use (affinity mask,
+                           OMP_NUM_THREADS, SLURM_CPUS_PER_TASK: the smallest) */
+  const char *cl_device;/* OpenCL device selector: "P:D" indices or a
+                           case-insensitive substring of "platform device";
+                           NULL = env LAMINA_CL_DEVICE, else the PoCL CPU
+                           device, else the first CPU device */
+  int verbose;          /* 1: backend notes (device chosen, build times) on
+                           stderr */
+} lam_ctx_opts;
+
+/* Fills *opts with the defaults. */
+void lam_ctx_opts_default(lam_ctx_opts *opts);
+
+/* Creates a context. opts may be NULL (defaults). The OpenCL device is opened
+ * lazily, at the first kernel launch. Returns LAM_OK, LAM_ENOMEM, LAM_EINVAL. */
+int lam_ctx_new(lam_ctx **out, const lam_ctx_opts *opts);
+void lam_ctx_free(lam_ctx *ctx);
+
+/* The last error: message (one line, names the input at fault; "" if none),
+ * code, and the backend's own code (cl_int, CHOLMOD status, errno; 0 if
+ * none). */
+const char *lam_errmsg(const lam_ctx *ctx);
+int lam_errcode(const lam_ctx *ctx);
+int lam_errbackend(const lam_ctx *ctx);
+void lam_errclear(lam_ctx *ctx);
+
+lam_device lam_ctx_device(const lam_ctx *ctx);
+int lam_ctx_threads(const lam_ctx *ctx);
+
+/* Opens the OpenCL device now (otherwise done at the first launch) and
+ * builds the kernel program. *build_ms (nullable) receives the build time.
+ * Returns LAM_OK or LAM_ECL with a message listing the platforms found. */
+int lam_ctx_cl_init(lam_ctx *ctx, double *build_ms);
+/* Human-readable name of the OpenCL device in use ("" before init). */
+const char *lam_ctx_cl_device_name(const lam_ctx *ctx);
+
+/* ------------------------------------------------------------------------ */
+/* Meshes                                                                    */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_mesh {
+  int32_t nv;           /* #V */
+  int32_t nf;           /* #F */
+  double *V;            /* #V by 3 */
+  int32_t *F;           /* #F by 3, 0-based, counter-clockwise = outward */
+} lam_mesh;
+
+/* Allocates a mesh with room for nv vertices and nf faces (contents
+ * undefined). Returns LAM_OK, LAM_ENOMEM, LAM_EINVAL (negative counts). */
+int lam_mesh_new(lam_ctx *ctx, lam_mesh **out, int32_t nv, int32_t nf);
+int lam_mesh_copy(lam_ctx *ctx, lam_mesh **out, const lam_mesh *m);
+void lam_mesh_free(lam_mesh *m);
+
+/* Axis-aligned bounding box (lo[3], hi[3]) and its diagonal length. */
+double lam_mesh_bbox(const lam_mesh *m, double lo[3], double hi[3]);
+/* Mean length over all face edges (each interior edge counted twice). */
+double lam_mesh_mean_edge(const lam_mesh *m);
+
+/* Generated meshes (for tests, benchmarks and the embedded demo).
+ * sphere: icosahedron subdivided `level` times, radius r (20*4^level faces).
+ * torus: R major, r minor radius, nu x nv quads split into triangles.
+ * grid: n x n vertices on [0,1]^2 in the z=0 plane, open (a disc), with
+ *       height z = amp * sum of Gaussian bumps (amp 0 = flat).
+ * bumpy sphere: sphere with radius modulated by 1 + amp*bumps(direction). */
+int lam_mesh_sphere(lam_ctx *ctx, lam_mesh **out, int level, double r);
+int lam_mesh_torus(lam_ctx *ctx, lam_mesh **out, int nu, int nv, double R, double r);
+int lam_mesh_grid(lam_ctx *ctx, lam_mesh **out, int n, double amp);
+int lam_mesh_bumpy_sphere(lam_ctx *ctx, lam_mesh **out, int level, double amp);
+/* One 1-to-4 midpoint subdivision (shared edge midpoints): 4x the faces. */
+int lam_mesh_subdivide(lam_ctx *ctx, lam_mesh **out, const lam_mesh *m);
+/* Disjoint union of two meshes (b's indices shifted by a->nv). */
+int lam_mesh_concat(lam_ctx *ctx, lam_mesh **out, const lam_mesh *a, const lam_mesh *b);
+
+/* ------------------------------------------------------------------------ */
+/* Mesh files (io/)                                                          */
+/* ------------------------------------------------------------------------ */
+
+typedef enum lam_mesh_format {
+  LAM_FMT_AUTO = 0,     /* from the extension: .off .obj .ply .stl */
+  LAM_FMT_OFF, LAM_FMT_OBJ, LAM_FMT_PLY, LAM_FMT_STL
+} lam_mesh_format;
+
+typedef struct lam_read_info {
+  lam_mesh_format format;
+  int binary;           /* 1 for binary PLY/STL */
+  int64_t polygons;     /* faces with more than 3 corners (fan-triangulated) */
+  int64_t triangles_added;/* triangles those polygons became beyond one each */
+  int64_t stl_welded;   /* STL: corner vertices merged into shared vertices */
+  size_t bytes;         /* file size */
+} lam_read_info;
+
+/* Reads a mesh. Validates everything before returning: a malformed file is
+ * an error whose message names the file and the line (text) or element
+ * (binary): LAM_EIO, LAM_EUNSUPPORTED, LAM_EFORMAT, LAM_ETRUNCATED,
+ * LAM_ECOUNT, LAM_EINDEX, LAM_ENONFINITE, LAM_EEMPTY. Counts announced by a
+ * header are checked against the file size before allocating. info may be
+ * NULL. STL vertices are welded by exact position. */
+int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path,
+                  lam_mesh_format fmt, lam_read_info *info);
+
+/* Writes a mesh (PLY is written binary little-endian, OFF/OBJ as text with
+ * round-trip precision, STL binary). Atomic: a temporary file in the same
+ * folder is written, fsynced and renamed over path, so a failure leaves no
+ * partial output. Returns LAM_OK, LAM_EIO, LAM_EUNSUPPORTED. */
+int lam_mesh_write(lam_ctx *ctx, const lam_mesh *m, const char *path,
+                   lam_mesh_format fmt);
+
+/* ------------------------------------------------------------------------ */
+/* Topology and mesh checks (engine/topology.c)                              */
+/* ------------------------------------------------------------------------ */
+
+#define LAM_CHECK_FIRST 5  /* how many locations a check keeps per class */
+
+typedef struct lam_topology {
+  int32_t nv, nf;
+  int32_t ne;           /* #E unique undirected edges */
+  int32_t *E;           /* #E by 2, E[2e] < E[2e+1], sorted */
+  int32_t *edge_faces;  /* #E: faces using edge e (1 boundary, 2 interior,
+                           >2 non-manifold) */
+  int32_t *FE;          /* #F by 3: edge of corner c = edge opposite...
+                           FE[3f+c] is the edge (F[3f+c], F[3f+(c+1)%3]) */
+  int32_t *vt_off;      /* #V+1: CSR offsets of vertex->triangle incidence */
+  int32_t *vt;          /* vt_off[#V] entries: 3*f + c, the corner c of face f
+                           at this vertex, increasing in f */
+  int32_t ncomp;        /* connected components (through shared vertices of
+                           the faces considered) */
+  int32_t *comp;        /* #V: component id in [0,ncomp), -1 for vertices on
+                           no considered face */
+} lam_topology;
+
+/* Builds edges, incidence and components. keep (nullable, #F bytes): only
+ * faces with keep[f] != 0 are considered (components after dropping
+ * degenerate faces). Works on any triangle set (non-manifold included).
+ * Returns LAM_OK, LAM_ENOMEM, LAM_EINDEX. */
+int lam_topology_new(lam_ctx *ctx, lam_topology **out, const lam_mesh *m,
+                     const uint8_t *keep);
+void lam_topology_free(lam_topology *t);
+
+/* Boundary loops: loop_off has nloops+1 offsets into loop_v (vertex ids in
+ * boundary order, consistent with face orientation). Needs a manifold:
+ * returns LAM_ENONMANIFOLD (message with counts and first locations) if an
+ * edge has >2 faces or a boundary vertex is on more than one loop pass.
+ * *loop_off and *loop_v are the caller's (free()). */
+int lam_topology_boundary_loops(lam_ctx *ctx, const lam_topology *t,
+                                const lam_mesh *m, int32_t *nloops,
+                                int32_t **loop_off, int32_t **loop_v);
+
+typedef struct lam_mesh_report {
+  int32_t nv, nf, ne;
+  int32_t components;
+  int32_t boundary_edges;
+  int32_t boundary_loops;     /* -1 when not computable (non-manifold) */
+  int64_t euler;              /* V - E + F (over non-isolated vertices) */
+  int32_t genus;              /* per (2 - chi - loops)/2 summed; -1 if the
+                                 mesh is not a manifold */
+  int32_t nonmanifold_edges;  /* edges with more than two faces */
+  int32_t nonmanifold_vertices; /* vertices whose faces form >1 fan */
+  int32_t degenerate_faces;   /* 2A <= 1e-8 * longest_edge^2 (or repeated
+                                 index) */
+  int32_t duplicate_faces;    /* same vertex set as an earlier face */
+  int32_t isolated_vertices;  /* on no face */
+  int32_t inconsistent_edges; /* manifold edges used twice in one direction */
+  int32_t first_nm_edge[LAM_CHECK_FIRST][2];  /* vertex pairs */
+  int32_t first_nm_vertex[LAM_CHECK_FIRST];
+  int32_t first_degenerate[LAM_CHECK_FIRST];  /* face ids */
+  int32_t first_duplicate[LAM_CHECK_FIRST];
+  double bbox_lo[3], bbox_hi[3], bbox_diag;
+  double mean_edge;
+} lam_mesh_report;
+
+/* Fills a report of everything worth knowing about a mesh. Never fails on
+ * dirty meshes (that is what it reports); returns LAM_OK or LAM_ENOMEM. */
+int lam_mesh_check(lam_ctx *ctx, const lam_mesh *m, lam_mesh_report *rep);
+/* Prints a report as aligned "key: value" lines. */
+void lam_mesh_report_print(const lam_mesh_report *rep, void *FILE_stream);
+
+/* ------------------------------------------------------------------------ */
+/* Domain: per-triangle operators and cotan stiffness (engine/domain.c)      */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_domain lam_domain;
+
+typedef struct lam_domain_opts {
+  double degenerate_eps; /* drop T when 2A <= eps * longest_edge^2; 1e-8 */
+  double cot_max;        /* C: a triangle with any |cot| > C gets its three
+                            cotangents clamped to [0, C]; default cot(1 deg) */
+} lam_domain_opts;
+
+void lam_domain_opts_default(lam_domain_opts *opts);
+
+typedef struct lam_domain_info {
+  int32_t nv, nf;
+  int32_t dropped;      /* zero-area triangles removed from L, J and W */
+  int32_t clamped;      /* triangles whose cotangents were clamped */
+  int32_t components;   /* after dropping */
+  int32_t unreferenced; /* vertices on no kept triangle (pinned) */
+  int32_t npins;        /* default pins (see lam_domain_pins) */
+  int64_t nnz_L;        /* stored entries of L (upper triangle) */
+  double bbox_diag;
+} lam_domain_info;
+
+/* Builds the domain of mesh m (copied; m may be freed afterwards): areas,
+ * unit normals, hat gradients, orthonormal frames, element matrices,
+ * vertex->triangle incidence, components and default pins. Per-triangle
+ * work runs on the context's device. opts may be NULL. Returns LAM_OK, or
+ * LAM_WDEGENERATE (usable; counts in lam_domain_get_info) or an error:
+ * LAM_EEMPTY (no kept triangle), LAM_EINDEX, LAM_ENONFINITE, LAM_ENOMEM,
+ * LAM_ECL. */
+int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
+                   const lam_domain_opts *opts);
+void lam_domain_free(lam_domain *d);
+
+void lam_domain_get_info(const lam_domain *d, lam_domain_info *info);
+const lam_mesh *lam_domain_mesh(const lam_domain *d);
+const lam_topology *lam_domain_topology(const lam_domain *d);
+/* Per-triangle arrays (lent). Dropped triangles have area 0, zero gradients,
+ * zero normal and identity frame. */
+const double *lam_domain_areas(const lam_domain *d);     /* #F */
+const double *lam_domain_normals(const lam_domain *d);   /* #F by 3 */
+const double *lam_domain_gradients(const lam_domain *d); /* #F by 9: rows are
+                                        grad(phi_i), grad(phi_j), grad(phi_k) */
+const double *lam_domain_frames(const lam_domain *d);    /* #F by 9: Q =
+                                        [t, n x t, n] as columns, row-major */
+const uint8_t *lam_domain_kept(const lam_domain *d);     /* #F: 1 kept */
+/* Default gauge: one pin per component after dropping (its lowest vertex
+ * index) plus every vertex on no kept triangle, sorted increasing. */
+const int32_t *lam_domain_pins(const lam_domain *d, int32_t *npins);
+
+/* Jacobian of a vertex field: J_T(Y) = sum_v (y_v - y_v0) grad(phi_v)^T.
+ * Y is #V by 3, J is #F by 9 (zero on dropped triangles). */
+int lam_domain_jacobian(lam_ctx *ctx, const lam_domain *d, const double *Y,
+                        double *J);
+/* Divergence of a per-triangle matrix field, from the same element matrices
+ * as L: b_v = sum_{T at v} W_T g_{T,v}. W is #F by 9, b is #V by 3. A gather
+ * over the incidence list: deterministic. */
+int lam_domain_divergence(lam_ctx *ctx, const lam_domain *d, const double *W,
+                          double *b);
+
+/* ------------------------------------------------------------------------ */
+/* Poisson solver (engine/solver.c, CHOLMOD)                                 */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_solver lam_solver;
+
+typedef enum lam_factor_kind {
+  LAM_FACTOR_AUTO = 0,  /* by size, see engine/solver.c and bench/solver */
+  LAM_FACTOR_SIMPLICIAL,
+  LAM_FACTOR_SUPERNODAL
+} lam_factor_kind;
+
+typedef enum lam_ordering {
+  LAM_ORDER_AUTO = 0,
+  LAM_ORDER_AMD,
+  LAM_ORDER_METIS,
+  LAM_ORDER_NESDIS
+} lam_ordering;
+
+typedef struct lam_solver_opts {
+  lam_factor_kind kind;
+  lam_ordering ordering;
+  int reuse;            /* hint: the analysis will serve several meshes of
+                           this connectivity (favours a costlier ordering) */
+} lam_solver_opts;
+
+void lam_solver_opts_default(lam_solver_opts *opts);
+
+typedef struct lam_solver_stats {
+  lam_factor_kind kind;       /* the kind actually used */
+  lam_ordering ordering;      /* the ordering actually used */
+  int64_t n_free;             /* unknowns per column */
+  int64_t nnz_A;              /* entries of L_ff (upper triangle) */
+  double nnz_factor;          /* entries of the Cholesky factor */
+  double flops;               /* factorization flop count (CHOLMOD's) */
+  double assemble_ms, analyze_ms, factor_ms, solve_ms; /* last of each */
+} lam_solver_stats;
+
+/* Analyzes and factorizes L_ff of domain d with the given pins (#pins
+ * sorted increasing unique vertex ids; NULL = the domain's default pins).
+ * The solver refers to d, which must outlive it. opts may be NULL.
+ * Returns LAM_OK, LAM_EINVAL (bad pins), LAM_ESOLVER (CHOLMOD status text in
+ * the message; not positive definite included), LAM_ENOMEM. */
+int lam_solver_new(lam_ctx *ctx, lam_solver **out, const lam_domain *d,
+                   const int32_t *pins, int32_t npins,
+                   const lam_solver_opts *opts);
+void lam_solver_free(lam_solver *s);
+
+/* Numeric refactorization for another domain d2 of identical connectivity
+ * and the same pins (symbolic analysis reused). The solver then refers to
+ * d2. Returns LAM_OK, LAM_EMISMATCH, LAM_ESOLVER. */
+int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2);
+
+/* Solves L_ff X_f = b_f - L_fc X_c for the three columns in one call.
+ * b is #V by 3 (a divergence), pin_pos is #pins by 3 (positions of the
+ * pins, in pin order), X is #V by 3 output (pins copied from pin_pos).
+ * *residual (nullable) = ||L_ff X_f - rhs||_F / ||rhs||_F.
+ * Returns LAM_OK, LAM_ESOLVER, LAM_ENOMEM. */
+int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b,
+                     const double *pin_pos, double *X, double *residual);
+
+const int32_t *lam_solver_pins(const lam_solver *s, int32_t *npins);
+void lam_solver_get_stats(const lam_solver *s, lam_solver_stats *st);
+
+/* Rebuilds positions from a target gradient field: X = P(W) with the
+ * solver's pins at pin_pos (NULL: their positions in the solver's domain).
+ * W is #F by 9, X is #V by 3. */
+int lam_poisson(lam_ctx *ctx, lam_solver *s, const double *W,
+                const double *pin_pos, double *X, double *residual);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* LAMINA_H */

@@ -1,0 +1,2 @@
+target_sources(lamina_engine PRIVATE
+  mesh_io.c)

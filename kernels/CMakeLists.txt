@@ -1,0 +1,23 @@
+# Kernels: every *.cl here is embedded into the library at build time
+# (common.cl first); editing a .cl file rebuilds the embedded source.
+# common.cl first, then every other kernel file in name order.
+file(GLOB LAM_CL_OTHERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cl)
+list(REMOVE_ITEM LAM_CL_OTHERS ${CMAKE_CURRENT_SOURCE_DIR}/common.cl)
+list(SORT LAM_CL_OTHERS)
+set(LAM_CL_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/common.cl ${LAM_CL_OTHERS})
+set(LAM_CL_EMBED ${CMAKE_BINARY_DIR}/kernels/cl_sources.h)
+add_custom_command(
+  OUTPUT ${LAM_CL_EMBED}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${LAM_CL_EMBED} "-DSOURCES=${LAM_CL_SOURCES}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed.cmake
+  DEPENDS ${LAM_CL_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/embed.cmake
+  COMMENT "Embedding OpenCL kernels")
+add_custom_target(lamina_cl_embed DEPENDS ${LAM_CL_EMBED})
+add_dependencies(lamina_engine lamina_cl_embed)
+target_sources(lamina_engine PRIVATE
+  clrt.c
+  kernels.c
+  ref_geometry.c)
+
+# The level kernels (issue 3) add their C sources here.
+include(${CMAKE_CURRENT_SOURCE_DIR}/levels.cmake OPTIONAL)

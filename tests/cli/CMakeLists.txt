@@ -1,0 +1,1 @@
+# tests/cli — test executables are added with lam_test().

@@ -1,0 +1,1 @@
+# tests/engine — test executables are added with lam_test().

@@ -1,0 +1,54 @@
+/* fixtures.h — shared test fixtures: contexts, canonical small meshes, real
+ * meshes from CGAL's data set, temporary folders, array comparisons.
+ * Include after <setjmp.h>/<cmocka.h> prerequisites (this header does it). */
+#ifndef LAM_FIXTURES_H
+#define LAM_FIXTURES_H
+
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include "engine/lamina.h"
+
+/* A context on the given device; fails the test if it cannot be made. */
+lam_ctx *fx_ctx(lam_device dev);
+
+/* Canonical small meshes (caller frees with lam_mesh_free):
+ * one_ring: a hexagonal fan of 6 triangles around vertex 0 (open disc);
+ * cone: the one-ring with the centre lifted (open cone);
+ * nm_vertex: two triangle fans (bow-tie) sharing only vertex 0;
+ * nm_edge: three triangles on one edge;
+ * two_comp: two disjoint tetrahedra;
+ * slivers: a strip containing a zero-area and two needle triangles. */
+lam_mesh *fx_one_ring(void);
+lam_mesh *fx_cone(void);
+lam_mesh *fx_nm_vertex(void);
+lam_mesh *fx_nm_edge(void);
+lam_mesh *fx_two_comp(void);
+lam_mesh *fx_slivers(void);
+lam_mesh *fx_from_arrays(int32_t nv, const double *V, int32_t nf, const int32_t *F);
+
+/* A mesh of CGAL's data set by file name ("fandisk.off"). Fails the test when
+ * the data set is missing (setup.sh installs it), unless LAMINA_SKIP_CGAL=1,
+ * where it returns NULL and the caller skips. */
+lam_mesh *fx_cgal(const char *name);
+/* Full path of a CGAL mesh (static buffer). */
+const char *fx_cgal_path(const char *name);
+/* Full path of a file under tests/data (static buffer). */
+const char *fx_data_path(const char *name);
+
+/* A fresh empty folder under $TMPDIR (or /tmp); path is static per call
+ * slot (up to 8 live). fx_rmdir removes it and its files. */
+const char *fx_tmpdir(void);
+void fx_rmdir(const char *dir);
+/* Number of entries in a folder (to assert "nothing was written"). */
+int fx_dir_count(const char *dir);
+
+/* max_i |a_i - b_i| / max(1, max_i |b_i|) (relative to the scale of b). */
+double fx_maxrel(const double *a, const double *b, size_t n);
+/* max_i |a_i - b_i| */
+double fx_maxabs(const double *a, const double *b, size_t n);
+
+#endif

@@ -1,0 +1,1 @@
+# tests/io — test executables are added with lam_test().
