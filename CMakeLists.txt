@@ -44,6 +44,16 @@ target_link_libraries(lamina_engine
 target_include_directories(lamina_engine SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(lamina_engine PRIVATE ${HDF5_C_LIBRARIES})
 
+# Real meshes: CGAL's data set from Debian's libcgal-demo (setup.sh installs
+# it), unpacked into the build tree at configure time for tests and benches.
+set(LAM_CGAL_TARBALL /usr/share/doc/libcgal-dev/data.tar.gz)
+set(LAM_CGAL_DIR ${CMAKE_BINARY_DIR}/cgal-data/data/meshes)
+if(EXISTS ${LAM_CGAL_TARBALL} AND NOT EXISTS ${LAM_CGAL_DIR}/fandisk.off)
+  file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/cgal-data)
+  execute_process(COMMAND tar xzf ${LAM_CGAL_TARBALL} data/meshes
+                  WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/cgal-data)
+endif()
+
 add_subdirectory(engine)
 add_subdirectory(kernels)
 add_subdirectory(io)

@@ -3,4 +3,7 @@ target_sources(lamina_engine PRIVATE
   mesh.c
   topology.c
   domain.c
-  solver.c)
+  solver.c
+  stack.c
+  decompose.c
+  region.c)

@@ -181,7 +181,10 @@ int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path,
 /* Writes a mesh (PLY is written binary little-endian, OFF/OBJ as text with
  * round-trip precision, STL binary). Atomic: a temporary file in the same
  * folder is written, fsynced and renamed over path, so a failure leaves no
- * partial output. Returns LAM_OK, LAM_EIO, LAM_EUNSUPPORTED. */
+ * partial output. The mesh is checked first: LAM_EINDEX (face index out of
+ * range), LAM_ENONFINITE (no reader would take the file back), LAM_EINVAL.
+ * A mesh with no faces is written but reads back as LAM_EEMPTY.
+ * Returns LAM_OK, LAM_EIO, LAM_EUNSUPPORTED or the above. */
 int lam_mesh_write(lam_ctx *ctx, const lam_mesh *m, const char *path,
                    lam_mesh_format fmt);
 
@@ -275,8 +278,12 @@ typedef struct lam_domain_info {
   int32_t components;   /* after dropping */
   int32_t unreferenced; /* vertices on no kept triangle (pinned) */
   int32_t npins;        /* default pins (see lam_domain_pins) */
+  int32_t islands;      /* components too small for double precision,
+                           pinned whole (DESIGN §2) */
   int64_t nnz_L;        /* stored entries of L (upper triangle) */
   double bbox_diag;
+  double geometry_ms;   /* per-triangle geometry (kernel or C twin) */
+  double assemble_ms;   /* topology + compressed-column assembly of L */
 } lam_domain_info;
 
 /* Builds the domain of mesh m (copied; m may be freed afterwards): areas,
@@ -378,13 +385,202 @@ int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b,
                      const double *pin_pos, double *X, double *residual);
 
 const int32_t *lam_solver_pins(const lam_solver *s, int32_t *npins);
+/* The reduced stiffness L_ff that was factorized, lent, in compressed-column
+ * form, upper triangle (row <= col): *n columns, Ap[*n+1], Ai/Ax[Ap[*n]].
+ * free_to_vertex (nullable) receives the #free map to vertex ids. For
+ * exporting the system or comparing solvers. */
+void lam_solver_matrix(const lam_solver *s, int64_t *n, const int64_t **Ap,
+                       const int64_t **Ai, const double **Ax,
+                       const int32_t **free_to_vertex);
 void lam_solver_get_stats(const lam_solver *s, lam_solver_stats *st);
+
+/* Like lam_solver_new, for the screened system A = diag(mass) + t L (implicit
+ * smoothing, DESIGN §6): mass is #V (lumped, > 0 on kept vertices), t > 0.
+ * Pins are fixed vertices; pins = NULL / npins = 0 means none (the mass
+ * makes every component definite), unlike lam_solver_new.
+ * lam_solver_solve then solves A_ff X_f = b_f - A_fc X_c. */
+int lam_solver_new_screened(lam_ctx *ctx, lam_solver **out, const lam_domain *d,
+                            const double *mass, double t, const int32_t *pins,
+                            int32_t npins, const lam_solver_opts *opts);
 
 /* Rebuilds positions from a target gradient field: X = P(W) with the
  * solver's pins at pin_pos (NULL: their positions in the solver's domain).
  * W is #F by 9, X is #V by 3. */
 int lam_poisson(lam_ctx *ctx, lam_solver *s, const double *W,
                 const double *pin_pos, double *X, double *residual);
+
+/* ------------------------------------------------------------------------ */
+/* Regions (engine/region.c)                                                 */
+/* ------------------------------------------------------------------------ */
+
+typedef enum lam_region_kind {
+  LAM_REGION_ALL = 0,   /* every triangle */
+  LAM_REGION_SPHERE,    /* triangles whose centroid is within radius of center */
+  LAM_REGION_BOX,       /* centroid in [lo, hi] */
+  LAM_REGION_FACES,     /* the listed triangle ids */
+  LAM_REGION_VERTICES   /* triangles with all three corners listed */
+} lam_region_kind;
+
+typedef struct lam_region {
+  lam_region_kind kind;
+  double center[3], radius;    /* SPHERE */
+  double lo[3], hi[3];         /* BOX */
+  const int32_t *ids;          /* FACES / VERTICES (lent) */
+  int32_t nids;
+  double falloff;              /* width of a smooth band outside the region
+                                  (distance, mesh units; 0 = hard edge) */
+} lam_region;
+
+/* Per-triangle weights of a region on the domain's base: 1 inside, 0
+ * outside, smoothstep over the falloff band (geodesic-free: distance of the
+ * centroid to the region, Euclidean for SPHERE/BOX, through the mesh's
+ * vertex graph for FACES/VERTICES). w is #F. LAM_OK / LAM_EINVAL (ids out of
+ * range, negative radius, lo > hi). */
+int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r,
+                       double *w);
+
+/* Reads a list of non-negative integer ids (whitespace/newline separated,
+ * '#' comments) from a text file. *ids is the caller's (free()). Errors name
+ * the file and line: LAM_EIO, LAM_EFORMAT, LAM_EEMPTY. */
+int lam_idlist_read(lam_ctx *ctx, const char *path, int32_t **ids, int32_t *n);
+
+/* ------------------------------------------------------------------------ */
+/* Detail levels and stacks (engine/stack.c, DESIGN.md §3-5)                 */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_stack lam_stack;
+
+typedef enum lam_deform_mode {
+  LAM_DEFORM_AREA = 0,  /* heights scaled by sqrt(area ratio) (default) */
+  LAM_DEFORM_NONE,      /* heights not rescaled */
+  LAM_DEFORM_LINEAR     /* normal row stretched like the tangent plane */
+} lam_deform_mode;
+
+typedef struct lam_level_info {
+  const char *name;     /* lent */
+  double weight;        /* scalar influence weight a */
+  int has_weights;      /* a per-triangle weight array overrides `weight` */
+  int inverted;
+  int enabled;          /* 0: skipped by compose */
+  int has_mask;         /* a per-triangle visibility mask (else all 1) */
+  int has_rank;         /* a per-triangle logical order / omission */
+  int sparse;           /* storage: only triangles whose K differs from I */
+  int64_t stored;       /* triangles stored (#F when dense) */
+  size_t bytes;         /* memory of the level's arrays */
+} lam_level_info;
+
+/* A stack on a base mesh (copied): its domain, default pins, no levels.
+ * dopts may be NULL. Returns as lam_domain_new. */
+int lam_stack_new(lam_ctx *ctx, lam_stack **out, const lam_mesh *base,
+                  const lam_domain_opts *dopts);
+void lam_stack_free(lam_stack *s);
+
+int lam_stack_nlevels(const lam_stack *s);
+const lam_domain *lam_stack_domain(const lam_stack *s);
+/* LAM_OK or LAM_EINVAL (j out of range). */
+int lam_stack_level_info(const lam_stack *s, int j, lam_level_info *info);
+
+/* Inserts an identity level at position j (0 = first after the base,
+ * nlevels = append). It is stored sparse with no triangle. name NULL:
+ * "identity"; names have at most 127 bytes (else LAM_EINVAL). */
+int lam_stack_insert_identity(lam_ctx *ctx, lam_stack *s, int j, const char *name);
+/* Inserts at position j the level mapping surface A to surface B (both
+ * #V by 3, the base's connectivity), expressed in the base's frames
+ * (K = Q0^T E_B E_A^-1 Q0) with pin offsets recorded per DESIGN §3.
+ * Triangles degenerate in A or B get K = I (counted in the message,
+ * LAM_WDEGENERATE). */
+int lam_stack_insert_encoded(lam_ctx *ctx, lam_stack *s, int j, const char *name,
+                             const double *A, const double *B);
+int lam_stack_remove(lam_ctx *ctx, lam_stack *s, int j);
+/* New order of the levels: perm[k] = old index of the level that goes to k. */
+int lam_stack_reorder(lam_ctx *ctx, lam_stack *s, const int *perm);
+/* Replaces levels j and j+1 by one level whose transform is their sequential
+ * composition with every attribute baked in (weight, inversion, mask, rank;
+ * a disabled level is baked as the identity, as compose treats it); the
+ * result has weight 1, no mask, not inverted, enabled, and pin offsets
+ * sum_i sign_i a_i delta_i d_i at each pin's reference triangle. With ranks,
+ * the result's rank on a triangle is the smaller key of the two (exact
+ * unless another level's key falls between them there). Sparse if both
+ * were. */
+int lam_stack_collapse(lam_ctx *ctx, lam_stack *s, int j);
+/* Inserts at position `at` (0..nlevels, counted before the insertion) a copy
+ * of level j restricted to a region: weight array = the region's weights (1
+ * inside, 0 outside, falloff band), scalar weight 1; inversion, mask, rank,
+ * enabled flag and pin offsets are the source's. Stored sparse: only the
+ * triangles of non-zero weight (the composition is that of a full copy). */
+int lam_stack_extract(lam_ctx *ctx, lam_stack *s, int j, const lam_region *r,
+                      int at, const char *name);
+
+/* Attributes of level j. weights / mask / rank arrays are #F (copied; NULL
+ * clears). rank: per-triangle logical order key (levels applied in
+ * increasing rank; negative = omitted on that triangle). */
+int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a);
+int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w);
+int lam_stack_set_inverted(lam_ctx *ctx, lam_stack *s, int j, int on);
+int lam_stack_set_enabled(lam_ctx *ctx, lam_stack *s, int j, int on);
+int lam_stack_set_mask(lam_ctx *ctx, lam_stack *s, int j, const uint8_t *mask);
+int lam_stack_set_rank(lam_ctx *ctx, lam_stack *s, int j, const int32_t *rank);
+int lam_stack_set_name(lam_ctx *ctx, lam_stack *s, int j, const char *name);
+/* Storage of level j: sparse keeps only triangles with max|K - I| > tol;
+ * composing gives identical results either way for tol = 0 (to rounding);
+ * tol > 0 also drops transforms within tol of I (lossy, bounded by tol).
+ * tol must be finite and >= 0 (LAM_EINVAL). */
+int lam_stack_set_sparse(lam_ctx *ctx, lam_stack *s, int j, int sparse, double tol);
+
+typedef struct lam_compose_opts {
+  const uint8_t *use;   /* #levels flags: exactly the levels that take part,
+                           enabled or not (NULL: every enabled level) */
+  const double *base;   /* deformed base P' (#V by 3, the base's
+                           connectivity); NULL = the stack's own base */
+  lam_deform_mode deform;
+} lam_compose_opts;
+
+typedef struct lam_compose_stats {
+  double compose_ms, deform_ms, divergence_ms, solve_ms, factor_ms;
+  double residual;
+  int32_t flipped;      /* triangles with det <= 0 met in polar decompositions */
+} lam_compose_stats;
+
+/* Rebuilds the surface of the selected levels on the (possibly deformed)
+ * base: compose -> deform -> divergence -> one 3-column solve with the
+ * factor the stack holds (made at the first call). X is #V by 3. opts and
+ * stats may be NULL. */
+int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
+                      double *X, lam_compose_stats *stats);
+
+/* Unsupervised global decomposition by implicit curvature flow
+ * (M + tL) X' = M X, t = t_rel * (mean edge length of the component)^2,
+ * `passes` times: base = the last smoothed surface, one level per pass
+ * (DESIGN §6 numbering). Boundary vertices stay fixed. */
+int lam_decompose_implicit(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
+                           int passes, double t_rel);
+/* Base-first decomposition: a stack on `base` with one level base -> detail
+ * (same connectivity, else LAM_EMISMATCH). */
+int lam_encode_base_first(lam_ctx *ctx, lam_stack **out, const lam_mesh *base,
+                          const lam_mesh *detail);
+
+/* ------------------------------------------------------------------------ */
+/* Stack files (io/stack_h5.c, layout in io/FORMAT.md)                       */
+/* ------------------------------------------------------------------------ */
+
+typedef struct lam_stack_write_opts {
+  int f32;              /* store K and weights as float32 (error stated in
+                           io/FORMAT.md); default 0 = float64 */
+  int deflate;          /* 0-9, default 4 */
+} lam_stack_write_opts;
+
+/* Writes a stack atomically (temp file in the same folder, fsync, rename):
+ * a failure or a kill leaves any previous file intact. opts may be NULL.
+ * LAM_OK / LAM_EIO. */
+int lam_stack_write(lam_ctx *ctx, const lam_stack *s, const char *path,
+                    const lam_stack_write_opts *opts);
+/* Reads and validates a stack file (version, shapes, ranges, checksums):
+ * LAM_EIO, LAM_EFORMAT (foreign or corrupt file, message says what),
+ * LAM_EUNSUPPORTED (newer version). */
+int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path);
+/* Writes a surface (#V by 3 positions on the stack's connectivity) as a
+ * ParaView-readable VTKHDF file (io/FORMAT.md says which layout and why). */
+int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 
 #ifdef __cplusplus
 }

@@ -1,10 +1,671 @@
-/* PLACEHOLDER: replaced by the real implementation before commit. */
-#include "internal.h"
-void lam_solver_opts_default(lam_solver_opts *o) {}
-int lam_solver_new(lam_ctx *ctx, lam_solver **out, const lam_domain *d, const int32_t *pins, int32_t npins, const lam_solver_opts *opts) { *out = NULL; return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
-void lam_solver_free(lam_solver *s) {}
-int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) { return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
-int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double *pin_pos, double *X, double *residual) { return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
-const int32_t *lam_solver_pins(const lam_solver *s, int32_t *npins) { return 0; }
-void lam_solver_get_stats(const lam_solver *s, lam_solver_stats *st) {}
-int lam_poisson(lam_ctx *ctx, lam_solver *s, const double *W, const double *pin_pos, double *X, double *residual) { return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
+/*
+ * solver.c — the Poisson solve of DESIGN.md §2 with CHOLMOD (cholmod_l_*,
+ * 64-bit indices): L_ff X_f = b_f - L_fc X_c for the free vertices f (all
+ * minus the pins c), three right-hand sides in one back-substitution.
+ *
+ * L_ff is cut out of the domain's upper-triangular L; the free vertices keep
+ * their order, so its columns stay sorted. The couplings L_fc (a pin next to
+ * a free vertex) are kept as a short list to move pins to the right-hand
+ * side. Each solve is done relative to one pin per component (x - x_ref):
+ * the rows of L sum to zero, so that changes nothing in exact arithmetic but
+ * keeps a mesh far from the origin from losing digits to its offset.
+ * Each solver owns its cholmod_common. The symbolic analysis is done
+ * once; lam_solver_refactor reuses it for another domain of the same
+ * connectivity.
+ *
+ * lam_solver_new_screened solves (diag(mass) + t L) instead (implicit
+ * smoothing): same machinery, no origin shift (its rows do not sum to zero),
+ * a positive mass gauges a component as a pin would; a refactor keeps the
+ * solver's mass and t and takes L from the new domain.
+ *
+ * Safety: CHOLMOD reports "not positive definite" as a warning (LL') or not
+ * at all (LDL' with a negative pivot): both are turned into LAM_ESOLVER, so
+ * an indefinite L_ff (which would make the energy unbounded) never gives a
+ * solution. Every solve is also checked by its residual.
+ */
+#define _GNU_SOURCE /* RTLD_DEFAULT */
+#include "domain_priv.h"
+
+#include <cholmod.h>
+#include <dlfcn.h>
+#include <inttypes.h>
+#include <math.h>
+#include <omp.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <sys/mman.h>
+
+/* AUTO rules, the starting point from DESIGN §9 (bench/solver.c is to tune
+ * them and record the measurements): simplicial LDL' below ~50k unknowns
+ * (there it was measured to factorize faster), and up to ~300k when the
+ * factor serves many solves (opts->reuse), since simplicial solves faster up
+ * to ~600k; AMD below ~100k (cheaper to compute than METIS, similar fill on
+ * small meshes). First figures on this machine's OpenBLAS disagree in part:
+ * on bumpy spheres supernodal already factorized 1.6x faster at 10k and
+ * 3.7x at 41k unknowns (one thread), simplicial solved 2x faster. */
+#define LAM__SIMPLICIAL_MAX 50000
+#define LAM__SIMPLICIAL_MAX_REUSE 300000
+#define LAM__AMD_MAX 100000
+
+/* A solve is rejected when its residual is not finite, or when it is above
+ * LAM__RESIDUAL_MAX relative to the right-hand side and not explained by
+ * rounding: a correct (backward-stable) solve has a normwise backward error
+ * |r| / (|L_ff| |x| + |rhs|) near 1e-16, while its relative residual grows
+ * with cond(L_ff) and can pass 1e-6 on fine meshes with smooth fields. */
+#define LAM__RESIDUAL_MAX 1e-6
+#define LAM__BACKWARD_MAX 1e-10
+
+_Static_assert(sizeof(SuiteSparse_long) == sizeof(int64_t), "SuiteSparse_long is 64-bit");
+
+struct lam_solver {
+  const lam_domain *d;
+  lam_solver_opts opts;
+  cholmod_common cm;
+  int cm_started;
+  cholmod_sparse *A;        /* L_ff, upper (stype 1) */
+  cholmod_factor *L;
+  double normA;             /* 1-norm of L_ff */
+  int factored;             /* the last factorization succeeded */
+  int32_t *pins, npins;
+  int64_t *map;             /* #V: free index >= 0, or -1 - pin index */
+  int32_t *vfree;           /* n_free: vertex of each free index */
+  int32_t *ref;             /* n_free: pin index of its component's first pin,
+                               the origin of the unknowns (pure L only) */
+  int shift;                /* solve relative to ref (rows of A sum to zero) */
+  double *mass, t;          /* screened: A = diag(mass) + t L; mass NULL: A = L */
+  int64_t n_free;
+  /* couplings L_fc: free index, pin index, value */
+  int64_t ncpl;
+  int64_t *cpl_f;
+  int32_t *cpl_p;
+  double *cpl_x;
+  void (*blas_threads)(int);/* openblas_set_num_threads when present */
+  lam_solver_stats st;
+};
+
+/* ---- CHOLMOD error capture ------------------------------------------------ */
+
+/* CHOLMOD's error handler has no user pointer: route it through a
+ * thread-local pointer set around each call (contexts are per thread). */
+typedef struct cm_capture {
+  int status;
+  char msg[256];
+} cm_capture;
+static _Thread_local cm_capture *tl_cap;
+
+static void cm_handler(int status, const char *file, int line, const char *message) {
+  (void)file;
+  (void)line;
+  if (!tl_cap || tl_cap->status < 0) return; /* keep the first error */
+  tl_cap->status = status;
+  snprintf(tl_cap->msg, sizeof tl_cap->msg, "%s", message ? message : "");
+}
+
+#define CM_CALL(cap, expr) \
+  ((cap)->status = 0, (cap)->msg[0] = 0, tl_cap = (cap), (expr))
+#define CM_DONE() (tl_cap = NULL)
+
+static const char *cm_status_name(int s) {
+  switch (s) {
+  case CHOLMOD_OK: return "ok";
+  case CHOLMOD_NOT_INSTALLED: return "method not installed";
+  case CHOLMOD_OUT_OF_MEMORY: return "out of memory";
+  case CHOLMOD_TOO_LARGE: return "integer overflow";
+  case CHOLMOD_INVALID: return "invalid input";
+  case CHOLMOD_GPU_PROBLEM: return "GPU failure";
+  case CHOLMOD_NOT_POSDEF: return "not positive definite";
+  case CHOLMOD_DSMALL: return "tiny pivot";
+  default: return "unknown status";
+  }
+}
+
+/* Translates a failed CHOLMOD call. what names the step. */
+static int cm_fail(lam_ctx *ctx, const lam_solver *s, const cm_capture *cap, const char *what) {
+  int cs = s->cm.status;
+  if (cs == CHOLMOD_OUT_OF_MEMORY)
+    return LAM_ERROR_BACKEND(ctx, LAM_ENOMEM, cs, "CHOLMOD ran out of memory in %s (%" PRId64
+                             " unknowns)", what, s->n_free);
+  return LAM_ERROR_BACKEND(ctx, LAM_ESOLVER, cs, "CHOLMOD %s failed: %s (status %d%s%s)", what,
+                           cm_status_name(cs), cs, cap->msg[0] ? ": " : "", cap->msg);
+}
+
+/* Threads. SuiteSparse 5.12 (CHOLMOD 3.0.x) has no Common field for them
+ * (Common->nthreads_max arrived with CHOLMOD 4): its OpenMP loops (clearing
+ * and copying supernodes, once per supernode) carry a compile-time
+ * num_threads(CHOLMOD_OMP_NUM_THREADS) = 4, whatever OMP_NUM_THREADS says.
+ * The heavy work is in the BLAS, set through openblas_set_num_threads when
+ * OpenBLAS is the BLAS in use. For a one-thread context (batch workers) the
+ * CHOLMOD loops are serialized around the call with max-active-levels 0;
+ * with more threads they keep CHOLMOD's fixed 4. */
+typedef struct thr_save {
+  int levels;
+  int changed;
+} thr_save;
+
+static thr_save threads_begin(lam_ctx *ctx, lam_solver *s) {
+  thr_save t = {0, 0};
+  int n = lam_ctx_threads(ctx);
+#if CHOLMOD_MAIN_VERSION >= 4
+  s->cm.nthreads_max = n;
+#endif
+  if (s->blas_threads) s->blas_threads(n);
+  if (n <= 1) {
+    t.levels = omp_get_max_active_levels();
+    t.changed = 1;
+    omp_set_max_active_levels(0);
+  }
+  return t;
+}
+
+static void threads_end(thr_save t) {
+  if (t.changed) omp_set_max_active_levels(t.levels);
+}
+
+/* Memory. On these VMs a factorization spends a large share of its time in
+ * the kernel faulting in and zeroing fresh 4 KiB pages of the factor
+ * (measured: bunny00 simplicial factor 111 -> 62 ms, 127 -> 92 ms with
+ * 2 MiB pages). SuiteSparse takes its allocator from the process-wide
+ * SuiteSparse_config, so large blocks are given transparent huge pages
+ * there, once per process; small ones stay with malloc. Blocks stay
+ * free()-able, so CHOLMOD's realloc/free keep working unchanged.
+ * LAMINA_NO_HUGEPAGES=1 in the environment turns this off. */
+#define LAM__HUGE_MIN (4u << 20)
+
+static void *huge_malloc(size_t n) {
+  if (n < LAM__HUGE_MIN) return malloc(n);
+  void *p = NULL;
+  if (posix_memalign(&p, 2u << 20, n)) return NULL;
+  madvise(p, n, MADV_HUGEPAGE); /* advice only: failure is harmless */
+  return p;
+}
+
+static void *huge_calloc(size_t n, size_t sz) {
+  if (sz && n > (size_t)-1 / sz) return NULL;
+  if (n * sz < LAM__HUGE_MIN) return calloc(n, sz);
+  void *p = huge_malloc(n * sz);
+  if (p) memset(p, 0, n * sz);
+  return p;
+}
+
+static void install_allocator(void) {
+  if (getenv("LAMINA_NO_HUGEPAGES")) return; /* for A/B measurements */
+  SuiteSparse_config.malloc_func = huge_malloc;
+  SuiteSparse_config.calloc_func = huge_calloc;
+}
+
+static pthread_once_t lam__alloc_once = PTHREAD_ONCE_INIT;
+
+/* ---- construction ----------------------------------------------------------- */
+
+void lam_solver_opts_default(lam_solver_opts *o) {
+  o->kind = LAM_FACTOR_AUTO;
+  o->ordering = LAM_ORDER_AUTO;
+  o->reuse = 0;
+}
+
+void lam_solver_free(lam_solver *s) {
+  if (!s) return;
+  if (s->cm_started) {
+    cholmod_l_free_factor(&s->L, &s->cm);
+    cholmod_l_free_sparse(&s->A, &s->cm);
+    cholmod_l_finish(&s->cm);
+  }
+  free(s->pins);
+  free(s->map);
+  free(s->vfree);
+  free(s->ref);
+  free(s->mass);
+  free(s->cpl_f);
+  free(s->cpl_p);
+  free(s->cpl_x);
+  free(s);
+}
+
+static int check_pins(lam_ctx *ctx, const lam_domain *d, const int32_t *pins, int32_t npins) {
+  int32_t nv = d->mesh->nv;
+  if (npins < 0) return LAM_ERROR(ctx, LAM_EINVAL, "pin count %d is negative", (int)npins);
+  if (npins > 0 && !pins) return LAM_ERROR(ctx, LAM_EINVAL, "%d pins but no pin array", (int)npins);
+  for (int32_t i = 0; i < npins; i++) {
+    if (pins[i] < 0 || pins[i] >= nv)
+      return LAM_ERROR(ctx, LAM_EINVAL, "pin %d is vertex %d, out of range [0, %d)", (int)i,
+                       (int)pins[i], (int)nv);
+    if (i > 0 && pins[i] <= pins[i - 1])
+      return LAM_ERROR(ctx, LAM_EINVAL,
+                       "pins must be sorted increasing and unique: pin %d is vertex %d after %d",
+                       (int)i, (int)pins[i], (int)pins[i - 1]);
+  }
+  return LAM_OK;
+}
+
+/* Every component needs a pin (else L_ff is singular), and so does every
+ * vertex on no kept triangle (its row of L is empty). In a screened system a
+ * positive mass does the same job as a pin. */
+static int check_gauge(lam_ctx *ctx, lam_solver *s) {
+  int st = LAM_OK;
+  const lam_topology *t = s->d->topo;
+  const double *mass = s->mass;
+  int32_t nv = s->d->mesh->nv, nc = t->ncomp;
+  int32_t *first = lam__alloc(ctx, (size_t)nc + 1, sizeof *first, "component pins");
+  uint8_t *held = lam__calloc(ctx, (size_t)nc + 1, 1, "component gauge flags");
+  if (!first || !held) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  for (int32_t c = 0; c < nc; c++) first[c] = -1;
+  for (int32_t v = 0; v < nv; v++) {
+    int32_t c = t->comp[v];
+    int heavy = mass && mass[v] > 0;
+    if (s->map[v] >= 0) {
+      if (c < 0 && !heavy) {
+        st = LAM_ERROR(ctx, LAM_EINVAL, "vertex %d is on no kept triangle and is not pinned%s",
+                       (int)v, mass ? " (and has no mass)" : "");
+        goto cleanup;
+      }
+      if (c >= 0 && heavy) held[c] = 1;
+    } else if (c >= 0) {
+      held[c] = 1;
+      if (first[c] < 0) first[c] = (int32_t)(-1 - s->map[v]);
+    }
+  }
+  for (int32_t v = 0; v < nv; v++) {
+    int32_t c = t->comp[v];
+    if (c >= 0 && !held[c]) {
+      st = LAM_ERROR(ctx, LAM_EINVAL, "component %d (lowest vertex %d) has no pin%s", (int)c,
+                     (int)v, mass ? " and no mass" : "");
+      goto cleanup;
+    }
+  }
+  if (s->shift)
+    for (int64_t i = 0; i < s->n_free; i++) s->ref[i] = first[t->comp[s->vfree[i]]];
+cleanup:
+  free(first);
+  free(held);
+  return st;
+}
+
+/* Fills A_ff = (diag(mass) + t L)_ff (or L_ff) values (and, when pattern,
+ * its pattern) and the couplings A_fc from domain d. With pattern = 0 the
+ * pattern must already be d's (refactor). */
+static void fill_system(lam_solver *s, const lam_domain *d, int pattern) {
+  const int64_t *Lp = d->Lp, *Li = d->Li;
+  const double *Lx = d->Lx, *mass = s->mass;
+  double t = mass ? s->t : 1;
+  SuiteSparse_long *Ap = s->A->p, *Ai = s->A->i;
+  double *Ax = s->A->x;
+  int64_t p = 0, q = 0;
+  for (int64_t j = 0; j < s->n_free; j++) {
+    int32_t v = s->vfree[j];
+    if (pattern) Ap[j] = p;
+    for (int64_t k = Lp[v]; k < Lp[v + 1]; k++) {
+      int64_t u = Li[k], mu = s->map[u];
+      if (mu >= 0) {
+        if (pattern) Ai[p] = mu;
+        Ax[p++] = mass ? t * Lx[k] + (u == v ? mass[v] : 0) : Lx[k];
+      }
+    }
+  }
+  if (pattern) Ap[s->n_free] = p;
+  /* couplings: entry (u, v) of the upper triangle with exactly one pinned */
+  int32_t nv = d->mesh->nv;
+  for (int32_t v = 0; v < nv; v++)
+    for (int64_t k = Lp[v]; k < Lp[v + 1]; k++) {
+      int64_t u = Li[k], mu = s->map[u], mv = s->map[v];
+      if ((mu >= 0) == (mv >= 0)) continue;
+      if (pattern) {
+        s->cpl_f[q] = mu >= 0 ? mu : mv;
+        s->cpl_p[q] = (int32_t)(mu >= 0 ? -1 - mv : -1 - mu);
+      }
+      s->cpl_x[q++] = t * Lx[k]; /* never a diagonal: no mass term */
+    }
+}
+
+/* A simplicial LDL' factor of an indefinite matrix is computed without a
+ * warning: a pivot D_jj <= 0 means L_ff is not positive definite. */
+static int64_t ldl_bad_pivot(const cholmod_factor *L) {
+  if (L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL) return -1;
+  const SuiteSparse_long *Lp = L->p;
+  const double *Lx = L->x;
+  for (size_t j = 0; j < L->n; j++)
+    if (!(Lx[Lp[j]] > 0)) return (int64_t)j;
+  return -1;
+}
+
+static int factorize(lam_ctx *ctx, lam_solver *s) {
+  cm_capture cap;
+  s->factored = 0;
+  thr_save ts = threads_begin(ctx, s);
+  double t0 = lam__now_ms();
+  CM_CALL(&cap, cholmod_l_factorize(s->A, s->L, &s->cm));
+  CM_DONE();
+  threads_end(ts);
+  s->st.factor_ms = lam__now_ms() - t0;
+  int64_t bad = -1;
+  if (s->cm.status == CHOLMOD_NOT_POSDEF || s->L->minor < s->L->n) bad = (int64_t)s->L->minor;
+  else if (s->cm.status < 0) return cm_fail(ctx, s, &cap, "factorization");
+  else bad = ldl_bad_pivot(s->L);
+  if (bad >= 0) {
+    int64_t col = bad;
+    /* the minor is in the permuted order; name the vertex too */
+    const SuiteSparse_long *perm = s->L->Perm;
+    int32_t v = perm && col < s->n_free ? s->vfree[perm[col]] : -1;
+    return LAM_ERROR_BACKEND(ctx, LAM_ESOLVER, CHOLMOD_NOT_POSDEF,
+                             "stiffness matrix not positive definite at column %" PRId64
+                             " of %" PRId64 " (vertex %d; %s factor%s%s)",
+                             col, s->n_free, (int)v,
+                             s->L->is_super ? "supernodal LL'" : s->L->is_ll ? "LL'" : "LDL'",
+                             cap.msg[0] ? ": " : "", cap.msg);
+  }
+  s->normA = cholmod_l_norm_sparse(s->A, 1, &s->cm);
+  s->factored = 1;
+  return LAM_OK;
+}
+
+/* mass NULL: the Poisson system L; else the screened diag(mass) + t L. */
+static int solver_build(lam_ctx *ctx, lam_solver **out, const lam_domain *d, const double *mass,
+                        double t, const int32_t *pins, int32_t npins,
+                        const lam_solver_opts *opts) {
+  int st = LAM_OK;
+  lam_solver *s = NULL;
+  cm_capture cap;
+  static const int32_t none[1] = {0};
+  *out = NULL;
+  if (!d) return LAM_ERROR(ctx, LAM_EINVAL, "domain is NULL");
+  if (!pins && !mass) pins = lam_domain_pins(d, &npins);
+  if (!pins && !npins) pins = none;
+  if ((st = check_pins(ctx, d, pins, npins)) < 0) return st;
+
+  s = calloc(1, sizeof *s);
+  if (!s) return LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating a solver");
+  s->d = d;
+  s->shift = !mass;
+  s->t = t;
+  if (mass) {
+    s->mass = lam__alloc(ctx, (size_t)d->mesh->nv, sizeof *s->mass, "screening mass");
+    if (!s->mass) {
+      st = LAM_ENOMEM;
+      goto cleanup;
+    }
+    memcpy(s->mass, mass, sizeof *mass * (size_t)d->mesh->nv);
+  }
+  if (opts) s->opts = *opts;
+  else lam_solver_opts_default(&s->opts);
+  int32_t nv = d->mesh->nv;
+  s->npins = npins;
+  s->pins = lam__alloc(ctx, (size_t)npins, sizeof *s->pins, "solver pins");
+  s->map = lam__alloc(ctx, (size_t)nv, sizeof *s->map, "free vertex map");
+  s->vfree = lam__alloc(ctx, (size_t)nv - (size_t)npins, sizeof *s->vfree, "free vertices");
+  s->ref = lam__alloc(ctx, (size_t)nv - (size_t)npins, sizeof *s->ref, "reference pins");
+  if (!s->pins || !s->map || !s->vfree || !s->ref) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  memcpy(s->pins, pins, sizeof *pins * (size_t)npins);
+  for (int32_t v = 0, i = 0; v < nv; v++) {
+    if (i < npins && pins[i] == v) s->map[v] = -1 - (int64_t)i++;
+    else {
+      s->map[v] = s->n_free;
+      s->vfree[s->n_free++] = v;
+    }
+  }
+  LAM_TRY(st = check_gauge(ctx, s));
+
+  /* sizes of L_ff and of the coupling list */
+  int64_t nnz = 0;
+  for (int32_t v = 0; v < nv; v++)
+    for (int64_t k = d->Lp[v]; k < d->Lp[v + 1]; k++) {
+      int in_u = s->map[d->Li[k]] >= 0, in_v = s->map[v] >= 0;
+      nnz += in_u && in_v;
+      s->ncpl += in_u != in_v;
+    }
+  s->cpl_f = lam__alloc(ctx, (size_t)s->ncpl, sizeof *s->cpl_f, "pin couplings");
+  s->cpl_p = lam__alloc(ctx, (size_t)s->ncpl, sizeof *s->cpl_p, "pin couplings");
+  s->cpl_x = lam__alloc(ctx, (size_t)s->ncpl, sizeof *s->cpl_x, "pin couplings");
+  if (!s->cpl_f || !s->cpl_p || !s->cpl_x) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+
+  /* look the BLAS thread setter up at run time: present only with OpenBLAS */
+  *(void **)&s->blas_threads = dlsym(RTLD_DEFAULT, "openblas_set_num_threads");
+
+  pthread_once(&lam__alloc_once, install_allocator);
+  cholmod_l_start(&s->cm);
+  s->cm_started = 1;
+  s->cm.error_handler = cm_handler;
+  s->cm.print = 0; /* messages reach us through the handler, not stdout */
+
+  lam_factor_kind kind = s->opts.kind;
+  if (kind == LAM_FACTOR_AUTO)
+    kind = s->n_free < (s->opts.reuse ? LAM__SIMPLICIAL_MAX_REUSE : LAM__SIMPLICIAL_MAX)
+               ? LAM_FACTOR_SIMPLICIAL : LAM_FACTOR_SUPERNODAL;
+  lam_ordering ord = s->opts.ordering;
+  if (ord == LAM_ORDER_AUTO) ord = s->n_free < LAM__AMD_MAX ? LAM_ORDER_AMD : LAM_ORDER_METIS;
+  if (kind != LAM_FACTOR_SIMPLICIAL && kind != LAM_FACTOR_SUPERNODAL) {
+    st = LAM_ERROR(ctx, LAM_EINVAL, "unknown factor kind %d", (int)s->opts.kind);
+    goto cleanup;
+  }
+  if (ord != LAM_ORDER_AMD && ord != LAM_ORDER_METIS && ord != LAM_ORDER_NESDIS) {
+    st = LAM_ERROR(ctx, LAM_EINVAL, "unknown ordering %d", (int)s->opts.ordering);
+    goto cleanup;
+  }
+  s->cm.supernodal = kind == LAM_FACTOR_SIMPLICIAL ? CHOLMOD_SIMPLICIAL : CHOLMOD_SUPERNODAL;
+  s->cm.final_ll = 0; /* simplicial stays LDL' (no square roots); supernodal is LL' */
+  s->cm.nmethods = 1;
+  s->cm.method[0].ordering = ord == LAM_ORDER_AMD     ? CHOLMOD_AMD
+                             : ord == LAM_ORDER_METIS ? CHOLMOD_METIS
+                                                      : CHOLMOD_NESDIS;
+  s->cm.postorder = 1;
+  s->st.kind = kind;
+  s->st.ordering = ord;
+  s->st.n_free = s->n_free;
+  s->st.nnz_A = nnz;
+  s->st.assemble_ms = d->info.assemble_ms;
+  if (s->n_free == 0) goto done; /* everything pinned: nothing to factor */
+
+  CM_CALL(&cap, s->A = cholmod_l_allocate_sparse((size_t)s->n_free, (size_t)s->n_free,
+                                                 (size_t)nnz, 1, 1, 1, CHOLMOD_REAL, &s->cm));
+  CM_DONE();
+  if (!s->A) {
+    st = cm_fail(ctx, s, &cap, "allocation of L_ff");
+    goto cleanup;
+  }
+  fill_system(s, d, 1);
+
+  thr_save ts = threads_begin(ctx, s);
+  double t0 = lam__now_ms();
+  CM_CALL(&cap, s->L = cholmod_l_analyze(s->A, &s->cm));
+  CM_DONE();
+  threads_end(ts);
+  s->st.analyze_ms = lam__now_ms() - t0;
+  if (!s->L || s->cm.status < 0) {
+    st = cm_fail(ctx, s, &cap, "analysis");
+    goto cleanup;
+  }
+  s->st.nnz_factor = s->cm.lnz;
+  s->st.flops = s->cm.fl;
+  LAM_TRY(st = factorize(ctx, s));
+  s->st.kind = s->L->is_super ? LAM_FACTOR_SUPERNODAL : LAM_FACTOR_SIMPLICIAL;
+
+done:
+  *out = s;
+  return LAM_OK;
+
+cleanup:
+  lam_solver_free(s);
+  return st;
+}
+
+int lam_solver_new(lam_ctx *ctx, lam_solver **out, const lam_domain *d, const int32_t *pins,
+                   int32_t npins, const lam_solver_opts *opts) {
+  return solver_build(ctx, out, d, NULL, 1, pins, npins, opts);
+}
+
+/* pins NULL means no pins here (the screened system needs no gauge). */
+int lam_solver_new_screened(lam_ctx *ctx, lam_solver **out, const lam_domain *d,
+                            const double *mass, double t, const int32_t *pins,
+                            int32_t npins, const lam_solver_opts *opts) {
+  *out = NULL;
+  if (!d) return LAM_ERROR(ctx, LAM_EINVAL, "domain is NULL");
+  if (!mass) return LAM_ERROR(ctx, LAM_EINVAL, "screened system without a mass array");
+  if (!(t > 0) || !isfinite(t))
+    return LAM_ERROR(ctx, LAM_EINVAL, "screening time step %g must be finite and > 0", t);
+  for (int32_t v = 0; v < d->mesh->nv; v++)
+    if (!(mass[v] >= 0) || !isfinite(mass[v]))
+      return LAM_ERROR(ctx, LAM_EINVAL, "mass of vertex %d is %g (must be finite and >= 0)",
+                       (int)v, mass[v]);
+  return solver_build(ctx, out, d, mass, t, pins, npins, opts);
+}
+
+int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) {
+  const lam_domain *d = s->d;
+  if (!d2) return LAM_ERROR(ctx, LAM_EINVAL, "domain is NULL");
+  const lam_mesh *a = d->mesh, *b = d2->mesh;
+  if (a->nv != b->nv || a->nf != b->nf)
+    return LAM_ERROR(ctx, LAM_EMISMATCH,
+                     "domain has %d vertices / %d faces, the solver's has %d / %d", (int)b->nv,
+                     (int)b->nf, (int)a->nv, (int)a->nf);
+  for (int32_t f = 0; f < a->nf; f++) {
+    if (memcmp(a->F + 3 * (size_t)f, b->F + 3 * (size_t)f, 3 * sizeof(int32_t)))
+      return LAM_ERROR(ctx, LAM_EMISMATCH, "face %d differs from the solver's domain", (int)f);
+    if (d->kept[f] != d2->kept[f])
+      return LAM_ERROR(ctx, LAM_EMISMATCH,
+                       "triangle %d is dropped as degenerate in only one of the two domains",
+                       (int)f);
+  }
+  /* same faces and same kept set give the same L pattern; check anyway */
+  if (memcmp(d->Lp, d2->Lp, sizeof *d->Lp * ((size_t)a->nv + 1)) ||
+      memcmp(d->Li, d2->Li, sizeof *d->Li * (size_t)d->Lp[a->nv]))
+    return LAM_ERROR(ctx, LAM_EINTERNAL, "stiffness patterns differ for identical connectivity");
+  s->d = d2;
+  s->st.assemble_ms = d2->info.assemble_ms;
+  if (s->n_free == 0) return LAM_OK;
+  fill_system(s, d2, 0);
+  return factorize(ctx, s);
+}
+
+/* ---- solve ------------------------------------------------------------------ */
+
+int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double *pin_pos,
+                     double *X, double *residual) {
+  int st = LAM_OK;
+  cm_capture cap;
+  cholmod_dense *B = NULL, *Xf = NULL, *R = NULL;
+  int64_t n = s->n_free;
+  double t0 = lam__now_ms();
+  if (residual) *residual = 0;
+  if (n > 0 && !s->factored)
+    return LAM_ERROR(ctx, LAM_ESOLVER, "the last factorization failed: refactor before solving");
+  if (n > 0) {
+    CM_CALL(&cap, B = cholmod_l_allocate_dense((size_t)n, 3, (size_t)n, CHOLMOD_REAL, &s->cm));
+    CM_DONE();
+    if (!B) {
+      st = cm_fail(ctx, s, &cap, "allocation of the right-hand side");
+      goto cleanup;
+    }
+    /* unknowns x - x_ref, x_ref = the component's first pin */
+    double *Bx = B->x;
+    for (int64_t i = 0; i < n; i++)
+      for (int k = 0; k < 3; k++) Bx[i + k * n] = b[3 * (size_t)s->vfree[i] + k];
+    static const double origin[3] = {0, 0, 0};
+    for (int64_t q = 0; q < s->ncpl; q++) {
+      const double *xp = pin_pos + 3 * (size_t)s->cpl_p[q];
+      const double *xr = s->shift ? pin_pos + 3 * (size_t)s->ref[s->cpl_f[q]] : origin;
+      for (int k = 0; k < 3; k++) Bx[s->cpl_f[q] + k * n] -= s->cpl_x[q] * (xp[k] - xr[k]);
+    }
+
+    thr_save ts = threads_begin(ctx, s);
+    CM_CALL(&cap, Xf = cholmod_l_solve(CHOLMOD_A, s->L, B, &s->cm));
+    CM_DONE();
+    threads_end(ts);
+    if (!Xf) {
+      st = cm_fail(ctx, s, &cap, "solve");
+      goto cleanup;
+    }
+    /* R = L_ff X_f - rhs */
+    CM_CALL(&cap, R = cholmod_l_copy_dense(B, &s->cm));
+    CM_DONE();
+    double one[2] = {1, 0}, mone[2] = {-1, 0};
+    int ok = 0;
+    if (R) {
+      CM_CALL(&cap, ok = cholmod_l_sdmult(s->A, 0, one, mone, Xf, R, &s->cm));
+      CM_DONE();
+    }
+    if (!ok) {
+      st = cm_fail(ctx, s, &cap, "residual product");
+      goto cleanup;
+    }
+    double rr = 0, bb = 0, xx = 0;
+    const double *Rx = R->x, *Xx = Xf->x;
+    for (int64_t i = 0; i < 3 * n; i++) {
+      rr += Rx[i] * Rx[i];
+      bb += Bx[i] * Bx[i];
+      xx += Xx[i] * Xx[i];
+    }
+    double res = bb > 0 ? sqrt(rr / bb) : sqrt(rr);
+    double berr = sqrt(rr) / (s->normA * sqrt(xx) + sqrt(bb));
+    if (residual) *residual = res;
+    if (!isfinite(res) || !(berr <= LAM__BACKWARD_MAX || res <= LAM__RESIDUAL_MAX)) {
+      st = LAM_ERROR(ctx, LAM_ESOLVER,
+                     "solution rejected: relative residual %g (backward error %g) over %"
+                     PRId64 " unknowns", res, berr, n);
+      goto cleanup;
+    }
+    for (int64_t i = 0; i < n; i++)
+      for (int k = 0; k < 3; k++)
+        X[3 * (size_t)s->vfree[i] + k] =
+            Xx[i + k * n] + (s->shift ? pin_pos[3 * (size_t)s->ref[i] + k] : 0);
+  }
+  for (int32_t i = 0; i < s->npins; i++)
+    for (int k = 0; k < 3; k++) X[3 * (size_t)s->pins[i] + k] = pin_pos[3 * (size_t)i + k];
+  s->st.solve_ms = lam__now_ms() - t0;
+
+cleanup:
+  if (s->cm_started) {
+    cholmod_l_free_dense(&B, &s->cm);
+    cholmod_l_free_dense(&Xf, &s->cm);
+    cholmod_l_free_dense(&R, &s->cm);
+  }
+  return st;
+}
+
+const int32_t *lam_solver_pins(const lam_solver *s, int32_t *npins) {
+  if (npins) *npins = s->npins;
+  return s->pins;
+}
+
+void lam_solver_get_stats(const lam_solver *s, lam_solver_stats *st) { *st = s->st; }
+
+void lam_solver_matrix(const lam_solver *s, int64_t *n, const int64_t **Ap, const int64_t **Ai,
+                       const double **Ax, const int32_t **free_to_vertex) {
+  static const int64_t empty[1] = {0};
+  if (n) *n = s->n_free;
+  if (Ap) *Ap = s->A ? (const int64_t *)s->A->p : empty;
+  if (Ai) *Ai = s->A ? (const int64_t *)s->A->i : NULL;
+  if (Ax) *Ax = s->A ? (const double *)s->A->x : NULL;
+  if (free_to_vertex) *free_to_vertex = s->vfree;
+}
+
+int lam_poisson(lam_ctx *ctx, lam_solver *s, const double *W, const double *pin_pos, double *X,
+                double *residual) {
+  int st = LAM_OK;
+  const lam_domain *d = s->d;
+  double *b = lam__alloc(ctx, (size_t)d->mesh->nv, 3 * sizeof(double), "divergence");
+  double *pp = NULL;
+  if (!b) return LAM_ENOMEM;
+  if (!pin_pos) {
+    pp = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "pin positions");
+    if (!pp) {
+      st = LAM_ENOMEM;
+      goto cleanup;
+    }
+    for (int32_t i = 0; i < s->npins; i++)
+      memcpy(pp + 3 * (size_t)i, d->mesh->V + 3 * (size_t)s->pins[i], 3 * sizeof(double));
+    pin_pos = pp;
+  }
+  LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
+  LAM_TRY(st = lam_solver_solve(ctx, s, b, pin_pos, X, residual));
+cleanup:
+  free(b);
+  free(pp);
+  return st;
+}

@@ -1,4 +1,288 @@
-/* PLACEHOLDER: replaced by the real implementation before commit. */
-#include "engine/internal.h"
-int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path, lam_mesh_format fmt, lam_read_info *info) { *out = NULL; return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
-int lam_mesh_write(lam_ctx *ctx, const lam_mesh *m, const char *path, lam_mesh_format fmt) { return LAM_ERROR(ctx, LAM_EINTERNAL, "not yet"); }
+/*
+ * mesh_io.c — lam_mesh_read / lam_mesh_write: format dispatch by extension,
+ * whole-file loading, mesh validation before writing, atomic output, and
+ * the helpers the per-format readers share.
+ *
+ * A file is read with one read() into memory after checking its size; each
+ * reader then parses the buffer with explicit bounds. Readers check header
+ * counts against the bytes that follow before they allocate, so a tiny file
+ * announcing 10^12 elements costs nothing.
+ */
+#define _GNU_SOURCE /* MADV_HUGEPAGE */
+#include "io/mesh_io.h"
+#include "io/atomic.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+static const char *lam__fmt_name(lam_mesh_format f) {
+  switch (f) {
+  case LAM_FMT_OFF: return "OFF";
+  case LAM_FMT_OBJ: return "OBJ";
+  case LAM_FMT_PLY: return "PLY";
+  case LAM_FMT_STL: return "STL";
+  default: return "?";
+  }
+}
+
+lam_mesh_format lam__mesh_format_of(const char *path) {
+  const char *slash = strrchr(path, '/');
+  const char *dot = strrchr(slash ? slash + 1 : path, '.');
+  if (!dot) return LAM_FMT_AUTO;
+  char e[5] = {0};
+  size_t n = strlen(dot + 1);
+  if (n != 3) return LAM_FMT_AUTO;
+  for (size_t i = 0; i < 3; i++) {
+    char c = dot[1 + i];
+    e[i] = (char)(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+  }
+  if (!strcmp(e, "off")) return LAM_FMT_OFF;
+  if (!strcmp(e, "obj")) return LAM_FMT_OBJ;
+  if (!strcmp(e, "ply")) return LAM_FMT_PLY;
+  if (!strcmp(e, "stl")) return LAM_FMT_STL;
+  return LAM_FMT_AUTO;
+}
+
+/* Resolves fmt (AUTO: by extension) or fails with LAM_EUNSUPPORTED. */
+static int lam__resolve_fmt(lam_ctx *ctx, const char *path, lam_mesh_format *fmt) {
+  if (*fmt == LAM_FMT_AUTO) {
+    *fmt = lam__mesh_format_of(path);
+    if (*fmt == LAM_FMT_AUTO) {
+      const char *slash = strrchr(path, '/');
+      const char *dot = strrchr(slash ? slash + 1 : path, '.');
+      return LAM_ERROR(ctx, LAM_EUNSUPPORTED,
+                       "%s: unknown mesh file extension '%s' (expected .off, .obj, .ply or .stl)",
+                       path, dot ? dot : "");
+    }
+  } else if (*fmt != LAM_FMT_OFF && *fmt != LAM_FMT_OBJ && *fmt != LAM_FMT_PLY &&
+             *fmt != LAM_FMT_STL) {
+    return LAM_ERROR(ctx, LAM_EUNSUPPORTED, "%s: unknown mesh format id %d", path, (int)*fmt);
+  }
+  return LAM_OK;
+}
+
+int lam__mesh_read_mem(lam_ctx *ctx, lam_mesh **out, const char *name, const void *buf,
+                       size_t size, lam_mesh_format fmt, lam_read_info *info) {
+  *out = NULL;
+  lam_read_info local;
+  if (!info) info = &local;
+  memset(info, 0, sizeof *info);
+  int st = lam__resolve_fmt(ctx, name, &fmt);
+  if (st) return st;
+  info->format = fmt;
+  info->bytes = size;
+  if (size == 0) return LAM_ERROR(ctx, LAM_EEMPTY, "%s: the file is empty", name);
+  switch (fmt) {
+  case LAM_FMT_OFF: st = lam__read_off(ctx, out, name, buf, size, info); break;
+  case LAM_FMT_OBJ: st = lam__read_obj(ctx, out, name, buf, size, info); break;
+  case LAM_FMT_PLY: st = lam__read_ply(ctx, out, name, buf, size, info); break;
+  default: st = lam__read_stl(ctx, out, name, buf, size, info); break;
+  }
+  if (st < 0 && *out) { /* a reader bug must not leak or hand out a mesh */
+    lam_mesh_free(*out);
+    *out = NULL;
+  }
+  return st;
+}
+
+/* Loads the whole file: one allocation of its size, one read loop. */
+static int lam__load(lam_ctx *ctx, const char *path, char **buf, size_t *size) {
+  *buf = NULL;
+  *size = 0;
+  /* O_NONBLOCK so that a FIFO given by mistake cannot block the open */
+  int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) {
+    int e = errno;
+    return LAM_ERROR_BACKEND(ctx, LAM_EIO, e, "%s: cannot open: %s", path, strerror(e));
+  }
+  int st = LAM_OK;
+  struct stat sb;
+  if (fstat(fd, &sb) != 0) {
+    int e = errno;
+    st = LAM_ERROR_BACKEND(ctx, LAM_EIO, e, "%s: cannot stat: %s", path, strerror(e));
+    goto cleanup;
+  }
+  if (!S_ISREG(sb.st_mode)) {
+    st = LAM_ERROR_BACKEND(ctx, LAM_EIO, S_ISDIR(sb.st_mode) ? EISDIR : EINVAL,
+                           "%s: cannot read: %s", path,
+                           S_ISDIR(sb.st_mode) ? "is a directory" : "not a regular file");
+    goto cleanup;
+  }
+  if ((uint64_t)sb.st_size >= (uint64_t)(SIZE_MAX / 2)) {
+    st = LAM_ERROR(ctx, LAM_ENOMEM, "%s: file of %lld bytes does not fit in memory", path,
+                   (long long)sb.st_size);
+    goto cleanup;
+  }
+  size_t n = (size_t)sb.st_size, got = 0;
+  *buf = lam__alloc_big(ctx, n + 1, 1, "file contents");
+  if (!*buf) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  while (got < n) {
+    ssize_t r = read(fd, *buf + got, n - got);
+    if (r < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+    if (r < 0) {
+      int e = errno;
+      st = LAM_ERROR_BACKEND(ctx, LAM_EIO, e, "%s: read failed at byte %zu: %s", path, got,
+                             strerror(e));
+      goto cleanup;
+    }
+    if (r == 0) break; /* the file shrank meanwhile: parse what is there */
+    got += (size_t)r;
+  }
+  (*buf)[got] = 0;
+  *size = got;
+cleanup:
+  close(fd);
+  if (st) {
+    free(*buf);
+    *buf = NULL;
+  }
+  return st;
+}
+
+int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path, lam_mesh_format fmt,
+                  lam_read_info *info) {
+  *out = NULL;
+  if (info) memset(info, 0, sizeof *info);
+  int st = lam__resolve_fmt(ctx, path, &fmt);
+  if (st) return st;
+  char *buf;
+  size_t size;
+  if ((st = lam__load(ctx, path, &buf, &size))) return st;
+  st = lam__mesh_read_mem(ctx, out, path, buf, size, fmt, info);
+  free(buf);
+  return st;
+}
+
+/* ---- shared reader helpers ---------------------------------------------- */
+
+void *lam__alloc_big(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
+  void *p = lam__alloc(ctx, n, sz, what);
+#ifdef MADV_HUGEPAGE
+  const uintptr_t huge = (uintptr_t)2 << 20;
+  if (p && n * sz >= 2 * huge) { /* lam__alloc checked n * sz */
+    uintptr_t a = ((uintptr_t)p + huge - 1) & ~(huge - 1), b = ((uintptr_t)p + n * sz) & ~(huge - 1);
+    if (b > a) madvise((void *)a, b - a, MADV_HUGEPAGE); /* a hint: failure is fine */
+  }
+#endif
+  return p;
+}
+
+int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
+  if (t->n + more <= t->cap) return LAM_OK;
+  if (t->n + more > (size_t)INT32_MAX || t->n + more < t->n)
+    return LAM_ERROR(ctx, LAM_ECOUNT, "%s: more than %d triangles", name, INT32_MAX);
+  size_t cap = t->cap < 1024 ? 1024 : t->cap;
+  while (cap < t->n + more) cap *= 2;
+  if (cap > (size_t)INT32_MAX) cap = (size_t)INT32_MAX;
+  int32_t *F = lam__alloc_big(ctx, 3 * cap, sizeof *F, "faces");
+  if (!F) return LAM_ENOMEM;
+  if (t->n) memcpy(F, t->F, 3 * t->n * sizeof *F);
+  free(t->F);
+  t->F = F;
+  t->cap = cap;
+  return LAM_OK;
+}
+
+int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, int64_t nv,
+                   lam__tris *t) {
+  *out = NULL;
+  int st = LAM_OK;
+  if (t->n == 0) {
+    st = LAM_ERROR(ctx, LAM_EEMPTY, "%s: the file has no faces (%lld vertices)", name,
+                   (long long)nv);
+    goto cleanup;
+  }
+  if (nv > INT32_MAX || t->n > (size_t)INT32_MAX) {
+    st = LAM_ERROR(ctx, LAM_ECOUNT, "%s: %lld vertices and %zu triangles exceed %d", name,
+                   (long long)nv, t->n, INT32_MAX);
+    goto cleanup;
+  }
+  lam_mesh *m = lam__calloc(ctx, 1, sizeof *m, "mesh");
+  if (!m) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  /* give back the slack of the doubling growth */
+  if (t->cap > t->n) {
+    int32_t *F = realloc(t->F, 3 * t->n * sizeof *F);
+    if (F) t->F = F;
+  }
+  m->nv = (int32_t)nv;
+  m->nf = (int32_t)t->n;
+  m->V = V;
+  m->F = t->F;
+  *out = m;
+  t->F = NULL;
+  t->n = t->cap = 0;
+  return LAM_OK;
+cleanup:
+  free(V);
+  free(t->F);
+  t->F = NULL;
+  t->n = t->cap = 0;
+  return st;
+}
+
+char *lam__fmt_int(char *p, int64_t v) {
+  char tmp[24];
+  int n = 0;
+  uint64_t u = v < 0 ? (uint64_t)0 - (uint64_t)v : (uint64_t)v;
+  do {
+    tmp[n++] = (char)('0' + u % 10);
+    u /= 10;
+  } while (u);
+  if (v < 0) *p++ = '-';
+  while (n) *p++ = tmp[--n];
+  return p;
+}
+
+/* ---- writing ------------------------------------------------------------- */
+
+/* The writers index V through F and the readers reject NaN: refuse meshes
+ * that would make an out-of-bounds read or a file we cannot read back. */
+static int lam__check_mesh(lam_ctx *ctx, const lam_mesh *m, const char *path) {
+  if (m->nv < 0 || m->nf < 0 || (m->nv && !m->V) || (m->nf && !m->F))
+    return LAM_ERROR(ctx, LAM_EINVAL, "%s: invalid mesh (%d vertices, %d faces)", path, m->nv,
+                     m->nf);
+  for (size_t i = 0; i < 3 * (size_t)m->nf; i++)
+    if (m->F[i] < 0 || m->F[i] >= m->nv)
+      return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %zu uses vertex %d but the mesh has %d vertices",
+                       path, i / 3, m->F[i], m->nv);
+  for (size_t i = 0; i < 3 * (size_t)m->nv; i++)
+    if (!isfinite(m->V[i]))
+      return LAM_ERROR(ctx, LAM_ENONFINITE, "%s: vertex %zu has a non-finite coordinate", path,
+                       i / 3);
+  return LAM_OK;
+}
+
+int lam_mesh_write(lam_ctx *ctx, const lam_mesh *m, const char *path, lam_mesh_format fmt) {
+  int st = lam__resolve_fmt(ctx, path, &fmt);
+  if (st) return st;
+  if ((st = lam__check_mesh(ctx, m, path))) return st;
+  lam__atomic a;
+  if ((st = lam__atomic_open(ctx, &a, path, 1))) return st;
+  switch (fmt) {
+  case LAM_FMT_OFF: st = lam__write_off(ctx, m, a.fp); break;
+  case LAM_FMT_OBJ: st = lam__write_obj(ctx, m, a.fp); break;
+  case LAM_FMT_PLY: st = lam__write_ply(ctx, m, a.fp); break;
+  default: st = lam__write_stl(ctx, m, a.fp); break;
+  }
+  if (st) {
+    lam__atomic_abort(&a);
+    return st;
+  }
+  if (ferror(a.fp)) {
+    int e = errno ? errno : EIO;
+    lam__atomic_abort(&a);
+    return LAM_ERROR_BACKEND(ctx, LAM_EIO, e, "%s: writing %s failed: %s", path,
+                             lam__fmt_name(fmt), strerror(e));
+  }
+  return lam__atomic_commit(ctx, &a);
+}

@@ -2,17 +2,6 @@
 find_library(CMOCKA_LIBRARY cmocka REQUIRED)
 find_path(CMOCKA_INCLUDE_DIR cmocka.h REQUIRED)
 
-# Real meshes: CGAL's data set from Debian's libcgal-demo, unpacked at
-# configure time when the package is installed (setup.sh installs it).
-set(LAM_CGAL_TARBALL /usr/share/doc/libcgal-dev/data.tar.gz)
-set(LAM_CGAL_DIR ${CMAKE_BINARY_DIR}/cgal-data/data/meshes)
-if(EXISTS ${LAM_CGAL_TARBALL} AND NOT EXISTS ${LAM_CGAL_DIR}/fandisk.off)
-  file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/cgal-data)
-  execute_process(COMMAND tar xzf ${LAM_CGAL_TARBALL} data/meshes
-                  WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/cgal-data
-                  RESULT_VARIABLE lam_tar_rc)
-endif()
-
 add_library(lamina_fixtures STATIC fixtures.c)
 target_include_directories(lamina_fixtures PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR} ${CMOCKA_INCLUDE_DIR})
 target_compile_definitions(lamina_fixtures PUBLIC
@@ -30,7 +19,7 @@ function(lam_test name)
   add_test(NAME ${name} COMMAND ${name})
   # Each test gets its own PoCL cache so parallel ctest runs never share one.
   set_tests_properties(${name} PROPERTIES
-    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name};CMOCKA_MESSAGE_OUTPUT=stdout"
+    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name};CMOCKA_MESSAGE_OUTPUT=stdout;LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
     TIMEOUT 600)
   if(T_LABELS)
     set_tests_properties(${name} PROPERTIES LABELS "${T_LABELS}")

@@ -63,8 +63,7 @@ lam_mesh *fx_two_comp(void) {
 }
 
 lam_mesh *fx_slivers(void) {
-  /* a 3x2 strip of vertices; vertex 4 sits exactly on edge 1-7 making a
-   * zero-area triangle, vertex 5 almost on an edge (needles) */
+  /* see fixtures.h: faces 0 and 3 are flat, face 7 repeats an index */
   const double V[] = {0, 0, 0, 1, 0, 0, 2, 0, 0,
                       0, 1, 0, 1, 1e-9, 0, 2, 1, 0,
                       0, 2, 0, 1, 2, 0};

@@ -21,7 +21,9 @@ lam_ctx *fx_ctx(lam_device dev);
  * nm_vertex: two triangle fans (bow-tie) sharing only vertex 0;
  * nm_edge: three triangles on one edge;
  * two_comp: two disjoint tetrahedra;
- * slivers: a strip containing a zero-area and two needle triangles. */
+ * slivers: a strip where vertex 4 sits 1e-9 off edge 1-7's line, making
+ *          faces 0 and 3 flat (below the 1e-8 threshold), plus face 7 with a
+ *          repeated index: 3 degenerate faces {0, 3, 7}. */
 lam_mesh *fx_one_ring(void);
 lam_mesh *fx_cone(void);
 lam_mesh *fx_nm_vertex(void);

@@ -1,0 +1,201 @@
+/*
+ * bench/levels.c — the level kernels (encode, polar, weight, polar+weight,
+ * compose, deform; kernels/levels.h) in OpenCL on PoCL against their C
+ * twins, on an icosphere (default level 8 = 1310720 faces) with a bumpy copy
+ * as the detail surface and a twisted, tapered copy as the deformed base.
+ *
+ * Reported: program build time (this process; PoCL's disk cache may hold
+ * the binary already) and, per kernel, ns per triangle for the C twin and
+ * for OpenCL (a full lam__k_* call: buffer wrapping, launch, map/unmap),
+ * the best of --reps runs after one warm-up (the machines are shared: the
+ * best run is the one least disturbed), and their speed ratio. The
+ * rebuild pipeline per level of detail is polar+weight -> compose -> deform;
+ * its figure is the sum of the three (one level), against the target of 60
+ * ns/triangle on one thread.
+ *
+ * usage: bench_levels [--reps N] [--level L] [--threads T]
+ *   --threads: OpenMP threads of the C twins and PoCL's pthread count
+ *              (default 1; set before the device is opened)
+ */
+#include "kernels/kernels.h"
+#include "kernels/levels.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int cmp_d(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+static void *xmalloc(size_t n) {
+  void *p = malloc(n ? n : 1);
+  if (!p) {
+    fprintf(stderr, "bench_levels: out of memory (%zu bytes)\n", n);
+    exit(2);
+  }
+  return p;
+}
+
+static void die(lam_ctx *ctx, int st, const char *what) {
+  fprintf(stderr, "bench_levels: %s: %s (%s)\n", what, lam_errmsg(ctx), lam_strerror(st));
+  exit(1);
+}
+
+/* everything one run of any kernel needs */
+typedef struct bench {
+  lam_mesh *A, *B;
+  double *Y;                 /* deformed base */
+  lam__geom_out g;           /* domain of A */
+  double *K, *q, *S, *H, *Kc, *W, *Qp, *D;
+  uint8_t *flags;
+  int32_t nf, nv;
+} bench;
+
+enum { K_ENCODE, K_POLAR, K_WEIGHT, K_POLAR_WEIGHT, K_COMPOSE1, K_COMPOSE3, K_DEFORM,
+       K_DEFORM_ALL, K_COUNT };
+static const char *kname[K_COUNT] = {"encode",         "polar (q, S)",  "weight (q, S -> H)",
+                                     "polar+weight",   "compose 1 level", "compose 3 levels",
+                                     "deform (W)",     "deform (W, Q', D)"};
+
+static void run(lam_ctx *ctx, bench *b, int k) {
+  int st = LAM_OK;
+  lam__weight w = {0.8, NULL, 0, NULL};
+  lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.normal, b->g.frame, b->g.grad,
+                       b->Kc, LAM_DEFORM_AREA};
+  lam__deform_out o = {b->W, k == K_DEFORM_ALL ? b->Qp : NULL, k == K_DEFORM_ALL ? b->D : NULL,
+                       b->flags};
+  switch (k) {
+  case K_ENCODE:
+    st = lam__k_encode(ctx, b->nv, b->A->V, b->B->V, b->nf, b->A->F, b->g.frame, 1e-8, b->K,
+                       b->flags, NULL);
+    break;
+  case K_POLAR: st = lam__k_polar(ctx, b->nf, b->K, b->q, b->S, b->flags, NULL); break;
+  case K_WEIGHT: st = lam__k_weight(ctx, b->nf, b->q, b->S, &w, b->H); break;
+  case K_POLAR_WEIGHT:
+    st = lam__k_polar_weight(ctx, b->nf, b->K, &w, b->H, b->flags, NULL);
+    break;
+  case K_COMPOSE1: st = lam__k_compose(ctx, b->nf, 1, b->H, NULL, b->Kc); break;
+  case K_COMPOSE3: st = lam__k_compose(ctx, b->nf, 3, b->H, NULL, b->Kc); break;
+  default: st = lam__k_deform(ctx, &in, &o, NULL); break;
+  }
+  if (st < 0) die(ctx, st, kname[k]);
+}
+
+static double time_ns(lam_ctx *ctx, bench *b, int k, int reps) {
+  run(ctx, b, k); /* warm-up: first launch compiles the work-group function */
+  double t[64];
+  if (reps > 64) reps = 64;
+  for (int r = 0; r < reps; r++) {
+    double t0 = lam__now_ms();
+    run(ctx, b, k);
+    t[r] = (lam__now_ms() - t0) * 1e6 / b->nf;
+  }
+  qsort(t, (size_t)reps, sizeof *t, cmp_d);
+  return t[0];
+}
+
+int main(int argc, char **argv) {
+  int reps = 5, level = 8, threads = 1;
+  for (int i = 1; i < argc; i++) {
+    if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--level") && i + 1 < argc) level = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
+    else {
+      fprintf(stderr, "usage: bench_levels [--reps N] [--level L] [--threads T]\n");
+      return 2;
+    }
+  }
+  if (reps < 1 || threads < 1) return 2;
+  char tbuf[32];
+  snprintf(tbuf, sizeof tbuf, "%d", threads);
+  setenv("POCL_MAX_PTHREAD_COUNT", tbuf, 1); /* read once, when PoCL starts */
+
+  lam_ctx_opts o;
+  lam_ctx_opts_default(&o);
+  o.threads = threads;
+  lam_ctx *cl = NULL, *c = NULL;
+  o.device = LAM_DEVICE_CL;
+  if (lam_ctx_new(&cl, &o)) return 1;
+  o.device = LAM_DEVICE_C;
+  if (lam_ctx_new(&c, &o)) return 1;
+  double build_ms = 0;
+  int st = lam_ctx_cl_init(cl, &build_ms);
+  if (st) die(cl, st, "OpenCL");
+
+  bench b;
+  memset(&b, 0, sizeof b);
+  if ((st = lam_mesh_sphere(c, &b.A, level, 1.0))) die(c, st, "sphere");
+  if ((st = lam_mesh_bumpy_sphere(c, &b.B, level, 0.2))) die(c, st, "bumpy sphere");
+  b.nf = b.A->nf;
+  b.nv = b.A->nv;
+  size_t nf = (size_t)b.nf, nv = (size_t)b.nv, m9 = sizeof(double) * 9 * nf;
+  b.Y = xmalloc(sizeof(double) * 3 * nv);
+  for (size_t v = 0; v < nv; v++) {
+    const double *p = b.A->V + 3 * v;
+    double a = 1.1 * p[2], cs = cos(a), sn = sin(a), sc = 1 + 0.3 * p[2];
+    b.Y[3 * v] = sc * (cs * p[0] - sn * p[1]);
+    b.Y[3 * v + 1] = sc * (sn * p[0] + cs * p[1]);
+    b.Y[3 * v + 2] = 1.2 * p[2];
+  }
+  b.g.area = xmalloc(sizeof(double) * nf);
+  b.g.normal = xmalloc(sizeof(double) * 3 * nf);
+  b.g.grad = xmalloc(m9);
+  b.g.frame = xmalloc(m9);
+  b.g.cot = xmalloc(sizeof(double) * 3 * nf);
+  b.g.g = xmalloc(m9);
+  b.g.flags = xmalloc(nf);
+  lam__ref_geometry(b.nv, b.A->V, b.nf, b.A->F, 1e-8, 57.29, &b.g, threads);
+  b.K = xmalloc(m9);
+  b.q = xmalloc(sizeof(double) * 4 * nf);
+  b.S = xmalloc(m9);
+  b.H = xmalloc(3 * m9);
+  b.Kc = xmalloc(m9);
+  b.W = xmalloc(m9);
+  b.Qp = xmalloc(m9);
+  b.D = xmalloc(m9);
+  b.flags = xmalloc(nf);
+  /* inputs in order: K = encode, (q, S) = polar, three levels of H */
+  run(c, &b, K_ENCODE);
+  run(c, &b, K_POLAR);
+  for (int l = 0; l < 3; l++) {
+    lam__weight w = {0.5 + 0.5 * l, NULL, l == 1, NULL};
+    if ((st = lam__k_polar_weight(c, b.nf, b.K, &w, b.H + 9 * nf * (size_t)l, NULL, NULL)))
+      die(c, st, "levels");
+  }
+  run(c, &b, K_COMPOSE3);
+
+  printf("bench_levels: icosphere level %d, %d triangles, %d thread%s, device %s\n", level,
+         b.nf, threads, threads > 1 ? "s" : "", lam_ctx_cl_device_name(cl));
+  printf("OpenCL program build (this process): %.0f ms\n\n", build_ms);
+  printf("%-20s %12s %12s %10s\n", "kernel", "C ns/tri", "CL ns/tri", "C / CL");
+  double tc[K_COUNT], tl[K_COUNT];
+  for (int k = 0; k < K_COUNT; k++) {
+    /* keep the inputs of later kernels intact: weight and compose write H
+     * and Kc, which compose3/deform read; the values stay those of the
+     * same kernels, so reruns change nothing */
+    tc[k] = time_ns(c, &b, k, reps);
+    tl[k] = time_ns(cl, &b, k, reps);
+    printf("%-20s %12.1f %12.1f %10.2f\n", kname[k], tc[k], tl[k], tc[k] / tl[k]);
+  }
+  double pc = tc[K_POLAR_WEIGHT] + tc[K_COMPOSE1] + tc[K_DEFORM];
+  double pl = tl[K_POLAR_WEIGHT] + tl[K_COMPOSE1] + tl[K_DEFORM];
+  printf("%-20s %12.1f %12.1f %10.2f   (target <= 60 ns/tri on PoCL, one thread)\n",
+         "pipeline, 1 level", pc, pl, pc / pl);
+  double p3c = 3 * tc[K_POLAR_WEIGHT] + tc[K_COMPOSE3] + tc[K_DEFORM];
+  double p3l = 3 * tl[K_POLAR_WEIGHT] + tl[K_COMPOSE3] + tl[K_DEFORM];
+  printf("%-20s %12.1f %12.1f %10.2f\n", "pipeline, 3 levels", p3c, p3l, p3c / p3l);
+
+  lam_mesh_free(b.A);
+  lam_mesh_free(b.B);
+  free(b.Y);
+  free(b.g.area); free(b.g.normal); free(b.g.grad); free(b.g.frame); free(b.g.cot);
+  free(b.g.g); free(b.g.flags);
+  free(b.K); free(b.q); free(b.S); free(b.H); free(b.Kc); free(b.W); free(b.Qp); free(b.D);
+  free(b.flags);
+  lam_ctx_free(cl);
+  lam_ctx_free(c);
+  return 0;
+}

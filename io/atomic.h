@@ -1,0 +1,46 @@
+/*
+ * atomic.h — atomic file replacement, library-internal (mesh writers, the
+ * HDF5 stack writer).
+ *
+ * The data goes to a temporary file in the target's folder (same file
+ * system, so rename is atomic), which is flushed, fsynced and renamed over
+ * the target; then the folder is fsynced so the rename itself survives a
+ * crash. On any failure the temporary file is unlinked: readers see either
+ * the previous file or the complete new one, never a partial write.
+ *
+ *   lam__atomic a;
+ *   if ((st = lam__atomic_open(ctx, &a, path, 1))) return st;
+ *   fwrite(..., a.fp);                   // or: H5Fcreate(a.tmp, ...) with stdio 0
+ *   st = lam__atomic_commit(ctx, &a);    // or lam__atomic_abort(&a) on error
+ */
+#ifndef LAM_IO_ATOMIC_H
+#define LAM_IO_ATOMIC_H
+
+#include "engine/internal.h"
+
+#include <stdio.h>
+
+typedef struct lam__atomic {
+  char *path;  /* the target */
+  char *tmp;   /* the temporary file, in the target's folder */
+  FILE *fp;    /* open for writing when opened with stdio = 1, else NULL */
+} lam__atomic;
+
+/* Creates the temporary file (mode 0666 less the umask, like fopen). With
+ * stdio = 1 it is opened as a->fp with a large buffer; with stdio = 0 it is
+ * created empty and closed, for libraries that open files by name (HDF5).
+ * Returns LAM_OK, LAM_EIO (the message names the folder and strerror),
+ * LAM_ENOMEM. On error nothing is left behind and *a needs no abort. */
+int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio);
+
+/* Flushes and fsyncs the temporary file (reopening it by name when stdio
+ * was 0, after the library closed it), renames it over the target and
+ * fsyncs the folder. Returns LAM_OK or LAM_EIO (then the temporary file is
+ * removed and the target untouched). *a is released either way. */
+int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a);
+
+/* Closes and removes the temporary file; the target is untouched. Safe on a
+ * zeroed or already released *a. */
+void lam__atomic_abort(lam__atomic *a);
+
+#endif

@@ -1,0 +1,48 @@
+/* cli.h — shared pieces of the `lamina` command line (jobs/). */
+#ifndef LAM_CLI_H
+#define LAM_CLI_H
+
+#include "engine/lamina.h"
+
+/* Exit codes of every command (documented in README.md and --help). */
+enum {
+  LAM_EXIT_OK = 0,
+  LAM_EXIT_USAGE = 1,     /* bad command line */
+  LAM_EXIT_INPUT = 2,     /* bad input: unreadable, malformed or unusable data */
+  LAM_EXIT_INTERNAL = 3   /* solver, OpenCL or internal failure */
+};
+
+/* Exit code for a lamina status. */
+int lam_cli_exit_code(int status);
+
+/* Prints "lamina CMD: <ctx message>" to stderr and returns the exit code. */
+int lam_cli_fail(const char *cmd, lam_ctx *ctx, int status);
+/* Prints "lamina CMD: <formatted>" plus a --help hint; returns LAM_EXIT_USAGE. */
+int lam_cli_usage_error(const char *cmd, const char *fmt, ...)
+    __attribute__((format(printf, 2, 3)));
+
+/* Options common to computing commands. */
+typedef struct lam_cli_common {
+  lam_ctx_opts ctx;
+  lam_solver_opts solver;
+} lam_cli_common;
+
+/* Tries to consume argv[*i] (and its value) as a common option
+ * (--device, --cl-device, --threads, --solver, --ordering, --verbose).
+ * Returns 1 consumed, 0 not a common option, -1 bad value (message
+ * printed). */
+int lam_cli_common_arg(const char *cmd, lam_cli_common *c, int argc, char **argv, int *i);
+extern const char lam_cli_common_help[];
+
+double lam_cli_now_ms(void); /* monotonic milliseconds */
+
+int lam_cmd_info(int argc, char **argv);
+int lam_cmd_rebuild(int argc, char **argv);
+/* jobs/cli_stack.c */
+int lam_cmd_decompose(int argc, char **argv);
+int lam_cmd_encode(int argc, char **argv);
+int lam_cmd_compose(int argc, char **argv);
+int lam_cmd_level(int argc, char **argv);
+int lam_cmd_stack_info(const char *path); /* `lamina info STACK.h5` */
+
+#endif

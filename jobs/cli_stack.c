@@ -1,0 +1,805 @@
+/* cli_stack.c — the stack commands of `lamina`: decompose, encode, compose,
+ * level (editing a stack file in place) and `info STACK.h5`.
+ *
+ * Every output is written atomically (lam_stack_write, lam_mesh_write,
+ * lam_vtkhdf_write): a failure leaves no file and no partial file, and an
+ * edited stack keeps its previous contents until the new ones are complete. */
+#include "cli.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+/* ---- parsing helpers ------------------------------------------------------ */
+
+static int parse_long(const char *s, long lo, long hi, long *out) {
+  char *end;
+  errno = 0;
+  long v = strtol(s, &end, 10);
+  if (!*s || *end || errno || v < lo || v > hi) return -1;
+  *out = v;
+  return 0;
+}
+
+static int parse_double(const char *s, double *out) {
+  char *end;
+  errno = 0;
+  double v = strtod(s, &end);
+  if (!*s || *end || errno || !isfinite(v)) return -1;
+  *out = v;
+  return 0;
+}
+
+/* Exactly n comma-separated finite numbers. */
+static int parse_doubles(const char *s, double *v, int n) {
+  char buf[512];
+  if (strlen(s) >= sizeof buf) return -1;
+  strcpy(buf, s);
+  char *p = buf;
+  for (int k = 0; k < n; k++) {
+    char *c = strchr(p, ',');
+    if ((c != NULL) != (k + 1 < n)) return -1;
+    if (c) *c = 0;
+    if (parse_double(p, &v[k])) return -1;
+    p = c ? c + 1 : p;
+  }
+  return 0;
+}
+
+/* Comma-separated non-negative integers; *out is the caller's (free()). */
+static int parse_int_list(const char *s, int **out, int *n) {
+  *out = NULL;
+  *n = 0;
+  size_t cnt = 1;
+  for (const char *p = s; *p; p++)
+    cnt += *p == ',';
+  int *v = malloc(cnt * sizeof *v);
+  if (!v) return -1;
+  const char *p = s;
+  for (size_t k = 0; k < cnt; k++) {
+    const char *c = strchr(p, ',');
+    size_t len = c ? (size_t)(c - p) : strlen(p);
+    char tmp[32];
+    long x;
+    if (len == 0 || len >= sizeof tmp) goto bad;
+    memcpy(tmp, p, len);
+    tmp[len] = 0;
+    if (parse_long(tmp, 0, 1 << 20, &x)) goto bad;
+    v[k] = (int)x;
+    p = c ? c + 1 : p + len;
+  }
+  *out = v;
+  *n = (int)cnt;
+  return 0;
+bad:
+  free(v);
+  return -1;
+}
+
+/* "J=VALUE" */
+static int parse_assign(const char *s, int *j, double *val) {
+  const char *eq = strchr(s, '=');
+  char tmp[32];
+  long x;
+  if (!eq || (size_t)(eq - s) >= sizeof tmp || eq == s) return -1;
+  memcpy(tmp, s, (size_t)(eq - s));
+  tmp[eq - s] = 0;
+  if (parse_long(tmp, 0, 1 << 20, &x) || parse_double(eq + 1, val)) return -1;
+  *j = (int)x;
+  return 0;
+}
+
+static int ends_with(const char *s, const char *suffix) {
+  size_t a = strlen(s), b = strlen(suffix);
+  if (a < b) return 0;
+  for (size_t i = 0; i < b; i++) {
+    char c = s[a - b + i];
+    if (c >= 'A' && c <= 'Z') c = (char)(c - 'A' + 'a');
+    if (c != suffix[i]) return 0;
+  }
+  return 1;
+}
+
+/* Makes the context of a command. */
+static int make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx) {
+  int st = lam_ctx_new(ctx, &c->ctx);
+  if (st) return lam_cli_fail(cmd, *ctx, st);
+  return LAM_EXIT_OK;
+}
+
+static void common_init(lam_cli_common *c) {
+  lam_ctx_opts_default(&c->ctx);
+  lam_solver_opts_default(&c->solver);
+}
+
+/* Prints "lamina CMD: FILE: <ctx message>" for errors whose message does not
+ * name the file (operations on data already read); returns the exit code. */
+static int fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status) {
+  const char *msg = lam_errmsg(ctx);
+  fprintf(stderr, "lamina %s: %s: %s\n", cmd, file, *msg ? msg : lam_strerror(status));
+  return lam_cli_exit_code(status);
+}
+
+/* Prints a warning's message as a note (the command still succeeds). */
+static void note(const char *cmd, lam_ctx *ctx, int st) {
+  if (st > 0) fprintf(stderr, "lamina %s: note: %s\n", cmd, lam_errmsg(ctx));
+}
+
+static void print_levels(const lam_stack *s) {
+  int n = lam_stack_nlevels(s);
+  printf("levels: %d\n", n);
+  if (!n) return;
+  printf("  %-3s %-24s %-8s %-12s %-8s %-5s %-5s %-7s %10s %12s\n", "#", "name", "enabled",
+         "weight", "inverted", "mask", "rank", "storage", "stored", "bytes");
+  for (int j = 0; j < n; j++) {
+    lam_level_info li;
+    if (lam_stack_level_info(s, j, &li)) continue;
+    char w[32];
+    if (li.has_weights)
+      snprintf(w, sizeof w, "per-tri");
+    else
+      snprintf(w, sizeof w, "%g", li.weight);
+    printf("  %-3d %-24s %-8s %-12s %-8s %-5s %-5s %-7s %10lld %12zu\n", j, li.name,
+           li.enabled ? "yes" : "no", w, li.inverted ? "yes" : "no", li.has_mask ? "yes" : "no",
+           li.has_rank ? "yes" : "no", li.sparse ? "sparse" : "dense", (long long)li.stored,
+           li.bytes);
+  }
+}
+
+static const char lam_write_help[] =
+    "  --f32                   store transforms and weights as float32 (see io/FORMAT.md\n"
+    "                          for the error this costs; default float64)\n";
+
+/* ---- decompose -------------------------------------------------------------- */
+
+static const char lam_decompose_help[] =
+    "usage: lamina decompose MESH -o STACK.h5 [--passes K] [--t T] [options]\n"
+    "\n"
+    "Unsupervised global decomposition by implicit curvature flow (M + tL) X' = M X:\n"
+    "K smoothing passes, each on the current surface (cotan L and lumped mass M of that\n"
+    "surface), mesh boundary vertices fixed, t = T * (mean edge length of the connected\n"
+    "component)^2. The stack's base is the last smoothed surface and level i maps the\n"
+    "surface of pass K-i to that of pass K-i-1, so composing every level gives back\n"
+    "MESH. Prints the round-trip error of that composition relative to the bounding-box\n"
+    "diagonal.\n"
+    "\n"
+    "options:\n"
+    "  -o, --output STACK.h5   the stack file to write (atomically)\n"
+    "  --passes K              smoothing passes = detail levels (default 3)\n"
+    "  --t T                   time step in mean-edge^2 units (default 1.0)\n";
+
+int lam_cmd_decompose(int argc, char **argv) {
+  const char *cmd = "decompose", *path = NULL, *out = NULL;
+  long passes = 3;
+  double t_rel = 1.0;
+  lam_stack_write_opts wo = {0, 4};
+  lam_cli_common c;
+  common_init(&c);
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
+    if (r < 0) return LAM_EXIT_USAGE;
+    if (r > 0) continue;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      printf("%s%s%s", lam_decompose_help, lam_write_help, lam_cli_common_help);
+      return LAM_EXIT_OK;
+    } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+      if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a file name", a);
+      out = argv[i];
+    } else if (!strcmp(a, "--passes")) {
+      if (++i >= argc || parse_long(argv[i], 1, 64, &passes))
+        return lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
+    } else if (!strcmp(a, "--t")) {
+      if (++i >= argc || parse_double(argv[i], &t_rel) || !(t_rel > 0))
+        return lam_cli_usage_error(cmd, "--t needs a positive number");
+    } else if (!strcmp(a, "--f32")) {
+      wo.f32 = 1;
+    } else if (a[0] == '-') {
+      return lam_cli_usage_error(cmd, "unknown option '%s'", a);
+    } else if (path) {
+      return lam_cli_usage_error(cmd, "one MESH only (got '%s' and '%s')", path, a);
+    } else {
+      path = a;
+    }
+  }
+  if (!path) return lam_cli_usage_error(cmd, "missing MESH");
+  if (!out) return lam_cli_usage_error(cmd, "missing -o STACK.h5");
+
+  lam_ctx *ctx = NULL;
+  lam_mesh *m = NULL;
+  lam_stack *s = NULL;
+  double *X = NULL;
+  int st = make_ctx(cmd, &c, &ctx);
+  if (st) return st;
+  double t0 = lam_cli_now_ms();
+  if ((st = lam_mesh_read(ctx, &m, path, LAM_FMT_AUTO, NULL)) < 0) goto done;
+  int dst = lam_decompose_implicit(ctx, &s, m, (int)passes, t_rel);
+  if ((st = dst) < 0) {
+    st = fail_file(cmd, path, ctx, st);
+    goto cleanup;
+  }
+  note(cmd, ctx, dst);
+  double t_dec = lam_cli_now_ms() - t0;
+  X = malloc(sizeof(double) * 3 * (size_t)m->nv);
+  if (!X) {
+    fprintf(stderr, "lamina %s: out of memory\n", cmd);
+    st = LAM_EXIT_INTERNAL;
+    goto cleanup;
+  }
+  lam_compose_stats cs;
+  t0 = lam_cli_now_ms();
+  if ((st = lam_stack_compose(ctx, s, NULL, X, &cs)) < 0) {
+    st = fail_file(cmd, path, ctx, st);
+    goto cleanup;
+  }
+  double t_comp = lam_cli_now_ms() - t0;
+  double lo[3], hi[3], diag = lam_mesh_bbox(m, lo, hi), err = 0;
+  for (size_t k = 0; k < 3 * (size_t)m->nv; k++)
+    err = fmax(err, fabs(X[k] - m->V[k]));
+  if ((st = lam_stack_write(ctx, s, out, &wo)) < 0) goto done;
+  printf("mesh: %s\n", path);
+  printf("vertices: %d  faces: %d\n", m->nv, m->nf);
+  printf("passes: %ld  t: %g mean-edge^2\n", passes, t_rel);
+  print_levels(s);
+  printf("round trip max error / bbox diagonal: %.3e\n", diag > 0 ? err / diag : err);
+  printf("timings (ms): decompose %.2f, compose %.2f (factor %.2f, solve %.2f)\n", t_dec, t_comp,
+         cs.factor_ms, cs.solve_ms);
+  printf("wrote: %s\n", out);
+done:
+  st = st < 0 ? lam_cli_fail(cmd, ctx, st) : LAM_EXIT_OK;
+cleanup:
+  free(X);
+  lam_stack_free(s);
+  lam_mesh_free(m);
+  lam_ctx_free(ctx);
+  return st;
+}
+
+/* ---- encode ----------------------------------------------------------------- */
+
+static const char lam_encode_help[] =
+    "usage: lamina encode BASE DETAIL -o STACK.h5 [options]\n"
+    "\n"
+    "Base-first decomposition: a stack on BASE with one level mapping BASE onto DETAIL\n"
+    "(same vertex count and faces), per-triangle transforms in the base's frames.\n"
+    "\n"
+    "options:\n"
+    "  -o, --output STACK.h5   the stack file to write (atomically)\n";
+
+int lam_cmd_encode(int argc, char **argv) {
+  const char *cmd = "encode", *paths[2] = {NULL, NULL}, *out = NULL;
+  int np = 0;
+  lam_stack_write_opts wo = {0, 4};
+  lam_cli_common c;
+  common_init(&c);
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
+    if (r < 0) return LAM_EXIT_USAGE;
+    if (r > 0) continue;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      printf("%s%s%s", lam_encode_help, lam_write_help, lam_cli_common_help);
+      return LAM_EXIT_OK;
+    } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+      if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a file name", a);
+      out = argv[i];
+    } else if (!strcmp(a, "--f32")) {
+      wo.f32 = 1;
+    } else if (a[0] == '-') {
+      return lam_cli_usage_error(cmd, "unknown option '%s'", a);
+    } else if (np == 2) {
+      return lam_cli_usage_error(cmd, "BASE and DETAIL only (extra '%s')", a);
+    } else {
+      paths[np++] = a;
+    }
+  }
+  if (np < 2) return lam_cli_usage_error(cmd, "needs BASE and DETAIL");
+  if (!out) return lam_cli_usage_error(cmd, "missing -o STACK.h5");
+
+  lam_ctx *ctx = NULL;
+  lam_mesh *b = NULL, *d = NULL;
+  lam_stack *s = NULL;
+  int st = make_ctx(cmd, &c, &ctx);
+  if (st) return st;
+  if ((st = lam_mesh_read(ctx, &b, paths[0], LAM_FMT_AUTO, NULL)) < 0) goto done;
+  if ((st = lam_mesh_read(ctx, &d, paths[1], LAM_FMT_AUTO, NULL)) < 0) goto done;
+  int est = lam_encode_base_first(ctx, &s, b, d);
+  if ((st = est) < 0) {
+    st = fail_file(cmd, paths[1], ctx, st);
+    goto cleanup;
+  }
+  note(cmd, ctx, est);
+  if ((st = lam_stack_write(ctx, s, out, &wo)) < 0) goto done;
+  printf("base: %s\ndetail: %s\nvertices: %d  faces: %d\n", paths[0], paths[1], b->nv, b->nf);
+  print_levels(s);
+  printf("wrote: %s\n", out);
+done:
+  st = st < 0 ? lam_cli_fail(cmd, ctx, st) : LAM_EXIT_OK;
+cleanup:
+  lam_stack_free(s);
+  lam_mesh_free(b);
+  lam_mesh_free(d);
+  lam_ctx_free(ctx);
+  return st;
+}
+
+/* ---- compose ---------------------------------------------------------------- */
+
+static const char lam_compose_help[] =
+    "usage: lamina compose STACK.h5 -o OUT [options]\n"
+    "\n"
+    "Rebuilds the surface of a stack: per-triangle product of the levels (with their\n"
+    "weights, inversion, masks and order), deforming factors if a deformed base is\n"
+    "given, divergence and one Poisson solve. OUT is a mesh file (.off .obj .ply .stl)\n"
+    "or, ending in .hdf, a VTKHDF file ParaView opens. The attribute options apply to\n"
+    "this composition only (the stack file is not changed).\n"
+    "\n"
+    "options:\n"
+    "  -o, --output OUT        where to write the rebuilt surface (atomically)\n"
+    "  --levels 0,2            only these levels (default: every enabled level)\n"
+    "  --weight J=A            influence weight A of level J (repeatable; 0 removes,\n"
+    "                          >1 enhances, <1 suppresses)\n"
+    "  --invert J              invert level J (bumps become dents; repeatable)\n"
+    "  --mask J=0|1            hide (0) or show (1) level J everywhere\n"
+    "  --base MESH             a deformed base (the stack base's connectivity)\n"
+    "  --deform-factor area|none|linear\n"
+    "                          how heights follow the deformed base (default area)\n";
+
+typedef struct {
+  int j;
+  double v;
+} assign;
+
+typedef struct {
+  const char *path, *out, *base_path;
+  int *levels, nlevels; /* nlevels -1: every enabled level */
+  assign *wts, *masks;
+  int *invs;
+  int nw, nm, ni;
+  lam_deform_mode mode;
+  lam_cli_common c;
+} compose_args;
+
+static void compose_args_free(compose_args *o) {
+  free(o->levels);
+  free(o->wts);
+  free(o->masks);
+  free(o->invs);
+}
+
+/* Parses the command line: -1 to go on, else the exit code. */
+static int compose_parse(int argc, char **argv, compose_args *o) {
+  const char *cmd = "compose";
+  memset(o, 0, sizeof *o);
+  o->nlevels = -1;
+  o->mode = LAM_DEFORM_AREA;
+  common_init(&o->c);
+  o->wts = calloc((size_t)argc, sizeof *o->wts);
+  o->masks = calloc((size_t)argc, sizeof *o->masks);
+  o->invs = calloc((size_t)argc, sizeof *o->invs);
+  if (!o->wts || !o->masks || !o->invs) {
+    fprintf(stderr, "lamina %s: out of memory\n", cmd);
+    return LAM_EXIT_INTERNAL;
+  }
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int r = lam_cli_common_arg(cmd, &o->c, argc, argv, &i);
+    if (r < 0) return LAM_EXIT_USAGE;
+    if (r > 0) continue;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      printf("%s%s", lam_compose_help, lam_cli_common_help);
+      return LAM_EXIT_OK;
+    } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+      if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a file name", a);
+      o->out = argv[i];
+    } else if (!strcmp(a, "--levels")) {
+      free(o->levels);
+      o->levels = NULL;
+      if (++i >= argc || parse_int_list(argv[i], &o->levels, &o->nlevels))
+        return lam_cli_usage_error(cmd, "--levels needs a list of level indices like 0,2");
+    } else if (!strcmp(a, "--weight") || !strcmp(a, "--mask")) {
+      int mask = !strcmp(a, "--mask");
+      assign *x = mask ? &o->masks[o->nm] : &o->wts[o->nw];
+      if (++i >= argc || parse_assign(argv[i], &x->j, &x->v) || (mask && x->v != 0 && x->v != 1))
+        return lam_cli_usage_error(cmd, "%s needs %s", a, mask ? "J=0 or J=1" : "J=A (a number)");
+      if (mask)
+        o->nm++;
+      else
+        o->nw++;
+    } else if (!strcmp(a, "--invert")) {
+      long j;
+      if (++i >= argc || parse_long(argv[i], 0, 1 << 20, &j))
+        return lam_cli_usage_error(cmd, "--invert needs a level index");
+      o->invs[o->ni++] = (int)j;
+    } else if (!strcmp(a, "--base")) {
+      if (++i >= argc) return lam_cli_usage_error(cmd, "--base needs a mesh file");
+      o->base_path = argv[i];
+    } else if (!strcmp(a, "--deform-factor")) {
+      static const char *const names[] = {"area", "none", "linear"};
+      int k = -1;
+      if (++i < argc)
+        for (int q = 0; q < 3; q++)
+          if (!strcmp(argv[i], names[q])) k = q;
+      if (k < 0) return lam_cli_usage_error(cmd, "--deform-factor needs area, none or linear");
+      o->mode = (lam_deform_mode)k;
+    } else if (a[0] == '-') {
+      return lam_cli_usage_error(cmd, "unknown option '%s'", a);
+    } else if (o->path) {
+      return lam_cli_usage_error(cmd, "one STACK only (got '%s' and '%s')", o->path, a);
+    } else {
+      o->path = a;
+    }
+  }
+  if (!o->path) return lam_cli_usage_error(cmd, "missing STACK.h5");
+  if (!o->out) return lam_cli_usage_error(cmd, "missing -o OUT");
+  return -1;
+}
+
+int lam_cmd_compose(int argc, char **argv) {
+  const char *cmd = "compose";
+  compose_args o;
+  int st = compose_parse(argc, argv, &o);
+  if (st >= 0) {
+    compose_args_free(&o);
+    return st;
+  }
+  lam_ctx *ctx = NULL;
+  lam_stack *s = NULL;
+  lam_mesh *pb = NULL, *res = NULL;
+  uint8_t *use = NULL, *zero = NULL;
+  if ((st = make_ctx(cmd, &o.c, &ctx))) {
+    compose_args_free(&o);
+    return st;
+  }
+  if ((st = lam_stack_read(ctx, &s, o.path)) < 0) {
+    st = lam_cli_fail(cmd, ctx, st);
+    goto cleanup;
+  }
+  const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
+  int nl = lam_stack_nlevels(s);
+  /* attribute changes on the copy in memory only */
+  for (int k = 0; k < o.nw && st >= 0; k++)
+    st = lam_stack_set_weight(ctx, s, o.wts[k].j, o.wts[k].v);
+  for (int k = 0; k < o.ni && st >= 0; k++) {
+    lam_level_info li;
+    st = lam_stack_level_info(s, o.invs[k], &li)
+             ? lam_stack_set_inverted(ctx, s, o.invs[k], 1)
+             : lam_stack_set_inverted(ctx, s, o.invs[k], !li.inverted);
+  }
+  if (st >= 0 && o.nm && !(zero = calloc((size_t)base->nf, 1))) st = LAM_ENOMEM;
+  for (int k = 0; k < o.nm && st >= 0; k++)
+    st = lam_stack_set_mask(ctx, s, o.masks[k].j, o.masks[k].v ? NULL : zero);
+  if (st < 0) {
+    st = fail_file(cmd, o.path, ctx, st);
+    goto cleanup;
+  }
+  lam_compose_opts co = {NULL, NULL, o.mode};
+  if (o.nlevels >= 0) {
+    if (!(use = calloc((size_t)nl + 1, 1))) {
+      st = fail_file(cmd, o.path, ctx, LAM_ENOMEM);
+      goto cleanup;
+    }
+    for (int k = 0; k < o.nlevels; k++) {
+      if (o.levels[k] >= nl) {
+        fprintf(stderr, "lamina %s: --levels: level %d out of range (%s has %d levels)\n", cmd,
+                o.levels[k], o.path, nl);
+        st = LAM_EXIT_USAGE;
+        goto cleanup;
+      }
+      use[o.levels[k]] = 1;
+    }
+    co.use = use;
+  }
+  if (o.base_path) {
+    if ((st = lam_mesh_read(ctx, &pb, o.base_path, LAM_FMT_AUTO, NULL)) < 0) {
+      st = lam_cli_fail(cmd, ctx, st);
+      goto cleanup;
+    }
+    if (pb->nv != base->nv || pb->nf != base->nf ||
+        memcmp(pb->F, base->F, sizeof(int32_t) * 3 * (size_t)base->nf)) {
+      fprintf(stderr,
+              "lamina %s: %s: not the stack's connectivity (%d vertices / %d faces, the stack "
+              "has %d / %d, faces must match)\n",
+              cmd, o.base_path, pb->nv, pb->nf, base->nv, base->nf);
+      st = LAM_EXIT_INPUT;
+      goto cleanup;
+    }
+    co.base = pb->V;
+  }
+  lam_compose_stats cs;
+  double t0 = lam_cli_now_ms();
+  if ((st = lam_mesh_copy(ctx, &res, base)) < 0 ||
+      (st = lam_stack_compose(ctx, s, &co, res->V, &cs)) < 0) {
+    st = fail_file(cmd, o.path, ctx, st);
+    goto cleanup;
+  }
+  double t_all = lam_cli_now_ms() - t0;
+  st = ends_with(o.out, ".hdf") ? lam_vtkhdf_write(ctx, res, o.out)
+                                : lam_mesh_write(ctx, res, o.out, LAM_FMT_AUTO);
+  if (st < 0) {
+    st = lam_cli_fail(cmd, ctx, st);
+    goto cleanup;
+  }
+  printf("stack: %s (%d levels)\n", o.path, nl);
+  printf("vertices: %d  faces: %d\n", base->nv, base->nf);
+  if (o.base_path)
+    printf("deformed base: %s (%s)\n", o.base_path,
+           o.mode == LAM_DEFORM_AREA   ? "area"
+           : o.mode == LAM_DEFORM_NONE ? "none"
+                                       : "linear");
+  printf("flipped triangles: %d\n", cs.flipped);
+  printf("solver residual: %.3e\n", cs.residual);
+  printf("timings (ms): compose %.2f, deform %.2f, divergence %.2f, factor %.2f, solve %.2f, "
+         "total %.2f\n",
+         cs.compose_ms, cs.deform_ms, cs.divergence_ms, cs.factor_ms, cs.solve_ms, t_all);
+  printf("wrote: %s\n", o.out);
+  st = LAM_EXIT_OK;
+cleanup:
+  free(use);
+  free(zero);
+  lam_mesh_free(pb);
+  lam_mesh_free(res);
+  lam_stack_free(s);
+  lam_ctx_free(ctx);
+  compose_args_free(&o);
+  return st;
+}
+
+/* ---- level ------------------------------------------------------------------ */
+
+static const char lam_level_help[] =
+    "usage: lamina level STACK.h5 OPERATION ARGS... [options]\n"
+    "\n"
+    "Edits the levels of a stack file in place (the file is replaced atomically: a\n"
+    "failure leaves it as it was). Level indices J count from 0 (the coarsest level,\n"
+    "next to the base).\n"
+    "\n"
+    "operations:\n"
+    "  insert J [--name N]     insert an identity level at position J (J = #levels\n"
+    "                          appends)\n"
+    "  remove J                delete level J\n"
+    "  disable J | enable J    skip level J in compositions, or use it again\n"
+    "  collapse J              replace levels J and J+1 by one level, their sequential\n"
+    "                          composition with weights, inversion, masks baked in\n"
+    "  reorder P0,P1,...       new order: position k takes the old level Pk\n"
+    "  invert J                toggle the inversion of level J (bumps <-> dents)\n"
+    "  weight J A              influence weight A of level J (>1 enhances, <1\n"
+    "                          suppresses, 0 removes)\n"
+    "  extract J REGION [--falloff W] [--at POS] [--name N]\n"
+    "                          insert at POS (default J+1) a copy of level J weighted by\n"
+    "                          a region: 1 inside, 0 outside, smooth over a band of\n"
+    "                          width W outside (default 0). REGION is one of\n"
+    "                            --sphere x,y,z,r        centroid within r of (x,y,z)\n"
+    "                            --box x0,y0,z0,x1,y1,z1 centroid in the box\n"
+    "                            --faces FILE            listed triangle ids\n"
+    "                            --vertices FILE         triangles with all 3 corners listed\n"
+    "                          (FILE: whitespace-separated ids, '#' comments)\n"
+    "  sparse J [TOL]          store only triangles with max|K - I| > TOL (default 0)\n"
+    "  dense J                 store every triangle of level J\n"
+    "  rename J NAME           set the name of level J\n"
+    "\n"
+    "options:\n";
+
+static int need_args(const char *op, int have, int want) {
+  if (have < want)
+    return lam_cli_usage_error("level", "%s needs %d argument%s", op, want, want > 1 ? "s" : "");
+  return 0;
+}
+
+int lam_cmd_level(int argc, char **argv) {
+  const char *cmd = "level", *path = NULL, *op = NULL, *name = NULL, *ids_path = NULL;
+  const char *pos[4] = {NULL, NULL, NULL, NULL};
+  int npos = 0;
+  long at = -1;
+  lam_region reg;
+  memset(&reg, 0, sizeof reg);
+  int have_region = 0;
+  lam_stack_write_opts wo = {0, 4};
+  lam_cli_common c;
+  common_init(&c);
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
+    if (r < 0) return LAM_EXIT_USAGE;
+    if (r > 0) continue;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      printf("%s%s%s", lam_level_help, lam_write_help, lam_cli_common_help);
+      return LAM_EXIT_OK;
+    } else if (!strcmp(a, "--name")) {
+      if (++i >= argc) return lam_cli_usage_error(cmd, "--name needs a value");
+      name = argv[i];
+    } else if (!strcmp(a, "--at")) {
+      if (++i >= argc || parse_long(argv[i], 0, 1 << 20, &at))
+        return lam_cli_usage_error(cmd, "--at needs a level position");
+    } else if (!strcmp(a, "--falloff")) {
+      if (++i >= argc || parse_double(argv[i], &reg.falloff) || reg.falloff < 0)
+        return lam_cli_usage_error(cmd, "--falloff needs a non-negative width");
+    } else if (!strcmp(a, "--sphere") || !strcmp(a, "--box") || !strcmp(a, "--faces") ||
+               !strcmp(a, "--vertices")) {
+      if (have_region) return lam_cli_usage_error(cmd, "one region only");
+      have_region = 1;
+      if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a value", a);
+      if (!strcmp(a, "--sphere")) {
+        double v[4];
+        if (parse_doubles(argv[i], v, 4) || v[3] < 0)
+          return lam_cli_usage_error(cmd, "--sphere needs x,y,z,r (r >= 0)");
+        reg.kind = LAM_REGION_SPHERE;
+        memcpy(reg.center, v, sizeof reg.center);
+        reg.radius = v[3];
+      } else if (!strcmp(a, "--box")) {
+        double v[6];
+        if (parse_doubles(argv[i], v, 6) || v[0] > v[3] || v[1] > v[4] || v[2] > v[5])
+          return lam_cli_usage_error(cmd, "--box needs x0,y0,z0,x1,y1,z1 with x0<=x1, ...");
+        reg.kind = LAM_REGION_BOX;
+        memcpy(reg.lo, v, sizeof reg.lo);
+        memcpy(reg.hi, v + 3, sizeof reg.hi);
+      } else {
+        reg.kind = !strcmp(a, "--faces") ? LAM_REGION_FACES : LAM_REGION_VERTICES;
+        ids_path = argv[i];
+      }
+    } else if (!strcmp(a, "--f32")) {
+      wo.f32 = 1;
+    } else if (a[0] == '-' && !(op && a[1] >= '0' && a[1] <= '9')) {
+      return lam_cli_usage_error(cmd, "unknown option '%s'", a);
+    } else if (!path) {
+      path = a;
+    } else if (!op) {
+      op = a;
+    } else if (npos < 4) {
+      pos[npos++] = a;
+    } else {
+      return lam_cli_usage_error(cmd, "too many arguments ('%s')", a);
+    }
+  }
+  if (!path) return lam_cli_usage_error(cmd, "missing STACK.h5");
+  if (!op) return lam_cli_usage_error(cmd, "missing OPERATION");
+
+  /* operation and its arguments, checked before any file is touched */
+  static const char *const ops[] = {"insert", "remove", "disable", "enable", "collapse", "reorder",
+                                    "invert", "weight", "extract", "sparse", "dense",    "rename"};
+  static const int nargs[] = {1, 1, 1, 1, 1, 1, 1, 2, 1, 1, 1, 2};
+  int k = -1;
+  for (int q = 0; q < (int)(sizeof ops / sizeof ops[0]); q++)
+    if (!strcmp(op, ops[q])) k = q;
+  if (k < 0) return lam_cli_usage_error(cmd, "unknown operation '%s'", op);
+  if (need_args(op, npos, nargs[k])) return LAM_EXIT_USAGE;
+  int maxargs = k == 9 ? 2 : nargs[k];
+  if (npos > maxargs)
+    return lam_cli_usage_error(cmd, "%s: unexpected argument '%s'", op, pos[maxargs]);
+  if ((name && k != 0 && k != 8) || ((at >= 0 || have_region || reg.falloff > 0) && k != 8))
+    return lam_cli_usage_error(cmd, "--name, --at, --falloff and regions belong to insert/extract");
+  if (k == 8 && !have_region)
+    return lam_cli_usage_error(cmd, "extract needs --sphere, --box, --faces or --vertices");
+  long j = -1;
+  int *perm = NULL, nperm = 0;
+  double val = 0;
+  if (k == 5) {
+    if (parse_int_list(pos[0], &perm, &nperm))
+      return lam_cli_usage_error(cmd, "reorder needs a permutation like 2,0,1");
+  } else if (parse_long(pos[0], 0, 1 << 20, &j)) {
+    return lam_cli_usage_error(cmd, "%s: '%s' is not a level index", op, pos[0]);
+  }
+  if (k == 7 && parse_double(pos[1], &val))
+    return free(perm), lam_cli_usage_error(cmd, "weight needs a number (got '%s')", pos[1]);
+  if (k == 9 && npos > 1 && (parse_double(pos[1], &val) || val < 0))
+    return free(perm), lam_cli_usage_error(cmd, "sparse needs a tolerance >= 0 (got '%s')", pos[1]);
+
+  lam_ctx *ctx = NULL;
+  lam_stack *s = NULL;
+  int32_t *ids = NULL;
+  int st = make_ctx(cmd, &c, &ctx);
+  if (st) {
+    free(perm);
+    return st;
+  }
+  if ((st = lam_stack_read(ctx, &s, path)) < 0) goto done;
+  int J = (int)j;
+  lam_level_info li;
+  switch (k) {
+  case 0:
+    st = lam_stack_insert_identity(ctx, s, J, name);
+    break;
+  case 1:
+    st = lam_stack_remove(ctx, s, J);
+    break;
+  case 2:
+    st = lam_stack_set_enabled(ctx, s, J, 0);
+    break;
+  case 3:
+    st = lam_stack_set_enabled(ctx, s, J, 1);
+    break;
+  case 4:
+    st = lam_stack_collapse(ctx, s, J);
+    break;
+  case 5:
+    if (nperm != lam_stack_nlevels(s)) {
+      fprintf(stderr, "lamina %s: reorder: %d entries for the %d levels of %s\n", cmd, nperm,
+              lam_stack_nlevels(s), path);
+      st = LAM_EXIT_USAGE;
+      goto cleanup;
+    }
+    st = lam_stack_reorder(ctx, s, perm);
+    break;
+  case 6:
+    st = lam_stack_level_info(s, J, &li);
+    st =
+        st ? lam_stack_set_inverted(ctx, s, J, 1) : lam_stack_set_inverted(ctx, s, J, !li.inverted);
+    break;
+  case 7:
+    st = lam_stack_set_weight(ctx, s, J, val);
+    break;
+  case 8:
+    if (ids_path) {
+      int32_t n = 0;
+      if ((st = lam_idlist_read(ctx, ids_path, &ids, &n)) < 0) goto done;
+      reg.ids = ids;
+      reg.nids = n;
+    }
+    st = lam_stack_extract(ctx, s, J, &reg, at >= 0 ? (int)at : J + 1, name);
+    break;
+  case 9:
+    st = lam_stack_set_sparse(ctx, s, J, 1, val);
+    break;
+  case 10:
+    st = lam_stack_set_sparse(ctx, s, J, 0, 0);
+    break;
+  default:
+    st = lam_stack_set_name(ctx, s, J, pos[1]);
+    break;
+  }
+  if (st < 0) {
+    st = fail_file(cmd, path, ctx, st);
+    goto cleanup;
+  }
+  if ((st = lam_stack_write(ctx, s, path, &wo)) < 0) goto done;
+  printf("stack: %s\n", path);
+  print_levels(s);
+done:
+  st = st < 0 ? lam_cli_fail(cmd, ctx, st) : LAM_EXIT_OK;
+cleanup:
+  free(perm);
+  free(ids);
+  lam_stack_free(s);
+  lam_ctx_free(ctx);
+  return st;
+}
+
+/* ---- info STACK.h5 ------------------------------------------------------------ */
+
+int lam_cmd_stack_info(const char *path) {
+  lam_ctx *ctx = NULL;
+  lam_stack *s = NULL;
+  /* the C twin: a listing is not worth opening the OpenCL device */
+  lam_ctx_opts o;
+  lam_ctx_opts_default(&o);
+  o.device = LAM_DEVICE_C;
+  int st = lam_ctx_new(&ctx, &o);
+  if (st) return lam_cli_fail("info", ctx, st);
+  if ((st = lam_stack_read(ctx, &s, path)) < 0) goto done;
+  const lam_domain *d = lam_stack_domain(s);
+  lam_domain_info di;
+  lam_domain_get_info(d, &di);
+  struct stat sb;
+  printf("file: %s\n", path);
+  if (stat(path, &sb) == 0) printf("file size: %lld bytes\n", (long long)sb.st_size);
+  printf("base: %d vertices, %d faces, %d components\n", di.nv, di.nf, di.components);
+  if (di.dropped || di.clamped)
+    printf("base degenerate: %d triangles dropped, %d clamped\n", di.dropped, di.clamped);
+  printf("pins: %d\n", di.npins);
+  printf("bbox diagonal: %.6g\n", di.bbox_diag);
+  print_levels(s);
+  size_t total = 0;
+  for (int j = 0; j < lam_stack_nlevels(s); j++) {
+    lam_level_info li;
+    if (!lam_stack_level_info(s, j, &li)) total += li.bytes;
+  }
+  printf("level storage: %zu bytes in memory\n", total);
+done:
+  st = st < 0 ? lam_cli_fail("info", ctx, st) : LAM_EXIT_OK;
+  lam_stack_free(s);
+  lam_ctx_free(ctx);
+  return st;
+}

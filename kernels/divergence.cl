@@ -1,0 +1,27 @@
+/*
+ * divergence.cl — divergence of a per-triangle matrix field through the
+ * element matrices of L (DESIGN.md §2): b_v = sum over the incidence entries
+ * 3f+c of vertex v of W_f g_{f,c}. Twin: lam__ref_divergence in
+ * kernels/ref_geometry.c (same order: entries in vt order, each row dot
+ * left to right, then added), so the two agree to rounding.
+ *
+ * Defines expected: none (common.cl comes first). One work-item per vertex;
+ * a gather over the vertex's incidence list: deterministic, no atomics. The
+ * loop length is the vertex's valence, the one data-dependent loop allowed.
+ */
+
+__kernel void lam_divergence(__global const int *restrict vt_off, __global const int *restrict vt,
+                             __global const double *restrict g, __global const double *restrict W,
+                             __global double *restrict b) {
+  size_t v = get_global_id(0);
+  double sx = 0.0, sy = 0.0, sz = 0.0;
+  int end = vt_off[v + 1];
+  for (int i = vt_off[v]; i < end; i++) {
+    uint e = (uint)vt[i], f = e / 3u;
+    lam_v3 gc = lam_v3_load(g, e); /* row c of g_f: 3-vector number 3f+c */
+    sx += lam_v3_dot(lam_m3_row(W, f, 0), gc);
+    sy += lam_v3_dot(lam_m3_row(W, f, 1), gc);
+    sz += lam_v3_dot(lam_m3_row(W, f, 2), gc);
+  }
+  lam_v3_store(lam_v3_make(sx, sy, sz), b, v);
+}

@@ -1,0 +1,246 @@
+/* levels.c — dispatch of the level kernels (levels.h) to OpenCL
+ * (kernels/levels.cl) or to their C twins (ref_levels.c), by the context's
+ * device. Absent optional arrays are passed to OpenCL as one-element dummies
+ * with a has_/want_ flag, so kernels never see a NULL buffer. Counts come
+ * from the per-triangle flags (scratch when the caller wants none). Every
+ * kernel but compose runs LAM_LV_CHUNK consecutive triangles per work-item
+ * (levels.cl says why) and takes the triangle count as its last argument. */
+#include "levels.h"
+#include "clrt.h"
+
+#include <assert.h>
+
+#define NARGS(a) ((int)(sizeof(a) / sizeof((a)[0])))
+
+static int32_t count_flags(const uint8_t *flags, size_t n) {
+  int32_t c = 0;
+  for (size_t i = 0; i < n; i++) c += flags[i] != 0;
+  return c;
+}
+
+/* flags buffer for a CL launch: the caller's, or scratch */
+static uint8_t *flags_buf(lam_ctx *ctx, uint8_t *flags, size_t n, uint8_t **scratch) {
+  *scratch = NULL;
+  if (flags) return flags;
+  *scratch = lam__alloc(ctx, n, 1, "level kernel flags");
+  return *scratch;
+}
+
+/* Work-items of a kernel that runs LAM_LV_CHUNK triangles each, rounded up
+ * to a multiple of 256 (the runtime's bulk work-group size; the extra items
+ * find no triangle): the runtime then never launches a remainder, and PoCL
+ * compiles each kernel for one work-group size instead of two (~0.5-1.7 s
+ * each, cold). */
+static size_t chunks(size_t n) {
+  size_t g = (n + LAM_LV_CHUNK - 1) / LAM_LV_CHUNK;
+  return (g + 255) / 256 * 256;
+}
+
+static int check_nf(lam_ctx *ctx, int32_t nf) {
+  if (nf < 0) return LAM_ERROR(ctx, LAM_EINVAL, "negative triangle count %d", nf);
+  return LAM_OK;
+}
+
+int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
+                  int32_t nf, const int32_t *F, const double *Q0, double eps,
+                  double *K, uint8_t *flags, int32_t *ndegenerate) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(A && B && F && Q0 && K);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    int32_t c = lam__ref_encode(nv, A, B, nf, F, Q0, eps, K, flags, ctx->threads);
+    if (ndegenerate) *ndegenerate = c;
+    return LAM_OK;
+  }
+  if (ndegenerate) *ndegenerate = 0;
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf, vb = sizeof(double) * 3 * (size_t)nv;
+  uint8_t *scratch, *fl = flags_buf(ctx, flags, n, &scratch);
+  if (!fl) return LAM_ENOMEM;
+  lam__clarg a[] = {LAM__IN(A, vb), LAM__IN(B, vb),
+                    LAM__IN(F, sizeof(int32_t) * 3 * n), LAM__IN(Q0, sizeof(double) * 9 * n),
+                    LAM__SCALAR(&eps), LAM__OUT(K, sizeof(double) * 9 * n),
+                    LAM__OUT(fl, n), LAM__SCALAR(&nf)};
+  st = lam__cl_launch(ctx, "lam_lv_encode", chunks(n), a, NARGS(a));
+  if (st >= 0 && ndegenerate) *ndegenerate = count_flags(fl, n);
+  free(scratch);
+  return st;
+}
+
+int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
+                 double *S, uint8_t *flags, int32_t *nflipped) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(K && q && S);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    int32_t c = lam__ref_polar(nf, K, q, S, flags, ctx->threads);
+    if (nflipped) *nflipped = c;
+    return LAM_OK;
+  }
+  if (nflipped) *nflipped = 0;
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  uint8_t *scratch, *fl = flags_buf(ctx, flags, n, &scratch);
+  if (!fl) return LAM_ENOMEM;
+  lam__clarg a[] = {LAM__IN(K, sizeof(double) * 9 * n), LAM__OUT(q, sizeof(double) * 4 * n),
+                    LAM__OUT(S, sizeof(double) * 9 * n), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
+  st = lam__cl_launch(ctx, "lam_lv_polar", chunks(n), a, NARGS(a));
+  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
+  free(scratch);
+  return st;
+}
+
+/* The weight arguments as kernel arguments (dummies for absent arrays). */
+typedef struct weight_args {
+  double a;
+  int has_at, invert, has_mask;
+  double dummy_a;
+  uint8_t dummy_mask;
+} weight_args;
+
+static void weight_args_init(weight_args *wa, const lam__weight *w) {
+  wa->a = w->a;
+  wa->has_at = w->a_t != NULL;
+  wa->invert = w->invert != 0;
+  wa->has_mask = w->mask != NULL;
+  wa->dummy_a = 0;
+  wa->dummy_mask = 1;
+}
+
+int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                  const lam__weight *w, double *H) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(q && S && w && H);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_weight(nf, q, S, w, H, ctx->threads);
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  weight_args wa;
+  weight_args_init(&wa, w);
+  lam__clarg a[] = {
+      LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n),
+      LAM__SCALAR(&wa.a),
+      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
+      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
+      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
+      LAM__SCALAR(&wa.has_mask), LAM__OUT(H, sizeof(double) * 9 * n), LAM__SCALAR(&nf)};
+  return lam__cl_launch(ctx, "lam_lv_weight", chunks(n), a, NARGS(a));
+}
+
+int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
+                        const lam__weight *w, double *H, uint8_t *flags,
+                        int32_t *nflipped) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(K && w && H);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    int32_t c = lam__ref_polar_weight(nf, K, w, H, flags, ctx->threads);
+    if (nflipped) *nflipped = c;
+    return LAM_OK;
+  }
+  if (nflipped) *nflipped = 0;
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  uint8_t *scratch, *fl = flags_buf(ctx, flags, n, &scratch);
+  if (!fl) return LAM_ENOMEM;
+  weight_args wa;
+  weight_args_init(&wa, w);
+  lam__clarg a[] = {
+      LAM__IN(K, sizeof(double) * 9 * n), LAM__SCALAR(&wa.a),
+      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
+      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
+      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
+      LAM__SCALAR(&wa.has_mask), LAM__OUT(H, sizeof(double) * 9 * n), LAM__OUT(fl, n),
+      LAM__SCALAR(&nf)};
+  st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, NARGS(a));
+  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
+  free(scratch);
+  return st;
+}
+
+int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,
+                   const int8_t *order, double *K) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(K && (H || nlev == 0));
+  if (nlev < 0) return LAM_ERROR(ctx, LAM_EINVAL, "negative level count %d", nlev);
+  if (order) {
+    if (nlev > 127)
+      return LAM_ERROR(ctx, LAM_EINVAL, "%d levels: a logical order holds at most 127", nlev);
+    for (size_t i = 0; i < (size_t)nf * (size_t)nlev; i++)
+      if (order[i] < -1 || order[i] >= nlev)
+        return LAM_ERROR(ctx, LAM_EINVAL,
+                         "logical order of triangle %zu, position %zu: level %d not in [-1, %d)",
+                         i / (size_t)nlev, i % (size_t)nlev, order[i], nlev);
+  }
+  size_t hn;
+  if (lam__mul((size_t)nlev, (size_t)nf * 9 * sizeof(double), &hn))
+    return LAM_ERROR(ctx, LAM_ENOMEM, "%d levels of %d triangles overflow", nlev, nf);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_compose(nf, nlev, H, order, K, ctx->threads);
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  double dummy_h[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  int8_t dummy_order = -1;
+  int has_order = order != NULL;
+  lam__clarg a[] = {
+      LAM__SCALAR(&nf), LAM__SCALAR(&nlev),
+      nlev > 0 ? LAM__IN(H, hn) : LAM__IN(dummy_h, sizeof dummy_h),
+      has_order ? LAM__IN(order, n * (size_t)nlev) : LAM__IN(&dummy_order, 1),
+      LAM__SCALAR(&has_order), LAM__OUT(K, sizeof(double) * 9 * n)};
+  /* one triangle per work-item, rounded up like chunks() */
+  return lam__cl_launch(ctx, "lam_lv_compose", (n + 255) / 256 * 256, a, NARGS(a));
+}
+
+int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
+                  const lam__deform_out *out, int32_t *nflagged) {
+  int st = check_nf(ctx, in->nf);
+  if (st) return st;
+  assert(in->P && in->F && in->n && in->Q0 && in->grad && in->K && out->W);
+  if (in->mode < LAM_DEFORM_AREA || in->mode > LAM_DEFORM_LINEAR)
+    return LAM_ERROR(ctx, LAM_EINVAL, "deforming-factor mode %d is not area (0), none (1) "
+                     "or linear (2)", in->mode);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    int32_t c = lam__ref_deform(in, out, ctx->threads);
+    if (nflagged) *nflagged = c;
+    return LAM_OK;
+  }
+  if (nflagged) *nflagged = 0;
+  if (in->nf == 0) return LAM_OK;
+  size_t n = (size_t)in->nf, m9 = sizeof(double) * 9 * n;
+  uint8_t *scratch, *fl = flags_buf(ctx, out->flags, n, &scratch);
+  if (!fl) return LAM_ENOMEM;
+  int mode = in->mode, nf = in->nf;
+  lam__clarg a[14] = {
+      LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
+      LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
+      LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9), LAM__IN(in->K, m9),
+      LAM__SCALAR(&mode), LAM__OUT(out->W, m9)};
+  int na = 8;
+  double *extra = NULL; /* Q' or D when only the other one is wanted */
+  const char *kname = "lam_lv_deform";
+  if (out->Qp || out->D) {
+    kname = "lam_lv_deform_pin";
+    if (!out->Qp || !out->D) {
+      extra = lam__alloc(ctx, n, 9 * sizeof(double), "deform scratch");
+      if (!extra) {
+        free(scratch);
+        return LAM_ENOMEM;
+      }
+    }
+    a[na++] = LAM__OUT(out->Qp ? out->Qp : extra, m9);
+    a[na++] = LAM__OUT(out->D ? out->D : extra, m9);
+  }
+  a[na++] = LAM__OUT(fl, n);
+  a[na++] = LAM__SCALAR(&nf);
+  st = lam__cl_launch(ctx, kname, chunks(n), a, na);
+  free(extra);
+  if (st >= 0 && nflagged) *nflagged = count_flags(fl, n);
+  free(scratch);
+  return st;
+}

@@ -1,0 +1,583 @@
+/*
+ * levels.cl — per-triangle kernels of detail levels (DESIGN.md §3-5):
+ * encode, polar decomposition, weight/invert/mask, composition, deforming
+ * factors. What each computes: kernels/levels.h. C twins: kernels/
+ * ref_levels.c, whose operation order every kernel follows (no contraction,
+ * see common.cl), so CL and C agree to rounding.
+ *
+ * Defines expected: none (common.cl comes first; these kernels use none of
+ * its helpers, so its changes cannot shift their rounding).
+ *
+ * Vectorization (measured with POCL_VECTORIZER_REMARKS on PoCL 3.1 / LLVM
+ * 15). PoCL optimizes the single work-item function, SLP vectorizer
+ * included, before it builds and vectorizes the loop over work-items; on
+ * kernels this size SLP always finds 2-wide pairs, and the work-item loop
+ * then stays scalar ("instruction return type cannot be vectorized").
+ * Hence each work-item runs an explicit loop over LAM_LV_CHUNK consecutive
+ * triangles, which LLVM's loop vectorizer (run before SLP) turns into 8-wide
+ * AVX-512 code across triangles; global size = ceil(n / CHUNK). For that the
+ * loop body is plain scalars and structs of scalars (private arrays become
+ * memory), fixed-count loops are unrolled, branches are ternary selects (the
+ * has_ flags are the same for every triangle), no store is conditional (one
+ * keeps the vectorizer out: deform has two kernels instead of want_ flags),
+ * and atan2/sin/cos are polynomial (PoCL's are calls the vectorizer cannot
+ * widen), the same as the twins'. compose keeps its loop over a run-time
+ * number of levels innermost and stays scalar, one work-item per triangle
+ * (it is bound by memory traffic anyway).
+ */
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+
+/* must equal LAM_LV_SWEEPS, LAM_LV_CHUNK and the LAM_LV_* flags of
+ * kernels/levels.h */
+#define LAM_LV_NSWEEPS 5
+#define LAM_LV_NCHUNK 8
+/* the triangles [CHUNK gid, min(CHUNK (gid + 1), n)) of this work-item,
+ * one 8-wide vector iteration (AVX-512 lanes; LLVM would pick 4-wide ymm:
+ * measured 1.5-1.8x slower on the polar kernel, which is bound by the
+ * latency of its sqrt/div chain) */
+#define LAM_LV_CHUNK_LOOP(i, n)                                          \
+  size_t i##_lo = get_global_id(0) * LAM_LV_NCHUNK;                      \
+  size_t i##_hi = min(i##_lo + LAM_LV_NCHUNK, (size_t)(n));              \
+  _Pragma("clang loop vectorize_width(8) interleave_count(1)")           \
+  for (size_t i = i##_lo; i < i##_hi; i++)
+#define LAM_LV_DEGENERATE 1u
+#define LAM_LV_FLIPPED 2u
+
+typedef struct lam_lv_v3 {
+  double x, y, z;
+} lam_lv_v3;
+
+/* 3x3 matrix, row-major fields mRC */
+typedef struct lam_lv_m3 {
+  double m00, m01, m02, m10, m11, m12, m20, m21, m22;
+} lam_lv_m3;
+
+typedef struct lam_lv_q {
+  double w, x, y, z;
+} lam_lv_q;
+
+static inline lam_lv_v3 lam_lv_v3_load(__global const double *restrict p, size_t i) {
+  lam_lv_v3 r = {p[3 * i], p[3 * i + 1], p[3 * i + 2]};
+  return r;
+}
+static inline lam_lv_v3 lam_lv_sub(lam_lv_v3 a, lam_lv_v3 b) {
+  lam_lv_v3 r = {a.x - b.x, a.y - b.y, a.z - b.z};
+  return r;
+}
+static inline double lam_lv_dot(lam_lv_v3 a, lam_lv_v3 b) {
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+static inline lam_lv_v3 lam_lv_cross(lam_lv_v3 a, lam_lv_v3 b) {
+  lam_lv_v3 r = {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+  return r;
+}
+static inline lam_lv_m3 lam_lv_m3_load(__global const double *restrict p, size_t i) {
+  size_t o = 9 * i;
+  lam_lv_m3 m = {p[o],     p[o + 1], p[o + 2], p[o + 3], p[o + 4],
+                 p[o + 5], p[o + 6], p[o + 7], p[o + 8]};
+  return m;
+}
+static inline void lam_lv_m3_store(lam_lv_m3 m, __global double *restrict p, size_t i) {
+  size_t o = 9 * i;
+  p[o] = m.m00;
+  p[o + 1] = m.m01;
+  p[o + 2] = m.m02;
+  p[o + 3] = m.m10;
+  p[o + 4] = m.m11;
+  p[o + 5] = m.m12;
+  p[o + 6] = m.m20;
+  p[o + 7] = m.m21;
+  p[o + 8] = m.m22;
+}
+static inline lam_lv_m3 lam_lv_m3_ident(void) {
+  lam_lv_m3 m = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  return m;
+}
+/* c ? a : b entrywise */
+static inline lam_lv_m3 lam_lv_m3_pick(int c, lam_lv_m3 a, lam_lv_m3 b) {
+  lam_lv_m3 m = {c ? a.m00 : b.m00, c ? a.m01 : b.m01, c ? a.m02 : b.m02,
+                 c ? a.m10 : b.m10, c ? a.m11 : b.m11, c ? a.m12 : b.m12,
+                 c ? a.m20 : b.m20, c ? a.m21 : b.m21, c ? a.m22 : b.m22};
+  return m;
+}
+/* (A B)[r][c] = A[r][0] B[0][c] + A[r][1] B[1][c] + A[r][2] B[2][c] */
+#define LAM_LV_AB(A, B, r, c) (A.m##r##0 * B.m0##c + A.m##r##1 * B.m1##c + A.m##r##2 * B.m2##c)
+/* (A^T B)[r][c] = A[0][r] B[0][c] + A[1][r] B[1][c] + A[2][r] B[2][c] */
+#define LAM_LV_AtB(A, B, r, c) (A.m0##r * B.m0##c + A.m1##r * B.m1##c + A.m2##r * B.m2##c)
+static inline lam_lv_m3 lam_lv_m3_mul(lam_lv_m3 A, lam_lv_m3 B) {
+  lam_lv_m3 m = {LAM_LV_AB(A, B, 0, 0), LAM_LV_AB(A, B, 0, 1), LAM_LV_AB(A, B, 0, 2),
+                 LAM_LV_AB(A, B, 1, 0), LAM_LV_AB(A, B, 1, 1), LAM_LV_AB(A, B, 1, 2),
+                 LAM_LV_AB(A, B, 2, 0), LAM_LV_AB(A, B, 2, 1), LAM_LV_AB(A, B, 2, 2)};
+  return m;
+}
+static inline lam_lv_m3 lam_lv_m3_multn(lam_lv_m3 A, lam_lv_m3 B) {
+  lam_lv_m3 m = {LAM_LV_AtB(A, B, 0, 0), LAM_LV_AtB(A, B, 0, 1), LAM_LV_AtB(A, B, 0, 2),
+                 LAM_LV_AtB(A, B, 1, 0), LAM_LV_AtB(A, B, 1, 1), LAM_LV_AtB(A, B, 1, 2),
+                 LAM_LV_AtB(A, B, 2, 0), LAM_LV_AtB(A, B, 2, 1), LAM_LV_AtB(A, B, 2, 2)};
+  return m;
+}
+static inline lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
+  double w = q.w, x = q.x, y = q.y, z = q.z;
+  lam_lv_m3 R = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+                 2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                 2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+  return R;
+}
+
+/* ---- polynomial atan2 / sincos (the twins' atan2p / sincos_p) ------------ */
+
+#define LAM_LV_AT0 3.33333333333329318027e-01
+#define LAM_LV_AT1 -1.99999999998764832476e-01
+#define LAM_LV_AT2 1.42857142725034663711e-01
+#define LAM_LV_AT3 -1.11111104054623557880e-01
+#define LAM_LV_AT4 9.09088713343650656196e-02
+#define LAM_LV_AT5 -7.69187620504482999495e-02
+#define LAM_LV_AT6 6.66107313738753120669e-02
+#define LAM_LV_AT7 -5.83357013379057348645e-02
+#define LAM_LV_AT8 4.97687799461593236017e-02
+#define LAM_LV_AT9 -3.65315727442169155270e-02
+#define LAM_LV_AT10 1.62858201153657823623e-02
+#define LAM_LV_PIO4_HI 7.85398163397448278999e-01
+#define LAM_LV_PIO4_LO 3.06161699786838301793e-17
+#define LAM_LV_PIO2_HI 1.57079632679489655800e+00
+#define LAM_LV_PIO2_LO 6.12323399573676603587e-17
+#define LAM_LV_PI_HI 3.14159265358979311600e+00
+#define LAM_LV_PI_LO 1.22464679914735320717e-16
+#define LAM_LV_S1 -1.66666666666666324348e-01
+#define LAM_LV_S2 8.33333333332248946124e-03
+#define LAM_LV_S3 -1.98412698298579493134e-04
+#define LAM_LV_S4 2.75573137070700676789e-06
+#define LAM_LV_S5 -2.50507602534068634195e-08
+#define LAM_LV_S6 1.58969099521155010221e-10
+#define LAM_LV_C1 4.16666666666666019037e-02
+#define LAM_LV_C2 -1.38888888888741095749e-03
+#define LAM_LV_C3 2.48015872894767294178e-05
+#define LAM_LV_C4 -2.75573143513906633035e-07
+#define LAM_LV_C5 2.08757232129817482790e-09
+#define LAM_LV_C6 -1.13596475577881948265e-11
+#define LAM_LV_2OPI 6.36619772367581382433e-01
+#define LAM_LV_PIO2_1 1.57079632673412561417e+00
+#define LAM_LV_PIO2_1T 6.07710050650619224932e-11
+
+/* atan2(y, x) for y >= 0, in [0, pi] */
+static inline double lam_lv_atan2p(double y, double x) {
+  double ax = fabs(x), mx = fmax(y, ax), mn = fmin(y, ax);
+  double r = mx > 0 ? mn / mx : 0.0;
+  int big = r > 0.41421356237309503;
+  double u = big ? (r - 1) / (r + 1) : r;
+  double z = u * u, w = z * z;
+  double s1 = z * (LAM_LV_AT0 +
+                   w * (LAM_LV_AT2 + w * (LAM_LV_AT4 + w * (LAM_LV_AT6 + w * (LAM_LV_AT8 + w * LAM_LV_AT10)))));
+  double s2 = w * (LAM_LV_AT1 + w * (LAM_LV_AT3 + w * (LAM_LV_AT5 + w * (LAM_LV_AT7 + w * LAM_LV_AT9))));
+  double at = u - u * (s1 + s2);
+  at = big ? LAM_LV_PIO4_HI + (LAM_LV_PIO4_LO + at) : at;
+  at = y > ax ? LAM_LV_PIO2_HI + (LAM_LV_PIO2_LO - at) : at;
+  return x < 0 ? LAM_LV_PI_HI + (LAM_LV_PI_LO - at) : at;
+}
+
+typedef struct lam_lv_sc {
+  double s, c;
+} lam_lv_sc;
+
+/* (sin x, cos x) */
+static inline lam_lv_sc lam_lv_sincos(double x) {
+  x = fmin(fmax(x, -1e8), 1e8);
+  double fn = rint(x * LAM_LV_2OPI);
+  double r = (x - fn * LAM_LV_PIO2_1) - fn * LAM_LV_PIO2_1T;
+  long q = (long)fn & 3;
+  double z = r * r;
+  double sn = r + r * z * (LAM_LV_S1 + z * (LAM_LV_S2 + z * (LAM_LV_S3 + z * (LAM_LV_S4 + z * (LAM_LV_S5 + z * LAM_LV_S6)))));
+  double cs = 1 - (0.5 * z - z * z * (LAM_LV_C1 + z * (LAM_LV_C2 + z * (LAM_LV_C3 + z * (LAM_LV_C4 + z * (LAM_LV_C5 + z * LAM_LV_C6))))));
+  double s0 = (q & 1) ? cs : sn, c0 = (q & 1) ? sn : cs;
+  lam_lv_sc sc = {(q & 2) ? -s0 : s0, ((q + 1) & 2) ? -c0 : c0};
+  return sc;
+}
+
+static inline double lam_lv_sinc_of(double x, double sinx) {
+  double r = sinx / (x != 0 ? x : 1.0);
+  return x != 0 ? r : 1.0;
+}
+
+/* ---- encode: K = Q0^T E_B E_A^-1 Q0 -------------------------------------- */
+
+#define LAM_LV_HE(r, c) (eb1.r * (r1.c * iA) + eb2.r * (r2.c * iA) + nB.r * nA.c)
+
+__kernel void lam_lv_encode(__global const double *restrict A, __global const double *restrict B,
+                            __global const int *restrict F, __global const double *restrict Q0,
+                            const double eps, __global double *restrict K,
+                            __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    size_t t0 = (size_t)F[3 * i], t1 = (size_t)F[3 * i + 1], t2 = (size_t)F[3 * i + 2];
+    lam_lv_v3 a0 = lam_lv_v3_load(A, t0), a1 = lam_lv_v3_load(A, t1), a2 = lam_lv_v3_load(A, t2);
+    lam_lv_v3 b0 = lam_lv_v3_load(B, t0), b1 = lam_lv_v3_load(B, t1), b2 = lam_lv_v3_load(B, t2);
+    lam_lv_v3 ea1 = lam_lv_sub(a1, a0), ea2 = lam_lv_sub(a2, a0), ea3 = lam_lv_sub(a2, a1);
+    lam_lv_v3 eb1 = lam_lv_sub(b1, b0), eb2 = lam_lv_sub(b2, b0), eb3 = lam_lv_sub(b2, b1);
+    lam_lv_v3 NA = lam_lv_cross(ea1, ea2), NB = lam_lv_cross(eb1, eb2);
+    double tA = sqrt(lam_lv_dot(NA, NA)), tB = sqrt(lam_lv_dot(NB, NB));
+    double lA = fmax(lam_lv_dot(ea1, ea1), fmax(lam_lv_dot(ea2, ea2), lam_lv_dot(ea3, ea3)));
+    double lB = fmax(lam_lv_dot(eb1, eb1), fmax(lam_lv_dot(eb2, eb2), lam_lv_dot(eb3, eb3)));
+    int ok = (tA > eps * lA) & (tB > eps * lB);
+    double iA = ok ? 1.0 / tA : 0.0, iB = ok ? 1.0 / tB : 0.0;
+    lam_lv_v3 nA = {NA.x * iA, NA.y * iA, NA.z * iA};
+    lam_lv_v3 nB = {NB.x * iB, NB.y * iB, NB.z * iB};
+    lam_lv_v3 r1 = lam_lv_cross(ea2, nA), r2 = lam_lv_cross(nA, ea1);
+    lam_lv_m3 H = {LAM_LV_HE(x, x), LAM_LV_HE(x, y), LAM_LV_HE(x, z),
+                   LAM_LV_HE(y, x), LAM_LV_HE(y, y), LAM_LV_HE(y, z),
+                   LAM_LV_HE(z, x), LAM_LV_HE(z, y), LAM_LV_HE(z, z)};
+    lam_lv_m3 Q = lam_lv_m3_load(Q0, i);
+    lam_lv_m3 Kt = lam_lv_m3_mul(lam_lv_m3_multn(Q, H), Q);
+    lam_lv_m3_store(lam_lv_m3_pick(ok, Kt, lam_lv_m3_ident()), K, i);
+    flags[i] = (uchar)(ok ? 0u : LAM_LV_DEGENERATE);
+  }
+}
+
+/* ---- polar: Horn's 4x4 matrix, fixed cyclic Jacobi sweeps ---------------- */
+
+/* symmetric 4x4 in full storage (kept symmetric, as the twin's array) */
+typedef struct lam_lv_s4 {
+  double a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33;
+} lam_lv_s4;
+typedef struct lam_lv_v4x4 {
+  double v00, v01, v02, v03, v10, v11, v12, v13, v20, v21, v22, v23, v30, v31, v32, v33;
+} lam_lv_v4x4;
+
+/* entries (k, p), (k, q) of A for k outside {p, q} */
+#define LAM_LV_JOFF(A, p, q, k, c, s)                        \
+  {                                                          \
+    double akp = A.a##k##p, akq = A.a##k##q;                 \
+    double np = c * akp - s * akq, nq = s * akp + c * akq;   \
+    A.a##k##p = np;                                          \
+    A.a##p##k = np;                                          \
+    A.a##k##q = nq;                                          \
+    A.a##q##k = nq;                                          \
+  }
+#define LAM_LV_JV(V, p, q, k, c, s)                          \
+  {                                                          \
+    double vkp = V.v##k##p, vkq = V.v##k##q;                 \
+    V.v##k##p = c * vkp - s * vkq;                           \
+    V.v##k##q = s * vkp + c * vkq;                           \
+  }
+/* one rotation in the (p, q) plane, k1 < k2 the other two indices */
+#define LAM_LV_JROT(A, V, p, q, k1, k2)                                  \
+  {                                                                      \
+    double apq = A.a##p##q;                                              \
+    double d = A.a##q##q - A.a##p##p;                                    \
+    double o = 2 * apq;                                                  \
+    double den = fabs(d) + sqrt(d * d + o * o);                          \
+    double t = copysign(1.0, d) * o / fmax(den, DBL_MIN);                \
+    double c = 1 / sqrt(1 + t * t);                                      \
+    double s = t * c;                                                    \
+    LAM_LV_JOFF(A, p, q, k1, c, s)                                       \
+    LAM_LV_JOFF(A, p, q, k2, c, s)                                       \
+    A.a##p##p -= t * apq;                                                \
+    A.a##q##q += t * apq;                                                \
+    A.a##p##q = 0;                                                       \
+    A.a##q##p = 0;                                                       \
+    LAM_LV_JV(V, p, q, 0, c, s)                                          \
+    LAM_LV_JV(V, p, q, 1, c, s)                                          \
+    LAM_LV_JV(V, p, q, 2, c, s)                                          \
+    LAM_LV_JV(V, p, q, 3, c, s)                                          \
+  }
+
+static inline lam_lv_s4 lam_lv_horn(lam_lv_m3 k) {
+  lam_lv_s4 A;
+  A.a00 = k.m00 + k.m11 + k.m22;
+  A.a11 = k.m00 - k.m11 - k.m22;
+  A.a22 = k.m11 - k.m00 - k.m22;
+  A.a33 = k.m22 - k.m00 - k.m11;
+  A.a01 = A.a10 = k.m21 - k.m12;
+  A.a02 = A.a20 = k.m02 - k.m20;
+  A.a03 = A.a30 = k.m10 - k.m01;
+  A.a12 = A.a21 = k.m01 + k.m10;
+  A.a13 = A.a31 = k.m02 + k.m20;
+  A.a23 = A.a32 = k.m12 + k.m21;
+  return A;
+}
+
+static inline lam_lv_q lam_lv_quat_mul(lam_lv_q a, lam_lv_q b) {
+  lam_lv_q r = {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
+                a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
+                a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+                a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w};
+  return r;
+}
+
+/* polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K); *flip =
+ * det K <= 0. The twin's polar_one, step by step. */
+static inline lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
+  double m = 0;
+  m = fmax(m, fabs(K.m00));
+  m = fmax(m, fabs(K.m01));
+  m = fmax(m, fabs(K.m02));
+  m = fmax(m, fabs(K.m10));
+  m = fmax(m, fabs(K.m11));
+  m = fmax(m, fabs(K.m12));
+  m = fmax(m, fabs(K.m20));
+  m = fmax(m, fabs(K.m21));
+  m = fmax(m, fabs(K.m22));
+  double sc = m > 1e-300 ? 1.0 / m : 1.0;
+  lam_lv_m3 k = {K.m00 * sc, K.m01 * sc, K.m02 * sc, K.m10 * sc, K.m11 * sc,
+                 K.m12 * sc, K.m20 * sc, K.m21 * sc, K.m22 * sc};
+  double fro = k.m00 * k.m00 + k.m01 * k.m01 + k.m02 * k.m02 + k.m10 * k.m10 + k.m11 * k.m11 +
+               k.m12 * k.m12 + k.m20 * k.m20 + k.m21 * k.m21 + k.m22 * k.m22;
+  lam_lv_s4 A = lam_lv_horn(k);
+  double cs = sqrt(fro * (1.0 / 3.0));
+  /* warm start: column of N + cs I at N's largest diagonal entry */
+  lam_lv_q v0 = {A.a00 + cs, A.a10, A.a20, A.a30};
+  double best = A.a00;
+  int take = A.a11 > best;
+  best = take ? A.a11 : best;
+  v0.w = take ? A.a01 + 0.0 : v0.w;
+  v0.x = take ? A.a11 + cs : v0.x;
+  v0.y = take ? A.a21 + 0.0 : v0.y;
+  v0.z = take ? A.a31 + 0.0 : v0.z;
+  take = A.a22 > best;
+  best = take ? A.a22 : best;
+  v0.w = take ? A.a02 + 0.0 : v0.w;
+  v0.x = take ? A.a12 + 0.0 : v0.x;
+  v0.y = take ? A.a22 + cs : v0.y;
+  v0.z = take ? A.a32 + 0.0 : v0.z;
+  take = A.a33 > best;
+  v0.w = take ? A.a03 + 0.0 : v0.w;
+  v0.x = take ? A.a13 + 0.0 : v0.x;
+  v0.y = take ? A.a23 + 0.0 : v0.y;
+  v0.z = take ? A.a33 + cs : v0.z;
+  double n0 = sqrt(v0.w * v0.w + v0.x * v0.x + v0.y * v0.y + v0.z * v0.z);
+  int z0 = !(n0 > 1e-150);
+  double i0 = z0 ? 0.0 : 1.0 / n0;
+  v0.w = z0 ? 1.0 : v0.w * i0;
+  v0.x = z0 ? 0.0 : v0.x * i0;
+  v0.y = z0 ? 0.0 : v0.y * i0;
+  v0.z = z0 ? 0.0 : v0.z * i0;
+  A = lam_lv_horn(lam_lv_m3_multn(lam_lv_quat_to_rot(v0), k));
+  lam_lv_v4x4 V = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+#pragma unroll
+  for (int sw = 0; sw < LAM_LV_NSWEEPS; sw++) {
+    LAM_LV_JROT(A, V, 0, 1, 2, 3)
+    LAM_LV_JROT(A, V, 0, 2, 1, 3)
+    LAM_LV_JROT(A, V, 0, 3, 1, 2)
+    LAM_LV_JROT(A, V, 1, 2, 0, 3)
+    LAM_LV_JROT(A, V, 1, 3, 0, 2)
+    LAM_LV_JROT(A, V, 2, 3, 0, 1)
+  }
+  best = A.a00;
+  lam_lv_q v = {V.v00, V.v10, V.v20, V.v30};
+  take = A.a11 > best;
+  best = take ? A.a11 : best;
+  v.w = take ? V.v01 : v.w;
+  v.x = take ? V.v11 : v.x;
+  v.y = take ? V.v21 : v.y;
+  v.z = take ? V.v31 : v.z;
+  take = A.a22 > best;
+  best = take ? A.a22 : best;
+  v.w = take ? V.v02 : v.w;
+  v.x = take ? V.v12 : v.x;
+  v.y = take ? V.v22 : v.y;
+  v.z = take ? V.v32 : v.z;
+  take = A.a33 > best;
+  v.w = take ? V.v03 : v.w;
+  v.x = take ? V.v13 : v.x;
+  v.y = take ? V.v23 : v.y;
+  v.z = take ? V.v33 : v.z;
+  lam_lv_q p = lam_lv_quat_mul(v0, v);
+  double nrm = sqrt(p.w * p.w + p.x * p.x + p.y * p.y + p.z * p.z);
+  double key = p.w != 0 ? p.w : (p.x != 0 ? p.x : (p.y != 0 ? p.y : p.z));
+  double g = copysign(1.0, key) / nrm;
+  lam_lv_q q = {p.w * g + 0.0, p.x * g, p.y * g, p.z * g};
+  lam_lv_m3 T = lam_lv_m3_multn(lam_lv_quat_to_rot(q), K);
+  lam_lv_m3 Sy = {0.5 * (T.m00 + T.m00), 0.5 * (T.m01 + T.m10), 0.5 * (T.m02 + T.m20),
+                  0.5 * (T.m10 + T.m01), 0.5 * (T.m11 + T.m11), 0.5 * (T.m12 + T.m21),
+                  0.5 * (T.m20 + T.m02), 0.5 * (T.m21 + T.m12), 0.5 * (T.m22 + T.m22)};
+  *S = Sy;
+  double det = k.m00 * (k.m11 * k.m22 - k.m12 * k.m21) - k.m01 * (k.m10 * k.m22 - k.m12 * k.m20) +
+               k.m02 * (k.m10 * k.m21 - k.m11 * k.m20);
+  *flip = !(det > 0);
+  return q;
+}
+
+__kernel void lam_lv_polar(__global const double *restrict K, __global double *restrict q,
+                           __global double *restrict S, __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_m3 Sp;
+    int fl;
+    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl);
+    q[4 * i] = qp.w;
+    q[4 * i + 1] = qp.x;
+    q[4 * i + 2] = qp.y;
+    q[4 * i + 3] = qp.z;
+    lam_lv_m3_store(Sp, S, i);
+    flags[i] = (uchar)(fl ? LAM_LV_FLIPPED : 0u);
+  }
+}
+
+/* ---- weight: H = delta R^a ((1-a) I + a S) + (1 - delta) I --------------- */
+
+static inline lam_lv_m3 lam_lv_weight_one(lam_lv_q q, lam_lv_m3 S, double a, int invert,
+                                          int delta) {
+  double sw = q.w < 0 ? -1.0 : 1.0, sg = invert ? -sw : sw;
+  double w = q.w * sw, x = q.x * sg, y = q.y * sg, z = q.z * sg;
+  double vn = sqrt(x * x + y * y + z * z);
+  double phi = lam_lv_atan2p(vn, w);
+  double ap = a * phi;
+  lam_lv_sc sp = lam_lv_sincos(phi), sa = lam_lv_sincos(ap);
+  double f = a * lam_lv_sinc_of(ap, sa.s) / lam_lv_sinc_of(phi, sp.s);
+  lam_lv_q qa = {sa.c, f * x, f * y, f * z};
+  lam_lv_m3 Ra = lam_lv_quat_to_rot(qa);
+  lam_lv_m3 B = {a * S.m00 + (1 - a), a * S.m01 + 0.0,     a * S.m02 + 0.0,
+                 a * S.m10 + 0.0,     a * S.m11 + (1 - a), a * S.m12 + 0.0,
+                 a * S.m20 + 0.0,     a * S.m21 + 0.0,     a * S.m22 + (1 - a)};
+  return lam_lv_m3_pick(delta, lam_lv_m3_mul(Ra, B), lam_lv_m3_ident());
+}
+
+__kernel void lam_lv_weight(__global const double *restrict q, __global const double *restrict S,
+                            const double a, __global const double *restrict a_t, const int has_at,
+                            const int invert, __global const uchar *restrict mask,
+                            const int has_mask, __global double *restrict H, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_q qp = {q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]};
+    /* the dummy arrays of absent inputs have one element: index 0 */
+    double ai = has_at ? a_t[has_at ? i : 0] : a;
+    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
+    lam_lv_m3_store(lam_lv_weight_one(qp, lam_lv_m3_load(S, i), ai, invert != 0, delta), H, i);
+  }
+}
+
+__kernel void lam_lv_polar_weight(__global const double *restrict K, const double a,
+                                  __global const double *restrict a_t, const int has_at,
+                                  const int invert, __global const uchar *restrict mask,
+                                  const int has_mask, __global double *restrict H,
+                                  __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_m3 Sp;
+    int fl;
+    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl);
+    double ai = has_at ? a_t[has_at ? i : 0] : a;
+    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
+    lam_lv_m3_store(lam_lv_weight_one(qp, Sp, ai, invert != 0, delta), H, i);
+    flags[i] = (uchar)(fl ? LAM_LV_FLIPPED : 0u);
+  }
+}
+
+/* ---- compose: K = H_l(m-1) ... H_l(0) ------------------------------------- */
+
+__kernel void lam_lv_compose(const int nf, const int nlev, __global const double *restrict H,
+                             __global const char *restrict order, const int has_order,
+                             __global double *restrict K) {
+  size_t i = get_global_id(0);
+  if (i >= (size_t)nf) return; /* the launch is rounded up to whole work-groups */
+  lam_lv_m3 C = lam_lv_m3_ident();
+  for (int k = 0; k < nlev; k++) {
+    int l = has_order ? (int)order[has_order ? i * (size_t)nlev + (size_t)k : 0] : k;
+    int use = (l >= 0) & (l < nlev);
+    int lc = l < 0 ? 0 : (l >= nlev ? nlev - 1 : l);
+    lam_lv_m3 P = lam_lv_m3_mul(lam_lv_m3_load(H, (size_t)lc * (size_t)nf + i), C);
+    C = lam_lv_m3_pick(use, P, C);
+  }
+  lam_lv_m3_store(C, K, i);
+}
+
+/* ---- deform: W = Q' M Q0^T (DESIGN §5) ------------------------------------ */
+
+typedef struct lam_lv_deform_res {
+  lam_lv_m3 W, Q, D;
+  uint flags;
+} lam_lv_deform_res;
+
+static inline lam_lv_deform_res lam_lv_deform_one(
+    __global const double *restrict Pp, __global const int *restrict F,
+    __global const double *restrict nrm, __global const double *restrict Q0g,
+    __global const double *restrict grad, __global const double *restrict Kg, int mode,
+    size_t i) {
+  lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)F[3 * i]);
+  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)F[3 * i + 1]);
+  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)F[3 * i + 2]);
+  lam_lv_v3 n = lam_lv_v3_load(nrm, i);
+  lam_lv_m3 Q0 = lam_lv_m3_load(Q0g, i), g = lam_lv_m3_load(grad, i), K = lam_lv_m3_load(Kg, i);
+  lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
+  lam_lv_v3 N = lam_lv_cross(d1, d2);
+  double tA = sqrt(lam_lv_dot(N, N));
+  int kept = lam_lv_dot(n, n) > 0.5;
+  int degen = !(tA > 0);
+  double iA = degen ? 0.0 : 1.0 / tA;
+  double il = degen ? 0.0 : 1.0 / sqrt(lam_lv_dot(d1, d1));
+  lam_lv_v3 np = {degen ? n.x : N.x * iA, degen ? n.y : N.y * iA, degen ? n.z : N.z * iA};
+  lam_lv_v3 tp = {degen ? Q0.m00 : d1.x * il, degen ? Q0.m10 : d1.y * il,
+                  degen ? Q0.m20 : d1.z * il};
+  lam_lv_v3 bp = lam_lv_cross(np, tp);
+  /* J u_j for the domain tangents u_j = Q0[:, j]: J = d1 g1^T + d2 g2^T */
+  double g1u0 = g.m10 * Q0.m00 + g.m11 * Q0.m10 + g.m12 * Q0.m20;
+  double g2u0 = g.m20 * Q0.m00 + g.m21 * Q0.m10 + g.m22 * Q0.m20;
+  lam_lv_v3 Ju0 = {d1.x * g1u0 + d2.x * g2u0, d1.y * g1u0 + d2.y * g2u0, d1.z * g1u0 + d2.z * g2u0};
+  double g1u1 = g.m10 * Q0.m01 + g.m11 * Q0.m11 + g.m12 * Q0.m21;
+  double g2u1 = g.m20 * Q0.m01 + g.m21 * Q0.m11 + g.m22 * Q0.m21;
+  lam_lv_v3 Ju1 = {d1.x * g1u1 + d2.x * g2u1, d1.y * g1u1 + d2.y * g2u1, d1.z * g1u1 + d2.z * g2u1};
+  double a00 = lam_lv_dot(tp, Ju0), a01 = lam_lv_dot(tp, Ju1);
+  double a10 = lam_lv_dot(bp, Ju0), a11 = lam_lv_dot(bp, Ju1);
+  double al = a00 + a11, be = a10 - a01;
+  double h = sqrt(al * al + be * be);
+  double ih = h > 0 ? 1.0 / h : 0.0;
+  double c = h > 0 ? al * ih : 1.0, s = be * ih;
+  double u00 = c * a00 + s * a10, u11 = -s * a01 + c * a11;
+  double u01 = 0.5 * ((c * a01 + s * a11) + (-s * a00 + c * a10));
+  double det = a00 * a11 - a01 * a10;
+  double sd = sqrt(fabs(det));
+  lam_lv_deform_res o;
+  lam_lv_m3 Q = {c * tp.x + s * bp.x, -s * tp.x + c * bp.x, np.x,
+                 c * tp.y + s * bp.y, -s * tp.y + c * bp.y, np.y,
+                 c * tp.z + s * bp.z, -s * tp.z + c * bp.z, np.z};
+  o.Q = Q;
+  double m00 = K.m00 * u00 + K.m01 * u01, m01 = K.m00 * u01 + K.m01 * u11;
+  double m10 = K.m10 * u00 + K.m11 * u01, m11 = K.m10 * u01 + K.m11 * u11;
+  double l0 = K.m20 * u00 + K.m21 * u01, l1 = K.m20 * u01 + K.m21 * u11;
+  double sk = mode == 1 ? 1.0 : sd;
+  double m20 = mode == 2 ? l0 : sk * K.m20;
+  double m21 = mode == 2 ? l1 : sk * K.m21;
+  double qa0 = Q.m00 * m00 + Q.m01 * m10 + Q.m02 * m20, qa1 = Q.m00 * m01 + Q.m01 * m11 + Q.m02 * m21;
+  double qb0 = Q.m10 * m00 + Q.m11 * m10 + Q.m12 * m20, qb1 = Q.m10 * m01 + Q.m11 * m11 + Q.m12 * m21;
+  double qc0 = Q.m20 * m00 + Q.m21 * m10 + Q.m22 * m20, qc1 = Q.m20 * m01 + Q.m21 * m11 + Q.m22 * m21;
+  lam_lv_m3 Wt = {qa0 * Q0.m00 + qa1 * Q0.m01, qa0 * Q0.m10 + qa1 * Q0.m11, qa0 * Q0.m20 + qa1 * Q0.m21,
+                  qb0 * Q0.m00 + qb1 * Q0.m01, qb0 * Q0.m10 + qb1 * Q0.m11, qb0 * Q0.m20 + qb1 * Q0.m21,
+                  qc0 * Q0.m00 + qc1 * Q0.m01, qc0 * Q0.m10 + qc1 * Q0.m11, qc0 * Q0.m20 + qc1 * Q0.m21};
+  lam_lv_m3 Z = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+  o.W = lam_lv_m3_pick(kept, Wt, Z);
+  double dd = mode == 1 ? 1.0 : sd;
+  int lin = mode == 2;
+  lam_lv_m3 D = {lin ? u00 : dd, lin ? u01 : 0.0, 0.0, lin ? u01 : 0.0, lin ? u11 : dd, 0.0,
+                 0.0, 0.0, dd};
+  o.D = D;
+  uint fl = (det > 0 ? 0u : LAM_LV_FLIPPED) | (degen ? LAM_LV_DEGENERATE : 0u);
+  o.flags = kept ? fl : 0u;
+  return o;
+}
+
+/* W and flags (the rebuild's field) */
+__kernel void lam_lv_deform(__global const double *restrict Pp, __global const int *restrict F,
+                            __global const double *restrict nrm, __global const double *restrict Q0g,
+                            __global const double *restrict grad, __global const double *restrict Kg,
+                            const int mode, __global double *restrict W,
+                            __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, F, nrm, Q0g, grad, Kg, mode, i);
+    lam_lv_m3_store(o.W, W, i);
+    flags[i] = (uchar)o.flags;
+  }
+}
+
+/* W, Q', D and flags (pin offsets too). Two kernels rather than stores
+ * under a flag: a conditional store keeps the loop vectorizer out. */
+__kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global const int *restrict F,
+                                __global const double *restrict nrm,
+                                __global const double *restrict Q0g,
+                                __global const double *restrict grad,
+                                __global const double *restrict Kg, const int mode,
+                                __global double *restrict W, __global double *restrict Qpg,
+                                __global double *restrict Dg, __global uchar *restrict flags,
+                                const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, F, nrm, Q0g, grad, Kg, mode, i);
+    lam_lv_m3_store(o.W, W, i);
+    lam_lv_m3_store(o.Q, Qpg, i);
+    lam_lv_m3_store(o.D, Dg, i);
+    flags[i] = (uchar)o.flags;
+  }
+}

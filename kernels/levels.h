@@ -1,0 +1,162 @@
+/*
+ * levels.h — per-triangle kernels of detail levels (internal; DESIGN.md
+ * §3-5): encode, polar decomposition, level attributes (weight, invert,
+ * mask), composition and deforming factors.
+ *
+ * Each lam__k_* runs its OpenCL kernel (kernels/levels.cl) or, on a
+ * LAM_DEVICE_C context, its plain-C twin lam__ref_* (kernels/ref_levels.c,
+ * OpenMP). Both are branch-free with fixed trip counts and the same order of
+ * operations without contraction, so they agree to rounding (measured:
+ * bitwise); tests compare them.
+ *
+ * Arrays as in lamina.h: V #V by 3, F #F by 3, per-triangle 3x3 matrices
+ * #F by 9 row-major (M[3*r+c]); quaternions #F by 4 as (w, x, y, z).
+ * Frames Q0 are the domain's orthonormal frames [t, n x t, n] (columns).
+ * Special cases are marked per triangle in an optional flags array (#F
+ * bytes, LAM_LV_* bits; NULL = not wanted) and counted through an
+ * out-parameter (nullable). Outputs must not overlap inputs (the kernels
+ * declare their arrays restrict). Dispatchers return LAM_OK, LAM_EINVAL
+ * (bad sizes, out-of-range level order, unknown mode), LAM_ENOMEM, LAM_ECL.
+ */
+#ifndef LAM_LEVELS_H
+#define LAM_LEVELS_H
+
+#include "engine/internal.h"
+
+/* Per-triangle flags written by the level kernels. */
+#define LAM_LV_DEGENERATE 1u /* encode: E_A or E_B singular (K = I);
+                                deform: zero-area deformed triangle (its
+                                normal replaced by the domain's) */
+#define LAM_LV_FLIPPED    2u /* polar: det K <= 0; deform: det G <= 0 */
+
+/* Fixed number of cyclic Jacobi sweeps of the polar decomposition (6
+ * rotations each on Horn's 4x4 matrix, after a warm start). Chosen with
+ * tests/kernels/test_levels_polar.c: 4 sweeps leave |RS - K| up to 3e-4
+ * |K| on random stretches (1-2% of them above 1e-12), 5 give <= 8e-14 on
+ * all 10^6 random and adversarial matrices (a cold start needs 6). */
+#define LAM_LV_SWEEPS 5
+
+/* Triangles per OpenCL work-item (an explicit loop the vectorizer turns
+ * into SIMD code across triangles; kernels/levels.cl says why). */
+#define LAM_LV_CHUNK 8
+
+/* ---- encode (DESIGN §3) -------------------------------------------------
+ * K = Q0^T (E_B E_A^-1) Q0 per triangle, E_X = [x1-x0, x2-x0, n_X] (columns,
+ * n_X the unit normal of X's triangle). A, B: #V by 3 (compatible surfaces,
+ * one face array F). Q0: #F by 9. K: #F by 9 output. A triangle whose
+ * E_A or E_B is degenerate (2 area <= eps * longest_edge^2, or not finite)
+ * gets K = I and LAM_LV_DEGENERATE; *ndegenerate counts them. */
+int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
+                  int32_t nf, const int32_t *F, const double *Q0, double eps,
+                  double *K, uint8_t *flags, int32_t *ndegenerate);
+int32_t lam__ref_encode(int32_t nv, const double *A, const double *B,
+                        int32_t nf, const int32_t *F, const double *Q0,
+                        double eps, double *K, uint8_t *flags, int threads);
+
+/* ---- polar (DESIGN §4) --------------------------------------------------
+ * K = R S with R the proper rotation maximizing tr(R^T K) (the polar factor
+ * when det K > 0, the nearest rotation otherwise: det R = +1 always) and
+ * S = sym(R^T K). R is returned as a unit quaternion q = (w, x, y, z) with
+ * w >= 0; at w == 0 (theta = pi exactly) the sign makes the first nonzero of
+ * (x, y, z) positive (this fixes the axis direction R^a rotates about).
+ * Method: dominant eigenvector of Horn's symmetric 4x4 matrix
+ * N(K) (q^T N q = tr(R(q)^T K)) of K scaled by its largest entry: warm
+ * start q0 = the column of N + (|K|_F / sqrt 3) I at N's largest diagonal
+ * entry (exact for a scaled rotation), then LAM_LV_SWEEPS cyclic Jacobi
+ * sweeps on N(R(q0)^T K), q = q0 p. R S = K to ~1e-13 |K| also for det K
+ * <= 0 away from ties. Zero / rank-deficient K give some rotation, never
+ * NaN. det K <= 0 marks LAM_LV_FLIPPED, counted in *nflipped.
+ * q: #F by 4, S: #F by 9 outputs. */
+int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
+                 double *S, uint8_t *flags, int32_t *nflipped);
+int32_t lam__ref_polar(int32_t nf, const double *K, double *q, double *S,
+                       uint8_t *flags, int threads);
+
+/* ---- weight, invert, mask (DESIGN §4) -----------------------------------
+ * From (q, S): invert => q -> conj(q) (R -> R^T), S unchanged; then
+ * K^a = R^a ((1-a) I + a S), R^a the rotation by a*theta about R's axis
+ * (quaternion power, a*sinc(a phi)/sinc(phi) with phi = theta/2: exact at
+ * theta = 0, stable at theta = pi; q with w < 0 is taken as -q); H = delta
+ * K^a + (1 - delta) I. atan2, sin, cos are branch-free polynomials (fdlibm's
+ * coefficients; <= 3 ulp), accurate for |a theta| <= 1e8. */
+typedef struct lam__weight {
+  double a;             /* weight of every triangle when a_t is NULL */
+  const double *a_t;    /* #F per-triangle weights, nullable */
+  int invert;           /* nonzero: R -> R^T */
+  const uint8_t *mask;  /* #F delta (nonzero = 1), nullable = all 1 */
+} lam__weight;
+
+/* q #F by 4 (w >= 0 as from polar), S #F by 9 -> H #F by 9. */
+int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                  const lam__weight *w, double *H);
+void lam__ref_weight(int32_t nf, const double *q, const double *S,
+                     const lam__weight *w, double *H, int threads);
+
+/* Fused polar + weight (the rebuild path): K #F by 9 -> H #F by 9. flags and
+ * *nflipped as in lam__k_polar (of K, before weighting). */
+int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
+                        const lam__weight *w, double *H, uint8_t *flags,
+                        int32_t *nflipped);
+int32_t lam__ref_polar_weight(int32_t nf, const double *K,
+                              const lam__weight *w, double *H, uint8_t *flags,
+                              int threads);
+
+/* ---- compose (DESIGN §3-4) ----------------------------------------------
+ * K_T = H_{l(m-1)} ... H_{l(1)} H_{l(0)} (later positions multiply on the
+ * left). H: nlev levels packed, level l of triangle f at H[9*(l*nf + f)].
+ * order (nullable, #F by nlev, row f = the levels of f in application
+ * order, -1 = omitted): l(k) = order[f*nlev + k]; NULL = 0, 1, ..., nlev-1.
+ * nlev = 0 gives I. Order entries must lie in [-1, nlev) (LAM_EINVAL);
+ * nlev <= 127 when order is given. K: #F by 9 output. */
+int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,
+                   const int8_t *order, double *K);
+void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
+                      const int8_t *order, double *K, int threads);
+
+/* ---- deform (DESIGN §5) -------------------------------------------------
+ * Deformed base P' (#V by 3, the connectivity F of the domain). Per kept
+ * triangle: J = J_T(P'), G = J + n' n^T, polar G = R U computed in closed
+ * form: R n = n', and in the frames Q0 (domain) and T' = [t', n' x t', n']
+ * (t' along p'1 - p'0) G is blockdiag(A, 1) with A 2x2, so R = T'
+ * blockdiag(R2, 1) Q0^T with R2 the 2x2 rotation maximizing tr(R2^T A),
+ * U2 = sym(R2^T A), r = det G = det A, s = sqrt|r| (area ratio; flipped
+ * triangles keep their magnitude). Then with the composite K (base frame)
+ *   M[:,0:2] = [K_tt U2 ; row], row = s k_nt (area), k_nt (none),
+ *   k_nt U2 (linear); M[:,2] = 0;  W = Q' M Q0^T,  Q' = R Q0.
+ * P' = P gives W = Q0 K Q0^T (I - n n^T).
+ * Pin offsets (DESIGN §3) of level i at T are Q'_T D_T d_i times the
+ * level's weight, mask and sign: D = s I (area), I (none), diag(U2, s)
+ * (linear), output as a 3x3.
+ * Triangles dropped on the domain (zero normal) get W = 0, no flags.
+ * n' being the deformed triangle's own normal, det G = A'/A > 0 for every
+ * deformed triangle of nonzero area, also one whose orientation flipped in
+ * P' (R then turns n by about pi): a flip is not visible per triangle.
+ * A zero-area deformed triangle is marked LAM_LV_DEGENERATE (n' := n,
+ * t' := Q0's t, s = 0), and det A <= 0 from rounding on a near-zero area
+ * LAM_LV_FLIPPED; *nflagged counts triangles with any flag. */
+typedef struct lam__deform_in {
+  int32_t nv;
+  const double *P;      /* #V by 3: deformed base P' */
+  int32_t nf;
+  const int32_t *F;     /* #F by 3 */
+  const double *n;      /* #F by 3: domain unit normals (0 = dropped) */
+  const double *Q0;     /* #F by 9: domain frames */
+  const double *grad;   /* #F by 9: domain hat gradients (rows) */
+  const double *K;      /* #F by 9: composite detail, base frame */
+  int mode;             /* lam_deform_mode: LAM_DEFORM_AREA (0, s =
+                           sqrt|det G|), _NONE (1, s = 1), _LINEAR (2) */
+} lam__deform_in;
+
+typedef struct lam__deform_out {
+  double *W;            /* #F by 9, required */
+  double *Qp;           /* #F by 9: Q' = R Q0, nullable */
+  double *D;            /* #F by 9: pin-offset factor D, nullable */
+  uint8_t *flags;       /* #F, nullable */
+} lam__deform_out;
+
+int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
+                  const lam__deform_out *out, int32_t *nflagged);
+int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
+                        int threads);
+
+#endif

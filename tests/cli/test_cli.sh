@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# CLI contract: exit codes (0 ok, 1 usage, 2 bad input, 3 internal), messages
+# on stderr naming the input, nothing written on failure, and the rebuild
+# identity reported below 1e-10.
+set -u
+LAMINA=$1
+T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
+pass=0; fail=0
+check() { # name expected-exit cmd...
+  local name=$1 want=$2; shift 2
+  "$@" >"$T/out" 2>"$T/err"; local got=$?
+  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
+    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
+  fi
+}
+grep_in() { # name file pattern
+  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
+    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -5; fi
+}
+absent() { if [ -e "$2" ]; then fail=$((fail+1)); echo "FAIL $1: $2 was written"; else pass=$((pass+1)); fi; }
+
+check "no args" 1 "$LAMINA"
+check "help" 0 "$LAMINA" --help
+grep_in "help lists rebuild" "$T/out" "rebuild"
+check "version" 0 "$LAMINA" version
+check "unknown command" 1 "$LAMINA" frobnicate
+check "rebuild --help" 0 "$LAMINA" rebuild --help
+grep_in "rebuild help lists --device" "$T/out" "--device"
+check "info --help" 0 "$LAMINA" info --help
+check "unknown option" 1 "$LAMINA" rebuild --bogus
+check "bad device" 1 "$LAMINA" rebuild --device gpu
+check "bad threads" 1 "$LAMINA" rebuild --threads zero
+check "info missing MESH" 1 "$LAMINA" info
+
+check "info missing file" 2 "$LAMINA" info "$T/nope.off"
+grep_in "message names the file" "$T/err" "nope.off"
+
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n' >"$T/bad_index.off"
+check "rebuild bad index" 2 "$LAMINA" rebuild "$T/bad_index.off" -o "$T/out_bad.off"
+grep_in "message names the file" "$T/err" "bad_index.off"
+absent "nothing written on bad input" "$T/out_bad.off"
+
+printf 'OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n' >"$T/nan.off"
+check "info NaN" 2 "$LAMINA" info "$T/nan.off"
+
+check "rebuild unknown output format" 2 "$LAMINA" rebuild --demo-level 1 --device c -o "$T/out.xyz"
+absent "nothing written for unknown format" "$T/out.xyz"
+
+for dev in c cl; do
+  check "rebuild demo ($dev)" 0 "$LAMINA" rebuild --demo-level 3 --device "$dev" -o "$T/demo_$dev.ply"
+  err=$(sed -n 's/^max vertex error \/ bbox diagonal: //p' "$T/out")
+  if awk -v e="$err" 'BEGIN{exit !(e != "" && e < 1e-10)}'; then pass=$((pass+1)); else
+    fail=$((fail+1)); echo "FAIL rebuild identity ($dev): error '$err'"; fi
+  check "info on the rebuilt mesh ($dev)" 0 "$LAMINA" info "$T/demo_$dev.ply"
+  grep_in "rebuilt sphere has genus 0 ($dev)" "$T/out" "genus: *0$"
+done
+
+echo "$pass passed, $fail failed"
+[ "$fail" = 0 ]

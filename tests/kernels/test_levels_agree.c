@@ -1,0 +1,285 @@
+/* test_levels_agree.c — every level kernel (levels.cl) against its C twin
+ * (ref_levels.c) on the same inputs, random and from generated meshes:
+ * results equal to 1e-12 relative, flags and counts identical. */
+#include "test_levels.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct agree {
+  lam_ctx *c, *cl;
+  /* meshes of one connectivity: smooth sphere S (the domain), bumpy B,
+   * perturbed copy J of B, warped base Y */
+  lam_mesh *S, *B;
+  double *J, *Y;
+  tl_geom g;
+  int32_t nf, nv;
+} agree;
+
+static double worst_all;
+
+static void check(const char *what, const double *a, const double *b, size_t n) {
+  double e = fx_maxrel(a, b, n);
+  printf("  %-28s max rel. difference %.3g\n", what, e);
+  if (!(e <= 1e-12)) fail_msg("%s: CL and C differ by %.3g (relative)", what, e);
+  worst_all = fmax(worst_all, e);
+}
+
+static void check_flags(const char *what, const uint8_t *a, const uint8_t *b, size_t n,
+                        int32_t ca, int32_t cb) {
+  assert_int_equal(ca, cb);
+  for (size_t i = 0; i < n; i++)
+    if (a[i] != b[i]) fail_msg("%s: flag of triangle %zu differs (CL %u, C %u)", what, i, a[i], b[i]);
+}
+
+static int setup(void **state) {
+  agree *x = calloc(1, sizeof *x);
+  assert_non_null(x);
+  x->cl = tl_ctx(LAM_DEVICE_CL);
+  if (!x->cl) {
+    free(x);
+    *state = NULL;
+    return 0;
+  }
+  x->c = tl_ctx(LAM_DEVICE_C);
+  assert_int_equal(lam_mesh_sphere(x->c, &x->S, 4, 1.0), LAM_OK);
+  assert_int_equal(lam_mesh_bumpy_sphere(x->c, &x->B, 4, 0.2), LAM_OK);
+  x->nf = x->S->nf;
+  x->nv = x->S->nv;
+  assert_int_equal(x->B->nf, x->nf);
+  size_t nv = (size_t)x->nv;
+  x->J = malloc(sizeof(double) * 3 * nv);
+  x->Y = malloc(sizeof(double) * 3 * nv);
+  assert_true(x->J && x->Y);
+  tl_rng r = {41};
+  double h = 0.3 * lam_mesh_mean_edge(x->B);
+  for (size_t k = 0; k < 3 * nv; k++) x->J[k] = x->B->V[k] + h * (tl_urand(&r) - 0.5);
+  for (size_t v = 0; v < nv; v++) {
+    const double *p = x->S->V + 3 * v;
+    double a = 1.1 * p[2], c = cos(a), s = sin(a);
+    x->Y[3 * v] = (1 + 0.4 * p[2]) * (c * p[0] - s * p[1]) + 5;
+    x->Y[3 * v + 1] = (1 + 0.4 * p[2]) * (s * p[0] + c * p[1]);
+    x->Y[3 * v + 2] = 0.7 * p[2] + 0.2 * p[0] * p[0];
+  }
+  tl_geom_make(&x->g, x->S);
+  *state = x;
+  return 0;
+}
+
+static int teardown(void **state) {
+  agree *x = *state;
+  if (!x) return 0;
+  lam_ctx_free(x->c);
+  lam_ctx_free(x->cl);
+  lam_mesh_free(x->S);
+  lam_mesh_free(x->B);
+  free(x->J);
+  free(x->Y);
+  tl_geom_free(&x->g);
+  free(x);
+  return 0;
+}
+
+/* K of the mesh levels S -> B and B -> J (one array of 2 #F), by C */
+static double *mesh_levels(agree *x) {
+  size_t nf = (size_t)x->nf;
+  double *K = malloc(sizeof(double) * 18 * nf);
+  assert_non_null(K);
+  assert_int_equal(lam__k_encode(x->c, x->nv, x->S->V, x->B->V, x->nf, x->S->F, x->g.frame,
+                                 1e-8, K, NULL, NULL), LAM_OK);
+  assert_int_equal(lam__k_encode(x->c, x->nv, x->B->V, x->J, x->nf, x->S->F, x->g.frame, 1e-8,
+                                 K + 9 * nf, NULL, NULL), LAM_OK);
+  return K;
+}
+
+/* random matrices: stretches times rotations (both det signs), gaussians */
+static double *random_K(int n, uint64_t seed) {
+  double *K = malloc(sizeof(double) * 9 * (size_t)n);
+  assert_non_null(K);
+  tl_rng r = {seed};
+  for (int i = 0; i < n; i++) {
+    double *k = K + 9 * i;
+    if (i % 3 == 2)
+      for (int e = 0; e < 9; e++) k[e] = tl_nrand(&r);
+    else
+      tl_svd_mat(&r, k, exp(0.7 * tl_nrand(&r)), exp(0.7 * tl_nrand(&r)),
+                 (i % 3 ? -1 : 1) * exp(0.7 * tl_nrand(&r)));
+  }
+  return K;
+}
+
+static void test_agree_encode(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  size_t nf = (size_t)x->nf;
+  double *Kc = malloc(sizeof(double) * 9 * nf), *Kl = malloc(sizeof(double) * 9 * nf);
+  uint8_t *fc = malloc(nf), *fl = malloc(nf);
+  /* two mesh pairs, then one with degenerate triangles (collapsed, NaN) */
+  double *Jd = malloc(sizeof(double) * 3 * (size_t)x->nv);
+  memcpy(Jd, x->J, sizeof(double) * 3 * (size_t)x->nv);
+  const int32_t *F3 = x->S->F + 9;
+  for (int c = 0; c < 3; c++) Jd[3 * F3[1] + c] = Jd[3 * F3[0] + c];
+  Jd[3 * x->S->F[3 * 100]] = NAN;
+  const double *pairs[3][2] = {{x->S->V, x->B->V}, {x->B->V, x->J}, {x->J, Jd}};
+  for (int p = 0; p < 3; p++) {
+    int32_t cc = -1, cl = -2;
+    assert_int_equal(lam__k_encode(x->c, x->nv, pairs[p][0], pairs[p][1], x->nf, x->S->F,
+                                   x->g.frame, 1e-8, Kc, fc, &cc), LAM_OK);
+    assert_int_equal(lam__k_encode(x->cl, x->nv, pairs[p][0], pairs[p][1], x->nf, x->S->F,
+                                   x->g.frame, 1e-8, Kl, fl, &cl), LAM_OK);
+    check("encode", Kl, Kc, 9 * nf);
+    check_flags("encode", fl, fc, nf, cl, cc);
+    if (p == 2) assert_true(cc >= 2);
+  }
+  /* counts without a flags array */
+  int32_t cl = -1;
+  assert_int_equal(lam__k_encode(x->cl, x->nv, x->J, Jd, x->nf, x->S->F, x->g.frame, 1e-8, Kl,
+                                 NULL, &cl), LAM_OK);
+  int32_t cc = 0;
+  for (size_t i = 0; i < nf; i++) cc += fc[i] != 0;
+  assert_int_equal(cl, cc);
+  free(Kc); free(Kl); free(fc); free(fl); free(Jd);
+}
+
+static void test_agree_polar(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  double *Km = mesh_levels(x);
+  int nr = 60000;
+  double *Kr = random_K(nr, 43);
+  const double *sets[2] = {Km, Kr};
+  const int sizes[2] = {2 * x->nf, nr};
+  for (int t = 0; t < 2; t++) {
+    size_t n = (size_t)sizes[t];
+    double *qc = malloc(sizeof(double) * 4 * n), *ql = malloc(sizeof(double) * 4 * n);
+    double *Sc = malloc(sizeof(double) * 9 * n), *Sl = malloc(sizeof(double) * 9 * n);
+    uint8_t *fc = malloc(n), *fl = malloc(n);
+    int32_t cc = -1, cl = -2;
+    assert_int_equal(lam__k_polar(x->c, (int32_t)n, sets[t], qc, Sc, fc, &cc), LAM_OK);
+    assert_int_equal(lam__k_polar(x->cl, (int32_t)n, sets[t], ql, Sl, fl, &cl), LAM_OK);
+    check(t ? "polar q (random)" : "polar q (mesh levels)", ql, qc, 4 * n);
+    check(t ? "polar S (random)" : "polar S (mesh levels)", Sl, Sc, 9 * n);
+    check_flags("polar", fl, fc, n, cl, cc);
+    if (t == 1) assert_true(cc > 0 && cc < (int32_t)n);
+    free(qc); free(ql); free(Sc); free(Sl); free(fc); free(fl);
+  }
+  free(Km);
+  free(Kr);
+}
+
+static void test_agree_weight(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  double *Km = mesh_levels(x);
+  int nr = 30000;
+  double *Kr = random_K(nr, 47);
+  const double *sets[2] = {Km, Kr};
+  const int sizes[2] = {2 * x->nf, nr};
+  for (int t = 0; t < 2; t++) {
+    size_t n = (size_t)sizes[t];
+    double *at = malloc(sizeof(double) * n), *Hc = malloc(sizeof(double) * 9 * n);
+    double *Hl = malloc(sizeof(double) * 9 * n), *q = malloc(sizeof(double) * 4 * n);
+    double *S = malloc(sizeof(double) * 9 * n);
+    uint8_t *mask = malloc(n), *fc = malloc(n), *fl = malloc(n);
+    tl_rng r = {53};
+    for (size_t i = 0; i < n; i++) {
+      at[i] = -1.5 + 4.5 * tl_urand(&r);
+      mask[i] = tl_urand(&r) < 0.8;
+    }
+    assert_int_equal(lam__k_polar(x->c, (int32_t)n, sets[t], q, S, NULL, NULL), LAM_OK);
+    /* scalar / per-triangle weight, with and without mask and inversion */
+    for (int v = 0; v < 4; v++) {
+      lam__weight w = {v == 0 ? 0.6 : 2.5, v & 1 ? at : NULL, v >= 2, v >= 1 ? mask : NULL};
+      int32_t cc = -1, cl = -2;
+      assert_int_equal(lam__k_polar_weight(x->c, (int32_t)n, sets[t], &w, Hc, fc, &cc), LAM_OK);
+      assert_int_equal(lam__k_polar_weight(x->cl, (int32_t)n, sets[t], &w, Hl, fl, &cl), LAM_OK);
+      check("polar+weight H", Hl, Hc, 9 * n);
+      check_flags("polar+weight", fl, fc, n, cl, cc);
+      assert_int_equal(lam__k_weight(x->c, (int32_t)n, q, S, &w, Hc), LAM_OK);
+      assert_int_equal(lam__k_weight(x->cl, (int32_t)n, q, S, &w, Hl), LAM_OK);
+      check("weight H", Hl, Hc, 9 * n);
+    }
+    free(at); free(Hc); free(Hl); free(q); free(S); free(mask); free(fc); free(fl);
+  }
+  free(Km);
+  free(Kr);
+}
+
+static void test_agree_compose(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  size_t nf = (size_t)x->nf;
+  enum { NL = 3 };
+  double *H = malloc(sizeof(double) * 9 * nf * NL);
+  double *Km = mesh_levels(x);
+  memcpy(H, Km, sizeof(double) * 18 * nf);
+  tl_rng r = {59};
+  for (size_t k = 0; k < 9 * nf; k++) H[18 * nf + k] = ((k % 9) % 4 == 0) + 0.3 * tl_nrand(&r);
+  int8_t *order = malloc(nf * NL);
+  for (size_t i = 0; i < nf * NL; i++) order[i] = (int8_t)((int)(tl_urand(&r) * (NL + 1)) - 1);
+  double *Kc = malloc(sizeof(double) * 9 * nf), *Kl = malloc(sizeof(double) * 9 * nf);
+  for (int o = 0; o < 2; o++) {
+    assert_int_equal(lam__k_compose(x->c, x->nf, NL, H, o ? order : NULL, Kc), LAM_OK);
+    assert_int_equal(lam__k_compose(x->cl, x->nf, NL, H, o ? order : NULL, Kl), LAM_OK);
+    check(o ? "compose (per-triangle order)" : "compose", Kl, Kc, 9 * nf);
+  }
+  assert_int_equal(lam__k_compose(x->cl, x->nf, 0, NULL, NULL, Kl), LAM_OK);
+  assert_int_equal(lam__k_compose(x->c, x->nf, 0, NULL, NULL, Kc), LAM_OK);
+  check("compose (no level)", Kl, Kc, 9 * nf);
+  free(H); free(Km); free(order); free(Kc); free(Kl);
+}
+
+static void test_agree_deform(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  size_t nf = (size_t)x->nf;
+  double *Km = mesh_levels(x), *K = malloc(sizeof(double) * 9 * nf);
+  assert_int_equal(lam__k_compose(x->c, x->nf, 2, Km, NULL, K), LAM_OK);
+  double *out[2][3];
+  uint8_t *fl[2];
+  for (int d = 0; d < 2; d++) {
+    for (int k = 0; k < 3; k++) out[d][k] = malloc(sizeof(double) * 9 * nf);
+    fl[d] = malloc(nf);
+  }
+  /* a collapsed triangle in the warped base */
+  double *Yd = malloc(sizeof(double) * 3 * (size_t)x->nv);
+  memcpy(Yd, x->Y, sizeof(double) * 3 * (size_t)x->nv);
+  const int32_t *F7 = x->S->F + 21;
+  for (int c = 0; c < 3; c++) Yd[3 * F7[2] + c] = Yd[3 * F7[1] + c] = Yd[3 * F7[0] + c];
+  const double *bases[3] = {x->S->V, x->Y, Yd};
+  for (int b = 0; b < 3; b++)
+    for (int mode = 0; mode < 3; mode++) {
+      lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
+                           K, mode};
+      int32_t cnt[2];
+      for (int d = 0; d < 2; d++) {
+        lam__deform_out o = {out[d][0], out[d][1], out[d][2], fl[d]};
+        assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &o, &cnt[d]), LAM_OK);
+      }
+      check("deform W", out[1][0], out[0][0], 9 * nf);
+      check("deform Q'", out[1][1], out[0][1], 9 * nf);
+      check("deform D", out[1][2], out[0][2], 9 * nf);
+      check_flags("deform", fl[1], fl[0], nf, cnt[1], cnt[0]);
+      if (b == 2) assert_true(cnt[0] >= 1);
+      /* W alone (no Q', D, flags) is the same W */
+      lam__deform_out o1 = {out[1][1], NULL, NULL, NULL};
+      assert_int_equal(lam__k_deform(x->cl, &in, &o1, NULL), LAM_OK);
+      assert_true(fx_maxabs(out[1][1], out[1][0], 9 * nf) == 0);
+    }
+  for (int d = 0; d < 2; d++) {
+    for (int k = 0; k < 3; k++) free(out[d][k]);
+    free(fl[d]);
+  }
+  free(Yd); free(Km); free(K);
+  printf("worst CL-vs-C difference over all kernels: %.3g\n", worst_all);
+}
+
+int tl_group_agree(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_agree_encode),  cmocka_unit_test(test_agree_polar),
+      cmocka_unit_test(test_agree_weight),  cmocka_unit_test(test_agree_compose),
+      cmocka_unit_test(test_agree_deform),
+  };
+  return cmocka_run_group_tests_name("levels_agree", tests, setup, teardown);
+}
