@@ -76,9 +76,20 @@ case "$cmd" in
   demo)
     deps
     configure_build build
-    log "main job: rebuild the embedded bumpy sphere through the Poisson operator"
-    ./build/jobs/lamina rebuild -o build/demo-rebuilt.ply
-    ./build/jobs/lamina info build/demo-rebuilt.ply
+    L=./build/jobs/lamina D=build/demo
+    mkdir -p "$D"
+    log "1/5 rebuild the embedded bumpy sphere through the Poisson operator (P grad S = S)"
+    "$L" rebuild -o "$D/sphere.ply"
+    log "2/5 decompose it into a base and 3 detail levels by implicit smoothing"
+    "$L" decompose "$D/sphere.ply" -o "$D/stack.h5" --passes 3
+    "$L" info "$D/stack.h5"
+    log "3/5 compose every level: the input again"
+    "$L" compose "$D/stack.h5" -o "$D/full.ply"
+    log "4/5 enhance the coarsest detail level twofold, invert the finest"
+    "$L" compose "$D/stack.h5" -o "$D/edited.ply" --weight 0=2 --invert 2
+    log "5/5 the base alone, as a VTKHDF file for ParaView"
+    "$L" compose "$D/stack.h5" -o "$D/base.hdf" --weight 0=0 --weight 1=0 --weight 2=0
+    log "outputs in $D/"
     ;;
   test)
     deps
