@@ -248,6 +248,7 @@ int main(int argc, char **argv) {
     }
   }
   if (reps < 1) reps = 1;
+  setvbuf(stdout, NULL, _IOLBF, 0); /* tables appear as they are measured */
   lam_ctx_opts o;
   lam_ctx_opts_default(&o);
   o.device = LAM_DEVICE_C; /* the solver is what is measured */

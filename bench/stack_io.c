@@ -209,9 +209,9 @@ int main(int argc, char **argv) {
       {"dense f64 deflate 1", 0, 0, 1}, {"dense f64 no deflate", 0, 0, 0},
       {"sparse f64 deflate 4", 1, 0, 4}, {"sparse f32 deflate 4", 1, 1, 4},
   };
-  printf("%-22s %8s %8s %9s %21s %8s %8s %9s %21s %8s %8s\n", "storage", "MB", "file MB",
+  printf("%-22s %8s %8s %9s %21s %8s %8s %9s %21s %8s %8s %9s\n", "storage", "MB", "file MB",
          "write ms", "(min - max)", "MB/s", "cpu MB/s", "read ms", "(min - max)", "MB/s",
-         "HDF5 MB/s");
+         "cpu MB/s", "HDF5 MB/s");
   double mb_dense = 0;
   for (size_t k = 0; k < sizeof cfg / sizeof cfg[0] && !rc; k++) {
     for (int j = 0; j < s->nlev; j++)
@@ -219,7 +219,7 @@ int main(int argc, char **argv) {
     lam_stack_write_opts wo = {cfg[k].f32, cfg[k].deflate};
     double mb = payload_mb(s);
     if (k == 0) mb_dense = mb;
-    double tw[64], cw[64], tr[64];
+    double tw[64], cw[64], tr[64], cr[64];
     for (int r = 0; r < reps && !rc; r++) {
       double w0 = now_ms(), c0 = cpu_ms();
       if (lam_stack_write(ctx, s, path, &wo)) rc = fail(ctx, "write");
@@ -228,17 +228,26 @@ int main(int argc, char **argv) {
     }
     for (int r = 0; r < reps && !rc; r++) {
       lam_stack *in = NULL;
-      double r0 = now_ms();
+      double r0 = now_ms(), c0 = cpu_ms();
       if (lam_stack_read(ctx, &in, path) < 0) rc = fail(ctx, "read");
       tr[r] = now_ms() - r0;
+      cr[r] = cpu_ms() - c0;
       lam_stack_free(in);
     }
     if (rc) break;
-    stats w = summarize(tw, reps), c = summarize(cw, reps), r = summarize(tr, reps);
-    printf("%-22s %8.1f %8.1f %9.0f %9.0f - %9.0f %8.0f %8.0f %9.0f %9.0f - %9.0f %8.0f %8.0f\n",
+    stats w = summarize(tw, reps), c = summarize(cw, reps), r = summarize(tr, reps),
+          rc_ = summarize(cr, reps);
+    printf("%-22s %8.1f %8.1f %9.0f %9.0f - %9.0f %8.0f %8.0f %9.0f %9.0f - %9.0f %8.0f %8.0f "
+           "%9.0f\n",
            cfg[k].label, mb, file_mb(path), w.med, w.lo, w.hi, mb / (w.med * 1e-3),
-           mb / (c.med * 1e-3), r.med, r.lo, r.hi, mb / (r.med * 1e-3),
+           mb / (c.med * 1e-3), r.med, r.lo, r.hi, mb / (r.med * 1e-3), mb / (rc_.med * 1e-3),
            mb / ((r.med - dom.med) * 1e-3));
+    if (cfg[k].sparse && !cfg[k].f32) {
+      printf("%-22s", "  stored per level:");
+      for (int j = 0; j < s->nlev; j++)
+        printf(" %s %lld of %d;", s->lev[j].name, (long long)s->lev[j].nstored, s->base->nf);
+      printf("\n");
+    }
     if (k == 1 && compose) rename(path, p32);
   }
   for (int j = 0; j < s->nlev && !rc; j++) lam_stack_set_sparse(ctx, s, j, 0, 0);

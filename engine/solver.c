@@ -35,17 +35,27 @@
 #include <stdio.h>
 #include <sys/mman.h>
 
-/* AUTO rules, the starting point from DESIGN §9 (bench/solver.c is to tune
- * them and record the measurements): simplicial LDL' below ~50k unknowns
- * (there it was measured to factorize faster), and up to ~300k when the
- * factor serves many solves (opts->reuse), since simplicial solves faster up
- * to ~600k; AMD below ~100k (cheaper to compute than METIS, similar fill on
- * small meshes). First figures on this machine's OpenBLAS disagree in part:
- * on bumpy spheres supernodal already factorized 1.6x faster at 10k and
- * 3.7x at 41k unknowns (one thread), simplicial solved 2x faster. */
+/* AUTO rules, set by bench/solver.c on this kind of machine (2 cores,
+ * OpenBLAS, analyze + factor + solve of 3 columns, median of 5, ms):
+ *
+ *   unknowns  simplicial AMD  supernodal AMD  supernodal METIS  Eigen LLT
+ *     6.5k        23.6            27.6             63.4           17.1
+ *    37.7k       157             151              262            104
+ *    44.5k       282             320              628            216
+ *     151k      1827             995             1610            945
+ *     603k     12526            6118             7286          11616
+ *    2.41M    114705           17754            29659
+ *
+ * Simplicial LDL' wins (or ties) below ~50k unknowns and solves fastest at
+ * every size; supernodal wins above, by 1.8x at 151k, 2x at 603k and 6x at
+ * 2.41M. METIS cuts the factor's fill by 25-35 % (factor 3.1 s vs 4.4 s at
+ * 603k, 10.4 s vs 12.8 s at 2.41M) but its analysis costs 3-5x AMD's (18.5 s
+ * vs 4.2 s at 2.41M), so one factorization is always cheaper with AMD. When
+ * the analysis serves several factorizations (opts->reuse: lam_solver_
+ * refactor over meshes of one connectivity) METIS pays back after ~2
+ * refactorizations at 603k and ~6 at 2.41M, ~11 at 151k: METIS from 300k. */
 #define LAM__SIMPLICIAL_MAX 50000
-#define LAM__SIMPLICIAL_MAX_REUSE 300000
-#define LAM__AMD_MAX 100000
+#define LAM__METIS_MIN_REUSE 300000
 
 /* A solve is rejected when its residual is not finite, or when it is above
  * LAM__RESIDUAL_MAX relative to the right-hand side and not explained by
@@ -436,10 +446,10 @@ static int solver_build(lam_ctx *ctx, lam_solver **out, const lam_domain *d, con
 
   lam_factor_kind kind = s->opts.kind;
   if (kind == LAM_FACTOR_AUTO)
-    kind = s->n_free < (s->opts.reuse ? LAM__SIMPLICIAL_MAX_REUSE : LAM__SIMPLICIAL_MAX)
-               ? LAM_FACTOR_SIMPLICIAL : LAM_FACTOR_SUPERNODAL;
+    kind = s->n_free < LAM__SIMPLICIAL_MAX ? LAM_FACTOR_SIMPLICIAL : LAM_FACTOR_SUPERNODAL;
   lam_ordering ord = s->opts.ordering;
-  if (ord == LAM_ORDER_AUTO) ord = s->n_free < LAM__AMD_MAX ? LAM_ORDER_AMD : LAM_ORDER_METIS;
+  if (ord == LAM_ORDER_AUTO)
+    ord = s->opts.reuse && s->n_free >= LAM__METIS_MIN_REUSE ? LAM_ORDER_METIS : LAM_ORDER_AMD;
   if (kind != LAM_FACTOR_SIMPLICIAL && kind != LAM_FACTOR_SUPERNODAL) {
     st = LAM_ERROR(ctx, LAM_EINVAL, "unknown factor kind %d", (int)s->opts.kind);
     goto cleanup;

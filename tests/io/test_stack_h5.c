@@ -168,14 +168,16 @@ static int stacks_equal(const lam_stack *a, const lam_stack *b, int f32) {
     if (x->weight != y->weight || x->inverted != y->inverted || x->enabled != y->enabled ||
         x->sparse != y->sparse || x->nstored != y->nstored)
       DIFF("level attributes");
-    if (!same(x->idx, y->idx, sizeof(int32_t) * (size_t)x->nstored)) DIFF("sparse ids");
+    /* an empty level's K and ids may be NULL or not: only contents count */
+    if (x->nstored && !same(x->idx, y->idx, sizeof(int32_t) * (size_t)x->nstored))
+      DIFF("sparse ids");
     if (!same(x->mask, y->mask, nf)) DIFF("mask");
     if (!same(x->rank, y->rank, sizeof(int32_t) * nf)) DIFF("rank");
     if (!same(x->pin_offset, y->pin_offset, sizeof(double) * 3 * (size_t)a->npins))
       DIFF("pin offsets");
     size_t nk = 9 * (size_t)x->nstored;
     if (!f32) {
-      if (!same(x->K, y->K, sizeof(double) * nk)) DIFF("K");
+      if (nk && !same(x->K, y->K, sizeof(double) * nk)) DIFF("K");
       if (!same(x->weights, y->weights, sizeof(double) * nf)) DIFF("weights");
     } else {
       for (size_t i = 0; i < nk; i++)
@@ -1169,6 +1171,25 @@ static void test_vtkhdf(void **state) {
   free(T);
   H5Gclose(g);
   H5Fclose(f);
+
+  /* points without cells are a valid (if dull) VTKHDF file */
+  lam_mesh *pts = NULL;
+  assert_int_equal(lam_mesh_new(ctx, &pts, 4, 0), LAM_OK);
+  memcpy(pts->V, m->V, sizeof(double) * 12);
+  const char *pp = path_in(dir, "points.hdf");
+  assert_int_equal(lam_vtkhdf_write(ctx, pts, pp), LAM_OK);
+  f = H5Fopen(pp, H5F_ACC_RDONLY, H5P_DEFAULT);
+  g = H5Gopen2(f, "/VTKHDF", H5P_DEFAULT);
+  assert_int_equal(read_i64_1(g, "NumberOfPoints"), 4);
+  assert_int_equal(read_i64_1(g, "NumberOfCells"), 0);
+  int64_t *O1 = read_all(g, "Offsets", H5T_NATIVE_INT64, 8, &n);
+  assert_int_equal(n, 1);
+  assert_int_equal(O1[0], 0);
+  free(O1);
+  H5Gclose(g);
+  H5Fclose(f);
+  assert_int_equal(unlink(pp), 0);
+  lam_mesh_free(pts);
 
   /* a bad face index is refused before anything is written */
   m->F[7] = m->nv;
