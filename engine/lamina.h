@@ -571,15 +571,19 @@ typedef struct lam_stack_write_opts {
 
 /* Writes a stack atomically (temp file in the same folder, fsync, rename):
  * a failure or a kill leaves any previous file intact. opts may be NULL.
- * LAM_OK / LAM_EIO. */
+ * LAM_OK, LAM_EIO, LAM_EINVAL (deflate outside 0-9, a value too large for
+ * float32), LAM_ENOMEM. */
 int lam_stack_write(lam_ctx *ctx, const lam_stack *s, const char *path,
                     const lam_stack_write_opts *opts);
 /* Reads and validates a stack file (version, shapes, ranges, checksums):
  * LAM_EIO, LAM_EFORMAT (foreign or corrupt file, message says what),
- * LAM_EUNSUPPORTED (newer version). */
+ * LAM_EUNSUPPORTED (newer version), LAM_ENOMEM; LAM_WDEGENERATE passed on
+ * from rebuilding the domain (as lam_stack_new). */
 int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path);
 /* Writes a surface (#V by 3 positions on the stack's connectivity) as a
- * ParaView-readable VTKHDF file (io/FORMAT.md says which layout and why). */
+ * ParaView-readable VTKHDF file (io/FORMAT.md says which layout and why);
+ * the path must end in .hdf (what ParaView 5.11 accepts). LAM_OK, LAM_EIO,
+ * LAM_EUNSUPPORTED, LAM_EINDEX, LAM_ENOMEM. */
 int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 
 #ifdef __cplusplus

@@ -263,8 +263,8 @@ static int encode_chunk(const lam__pipe *p, size_t esz, const uint8_t *src, size
 /* Writes all chunks of dataset d (first dimension `n0` rows of `rowb`
  * bytes, `crow` rows per chunk, element size esz) from data, already in the
  * file's byte order. */
-static int put_chunks(wr *w, hid_t d, const char *obj, const lam__pipe *p, int rank,
-                      hsize_t n0, size_t rowb, hsize_t crow, size_t esz, const void *data) {
+static int put_chunks(wr *w, hid_t d, const char *obj, const lam__pipe *p, hsize_t n0,
+                      size_t rowb, hsize_t crow, size_t esz, const void *data) {
   int st = LAM_OK;
   size_t cb = (size_t)crow * rowb, cap = compressBound((uLong)cb) + 8;
   hsize_t nch = (n0 + crow - 1) / crow;
@@ -298,7 +298,6 @@ static int put_chunks(wr *w, hid_t d, const char *obj, const lam__pipe *p, int r
       }
     }
   }
-  (void)rank;
 cleanup:
   free(mem);
   free(out);
@@ -342,7 +341,7 @@ static int wr_dset(wr *w, hid_t loc, const char *obj, const char *name, hid_t ft
     lam__pipe pipe = {w->deflate > 0 ? 0 : -1, w->deflate > 0 ? 1 : -1, w->deflate > 0 ? 2 : 0,
                       w->deflate};
     if (H5Tequal(mtype, ftype) > 0)
-      st = put_chunks(w, d, obj, &pipe, rank, dims[0], row, rows, H5Tget_size(ftype), data);
+      st = put_chunks(w, d, obj, &pipe, dims[0], row, rows, H5Tget_size(ftype), data);
     else if (H5Dwrite(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
       st = wfail(w, obj);
   }
@@ -1026,9 +1025,10 @@ static int check_ids(rd *r, const char *obj, const int32_t *x, size_t n, int64_t
 /* Level groups in /levels: "<index>" or "<index>_<name>", index as >= 3
  * digits. Collects the link names so they can be opened by index. */
 typedef struct links {
-  char (*name)[LAM__LINK_MAX];
+  char **name; /* count entries, malloc'ed strings */
   int count, seen;
-  int bad;  /* 1: a name that is no level; 2: a repeated or out-of-range index */
+  int bad;  /* 1: a name that is no level; 2: a repeated or out-of-range index;
+               3: out of memory */
   char badname[LAM__LINK_MAX];
 } links;
 
@@ -1041,10 +1041,15 @@ static herr_t links_cb(hid_t g, const char *name, const H5L_info_t *info, void *
   while (*p >= '0' && *p <= '9' && digits < 10) k = 10 * k + (*p++ - '0'), digits++;
   if (digits < 3 || (*p && *p != '_') || strlen(name) >= LAM__LINK_MAX) {
     L->bad = 1;
-  } else if (k >= L->count || L->name[k][0]) {
+  } else if (k >= L->count || L->name[k]) {
     L->bad = 2;
   } else {
-    snprintf(L->name[k], LAM__LINK_MAX, "%s", name);
+    size_t n = strlen(name) + 1;
+    if (!(L->name[k] = malloc(n))) {
+      L->bad = 3;
+      return 1;
+    }
+    memcpy(L->name[k], name, n);
     return 0;
   }
   snprintf(L->badname, sizeof L->badname, "%.200s", name);
@@ -1291,6 +1296,10 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
   }
   hsize_t it = 0;
   herr_t ir = H5Literate(levels, H5_INDEX_NAME, H5_ITER_INC, &it, links_cb, &L);
+  if (L.bad == 3) {
+    st = LAM_ERROR(ctx, LAM_ENOMEM, "%s: out of memory listing /levels", path);
+    goto cleanup;
+  }
   if (L.bad) {
     st = LAM_ERROR(ctx, LAM_EFORMAT, "%s: /levels/%s: %s", path, L.badname,
                    L.bad == 1 ? "not a level name (index of >= 3 digits, then _name or nothing)"
@@ -1341,6 +1350,7 @@ cleanup:
   if (file >= 0) H5Fclose(file);
   if (fapl >= 0) H5Pclose(fapl);
   lam__h5_loud(&q);
+  for (int j = 0; L.name && j < L.count; j++) free(L.name[j]);
   free(L.name);
   free(pins);
   free(pin_tri);

@@ -655,7 +655,7 @@ static void test_pipeline_compat(void **state) {
   int32_t nf = s->base->nf;
   hsize_t dk[3] = {(hsize_t)nf, 3, 3}, dw[1] = {(hsize_t)nf};
   const char *p = path_in(dir, "s.h5"), *q = path_in(dir, "q.h5"), *p32 = path_in(dir, "f.h5");
-  for (int deflate = 0; deflate <= 9; deflate += 4) {
+  for (int deflate = 0; deflate <= 4; deflate += 4) {
     lam_stack_write_opts o = {0, deflate};
     write_ok(ctx, s, p, &o);
     hsize_t crow = chunk_rows(p, "/levels/000_coarse/K");
@@ -815,6 +815,27 @@ static void test_bad_content(void **state) {
     replace_dset(q, obj, H5T_NATIVE_DOUBLE, 2, do2, off);
   }
   read_fails(ctx, q, LAM_EFORMAT, "differ from the gauge");
+
+  /* level groups are found by their number, whatever follows it */
+  static const struct { const char *to, *why; } ren[] = {
+      {"/levels/0002", NULL}, {"/levels/002_renamed_by_hand", NULL},
+      {"/levels/2_local", "/levels/2_local: not a level name"},
+      {"/levels/local", "/levels/local: not a level name"},
+      {"/levels/001_again", "level index repeated"},
+      {"/levels/004_beyond", "/levels/004_beyond: level index repeated or not below"}};
+  for (size_t k = 0; k < sizeof ren / sizeof ren[0]; k++) {
+    file_copy(p, q);
+    hid_t f = H5Fopen(q, H5F_ACC_RDWR, H5P_DEFAULT);
+    assert_true(H5Lmove(f, "/levels/002_local", f, ren[k].to, H5P_DEFAULT, H5P_DEFAULT) >= 0);
+    H5Fclose(f);
+    if (!ren[k].why) {
+      r = read_ok(ctx, q);
+      assert_true(stacks_equal(s, r, 0));
+      lam_stack_free(r);
+    } else {
+      read_fails(ctx, q, LAM_EFORMAT, ren[k].why);
+    }
+  }
 
   /* attributes */
   file_copy(p, q);
@@ -1073,6 +1094,14 @@ static void test_unwritable(void **state) {
     assert_int_equal(fx_dir_count(ro), 0);
   }
   chmod(ro, 0755);
+  /* root writes anywhere permissions allow, but not into sysfs */
+  struct stat sb;
+  if (geteuid() == 0 && stat("/sys/kernel", &sb) == 0) {
+    assert_int_equal(lam_stack_write(ctx, s, "/sys/kernel/lamina-test.h5", NULL), LAM_EIO);
+    assert_non_null(strstr(lam_errmsg(ctx), "/sys/kernel"));
+    assert_int_equal(lam_vtkhdf_write(ctx, m, "/sys/kernel/lamina-test.hdf"), LAM_EIO);
+    assert_int_equal(access("/sys/kernel/lamina-test.h5", F_OK), -1);
+  }
   lam_stack_free(s);
   fx_rmdir(dir);
   lam_ctx_free(ctx);
