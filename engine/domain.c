@@ -330,12 +330,21 @@ int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
   LAM_TRY(st = default_pins(ctx, d));
 
   st = LAM_OK;
-  if (dropped || clamped || d->islands)
-    st = LAM_ERROR(ctx, LAM_WDEGENERATE,
-                   "%d of %d triangles dropped (2A <= %g * longest edge^2), %d clamped "
-                   "(|cot| > %g), %d tiny components (%d vertices) pinned whole",
-                   (int)dropped, (int)m->nf, o.degenerate_eps, (int)clamped, o.cot_max,
-                   (int)d->islands, (int)d->island_vertices);
+  if (dropped || clamped || d->islands) {
+    /* one line naming only the treatments that happened */
+    char msg[512];
+    int n = 0;
+    if (dropped)
+      n += snprintf(msg + n, sizeof msg - n, "%d of %d triangles dropped (2A <= %g * longest edge^2)",
+                    (int)dropped, (int)m->nf, o.degenerate_eps);
+    if (clamped && n < (int)sizeof msg)
+      n += snprintf(msg + n, sizeof msg - n, "%s%d of %d triangles clamped (|cot| > %g)",
+                    n ? ", " : "", (int)clamped, (int)m->nf, o.cot_max);
+    if (d->islands && n < (int)sizeof msg)
+      snprintf(msg + n, sizeof msg - n, "%s%d tiny components (%d vertices) pinned whole",
+               n ? ", " : "", (int)d->islands, (int)d->island_vertices);
+    st = LAM_ERROR(ctx, LAM_WDEGENERATE, "%s", msg);
+  }
   *out = d;
   return st;
 
