@@ -118,13 +118,16 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     lam_solver *w = NULL;
     if (lam_solver_new(ctx, &w, d, NULL, 0, NULL) >= 0) lam_solver_free(w);
   }
-  for (int c = 0; c < NCONF; c++) {
-    const config *cf = &configs[c];
-    if (cf->eigen && !use_eigen) continue;
-    double ta[64], tf[64], ts[64];
-    double nnzf = 0;
-    int n_ok = 0;
-    for (int r = 0; r < reps && r < 64; r++) {
+  /* Repetitions go round-robin over the configurations, so a slow moment of
+   * the (shared) machine does not fall on one configuration only. */
+  double TA[NCONF][64], TF[NCONF][64], TS[NCONF][64], NNZF[NCONF] = {0};
+  int NOK[NCONF] = {0};
+  for (int r = 0; r < reps && r < 64; r++)
+    for (int c = 0; c < NCONF; c++) {
+      const config *cf = &configs[c];
+      if (cf->eigen && !use_eigen) continue;
+      double *ta = TA[c], *tf = TF[c], *ts = TS[c];
+      int n_ok = NOK[c];
       if (cf->engine) {
         lam_solver_opts so;
         lam_solver_opts_default(&so);
@@ -157,8 +160,8 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         ta[n_ok] = ss.analyze_ms;
         tf[n_ok] = ss.factor_ms;
         ts[n_ok] = best_solve;
-        nnzf = ss.nnz_factor;
-        n_ok++;
+        NNZF[c] = ss.nnz_factor;
+        NOK[c]++;
       } else {
 #ifdef LAM_HAVE_EIGEN
         lam_solver *s = NULL;
@@ -189,17 +192,21 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         double t[3];
         int rc = lam_bench_eigen(n, Ap, Ai, Ax, Bcol, Xcol, cf->eigen - 1, t);
         lam_solver_free(s);
-        if (rc) { fprintf(stderr, "%s: Eigen factorization failed\n", label); break; }
+        if (rc) { fprintf(stderr, "%s: Eigen factorization failed\n", label); continue; }
         double err = 0;
         for (size_t i = 0; i < 3 * (size_t)n; i++) err = fmax(err, fabs(Xcol[i] - Xtrue[i]));
         if (err > 1e-6) fprintf(stderr, "%s: Eigen solution error %.2e\n", label, err);
         ta[n_ok] = t[0];
         tf[n_ok] = t[1];
         ts[n_ok] = t[2];
-        n_ok++;
+        NOK[c]++;
 #endif
       }
     }
+  for (int c = 0; c < NCONF; c++) {
+    const config *cf = &configs[c];
+    int n_ok = NOK[c];
+    double nnzf = NNZF[c], *ta = TA[c], *tf = TF[c], *ts = TS[c];
     if (!n_ok) continue;
     stat3 a = summarize(ta, n_ok), f = summarize(tf, n_ok), s = summarize(ts, n_ok);
     double total = a.med + f.med + s.med;
