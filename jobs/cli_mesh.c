@@ -171,9 +171,8 @@ int lam_cmd_rebuild(int argc, char **argv) {
   printf("vertices: %d  faces: %d  components: %d  pins: %d\n", di.nv, di.nf, di.components, npins);
   if (di.dropped || di.clamped)
     printf("degenerate: %d triangles dropped, %d clamped\n", di.dropped, di.clamped);
-  printf("device: %s%s%s\n", c.ctx.device == LAM_DEVICE_CL ? "OpenCL " : "C",
-         c.ctx.device == LAM_DEVICE_CL ? lam_ctx_cl_device_name(ctx) : "",
-         "");
+  if (c.ctx.device == LAM_DEVICE_CL) printf("device: OpenCL %s\n", lam_ctx_cl_device_name(ctx));
+  else printf("device: C\n");
   printf("threads: %d\n", lam_ctx_threads(ctx));
   printf("solver: %s, %s ordering, nnz(L) %lld, nnz(factor) %.0f\n", kinds[ss.kind],
          orders[ss.ordering], (long long)di.nnz_L, ss.nnz_factor);
