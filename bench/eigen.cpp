@@ -13,7 +13,7 @@ double now_ms() {
 }
 
 template <class Solver>
-int run(const Eigen::SparseMatrix<double> &A, const Eigen::MatrixXd &B, double *X, double t[3]) {
+int run(const Eigen::SparseMatrix<double> &A, const Eigen::MatrixXd &B, double *X, double t[4]) {
   Solver s;
   double t0 = now_ms();
   s.analyzePattern(A);
@@ -26,16 +26,18 @@ int run(const Eigen::SparseMatrix<double> &A, const Eigen::MatrixXd &B, double *
   t[0] = t1 - t0;
   t[1] = t2 - t1;
   t[2] = t3 - t2;
+  t[3] = (double)s.matrixL().nestedExpression().nonZeros();
   Eigen::Map<Eigen::MatrixXd>(X, Y.rows(), Y.cols()) = Y;
   return 0;
 }
 }  // namespace
 
 // A: n x n upper triangle in compressed-column form; B, X: n x 3 column-major.
-// which: 0 = SimplicialLLT, 1 = SimplicialLDLT. t: analyze, factor, solve ms.
+// which: 0 = SimplicialLLT, 1 = SimplicialLDLT. t: analyze, factor, solve ms,
+// nnz of the factor.
 extern "C" int lam_bench_eigen(int64_t n, const int64_t *Ap, const int64_t *Ai,
                                const double *Ax, const double *B, double *X,
-                               int which, double t[3]) {
+                               int which, double t[4]) {
   std::vector<Eigen::Triplet<double>> trip;
   trip.reserve((size_t)Ap[n]);
   for (int64_t j = 0; j < n; j++)

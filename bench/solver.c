@@ -23,7 +23,7 @@
 
 #ifdef LAM_HAVE_EIGEN
 int lam_bench_eigen(int64_t n, const int64_t *Ap, const int64_t *Ai, const double *Ax,
-                    const double *B, double *X, int which, double t[3]);
+                    const double *B, double *X, int which, double t[4]);
 #endif
 
 static double now_ms(void) {
@@ -118,12 +118,16 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     lam_solver *w = NULL;
     if (lam_solver_new(ctx, &w, d, NULL, 0, NULL) >= 0) lam_solver_free(w);
   }
-  /* Repetitions go round-robin over the configurations, so a slow moment of
-   * the (shared) machine does not fall on one configuration only. */
+  /* Repetitions go round-robin over the configurations, each round starting
+   * at the next one, so neither a slow moment of the (shared) machine nor the
+   * page faults that the first factorization after another solver's freed
+   * memory pays (several ms at 200k factor entries on these VMs) fall on one
+   * configuration only. */
   double TA[NCONF][64], TF[NCONF][64], TS[NCONF][64], NNZF[NCONF] = {0};
   int NOK[NCONF] = {0};
   for (int r = 0; r < reps && r < 64; r++)
-    for (int c = 0; c < NCONF; c++) {
+    for (int k = 0; k < NCONF; k++) {
+      int c = (k + r) % NCONF;
       const config *cf = &configs[c];
       if (cf->eigen && !use_eigen) continue;
       double *ta = TA[c], *tf = TF[c], *ts = TS[c];
@@ -189,7 +193,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
               }
             }
         }
-        double t[3];
+        double t[4];
         int rc = lam_bench_eigen(n, Ap, Ai, Ax, Bcol, Xcol, cf->eigen - 1, t);
         lam_solver_free(s);
         if (rc) { fprintf(stderr, "%s: Eigen factorization failed\n", label); continue; }
@@ -199,6 +203,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         ta[n_ok] = t[0];
         tf[n_ok] = t[1];
         ts[n_ok] = t[2];
+        NNZF[c] = t[3];
         NOK[c]++;
 #endif
       }
@@ -256,6 +261,7 @@ int main(int argc, char **argv) {
   }
   if (reps < 1) reps = 1;
   setvbuf(stdout, NULL, _IOLBF, 0); /* tables appear as they are measured */
+
   lam_ctx_opts o;
   lam_ctx_opts_default(&o);
   o.device = LAM_DEVICE_C; /* the solver is what is measured */
