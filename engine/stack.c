@@ -306,6 +306,7 @@ void lam_stack_free(lam_stack *s) {
   lam_mesh_free(s->base);
   free(s->pins);
   free(s->pin_tri);
+  free(s->ws);
   free(s);
 }
 
@@ -684,7 +685,17 @@ static int32_t level_key(const lam_stack *s, int j, int32_t f) {
 
 /* Kc = product of the levels act[0..nact) (stack indices, increasing) with
  * their attributes, in each triangle's logical order. Kc is #F by 9. */
-static int compose_levels(lam_ctx *ctx, const lam_stack *s, const int *act, int nact, double *Kc,
+/* The stack's compose workspace, grown to at least n doubles. */
+static double *stack_ws(lam_ctx *ctx, lam_stack *s, size_t n) {
+  if (n > s->ws_len) {
+    free(s->ws);
+    s->ws = lam__alloc(ctx, n, sizeof(double), "weighted levels");
+    s->ws_len = s->ws ? n : 0;
+  }
+  return s->ws;
+}
+
+static int compose_levels(lam_ctx *ctx, lam_stack *s, const int *act, int nact, double *Kc,
                           int32_t *nflipped) {
   int st = LAM_OK;
   int32_t nf = s->base->nf;
@@ -696,7 +707,10 @@ static int compose_levels(lam_ctx *ctx, const lam_stack *s, const int *act, int 
   if (ranked && nact > 127)
     return LAM_ERROR(ctx, LAM_EINVAL,
                      "%d levels with per-triangle ranks take part; at most 127 can", nact);
-  H = lam__alloc(ctx, (size_t)nact * (size_t)nf, 9 * sizeof(double), "weighted levels");
+  size_t nh;
+  if (lam__mul((size_t)nact * (size_t)nf, 9, &nh))
+    return LAM_ERROR(ctx, LAM_ENOMEM, "%d levels of %d triangles overflow memory", nact, (int)nf);
+  H = stack_ws(ctx, s, nh ? nh : 1);
   if (!H) return LAM_ENOMEM;
   for (int k = 0; k < nact; k++)
     LAM_TRY(st = level_H(ctx, s, &s->lev[act[k]], H + 9 * (size_t)k * (size_t)nf, nflipped));
@@ -730,7 +744,6 @@ static int compose_levels(lam_ctx *ctx, const lam_stack *s, const int *act, int 
   }
   LAM_TRY(st = lam__k_compose(ctx, nf, nact, H, order, Kc));
 cleanup:
-  free(H);
   free(order);
   return st;
 }

@@ -38,6 +38,11 @@ struct lam_stack {
   int32_t *pin_tri;       /* reference triangle of each pin (DESIGN §3) */
   int nlev, cap;
   lam__level *lev;
+  /* compose workspace (the weighted levels, nlev x #F x 9 doubles), kept
+   * between composes: re-faulting it in each time cost more than the
+   * kernels that fill it */
+  double *ws;
+  size_t ws_len;
 };
 
 /* Frees the arrays of one level (not the struct). */
