@@ -65,7 +65,7 @@ int main(int argc, char **argv) {
   for (size_t i = 0; i < 3 * (size_t)m->nv; i++) P2[i] = 1.5 * base->V[i];
 
   for (int deformed = 0; deformed < 2; deformed++) {
-    lam_compose_opts co = {NULL, deformed ? P2 : NULL, LAM_DEFORM_AREA};
+    lam_compose_opts co = {NULL, deformed ? P2 : NULL, LAM_DEFORM_AREA, NULL};
     lam_compose_stats cs;
     if ((st = lam_stack_compose(ctx, s, &co, X, &cs)) < 0) goto fail; /* makes the factor */
     double comp[64], def[64], div[64], sol[64], tot[64], ratio[64];

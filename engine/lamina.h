@@ -533,6 +533,9 @@ typedef struct lam_compose_opts {
   const double *base;   /* deformed base P' (#V by 3, the base's
                            connectivity); NULL = the stack's own base */
   lam_deform_mode deform;
+  const lam_solver_opts *solver; /* for the factor made at the first compose
+                           (NULL: defaults, with reuse on: it serves every
+                           later compose) */
 } lam_compose_opts;
 
 typedef struct lam_compose_stats {

@@ -884,6 +884,7 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
     lam_solver_opts so;
     lam_solver_opts_default(&so);
     so.reuse = 1; /* the factor serves every later compose */
+    if (opts && opts->solver) so = *opts->solver;
     t0 = lam__now_ms();
     LAM_TRY(st = lam_solver_new(ctx, &s->solver, d, s->pins, s->npins, &so));
     cs.factor_ms = lam__now_ms() - t0;

@@ -476,7 +476,7 @@ int lam_cmd_compose(int argc, char **argv) {
     st = fail_file(cmd, o.path, ctx, st);
     goto cleanup;
   }
-  lam_compose_opts co = {NULL, NULL, o.mode};
+  lam_compose_opts co = {NULL, NULL, o.mode, &o.c.solver};
   if (o.nlevels >= 0) {
     if (!(use = calloc((size_t)nl + 1, 1))) {
       st = fail_file(cmd, o.path, ctx, LAM_ENOMEM);

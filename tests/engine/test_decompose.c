@@ -80,7 +80,7 @@ static void test_two_levels(void **state) {
   lam_stack *s2 = decompose(ctx, m, 2, 1.5), *s1 = decompose(ctx, m, 1, 1.5);
   double diag = su_diag(m);
   uint8_t use[2] = {1, 0};
-  lam_compose_opts o = {use, NULL, LAM_DEFORM_AREA};
+  lam_compose_opts o = {use, NULL, LAM_DEFORM_AREA, NULL};
   double *Y1 = su_compose(ctx, s2, &o);
   const lam_mesh *b1 = lam_domain_mesh(lam_stack_domain(s1));
   double e = su_maxdist(Y1, b1->V, m->nv) / diag;

@@ -150,7 +150,7 @@ static void test_two_level_prefixes(void **state) {
   double *X = su_compose(ctx, s, NULL);
   assert_true(su_maxdist(X, d->V, d->nv) <= 1e-10 * diag);
   uint8_t use0[2] = {1, 0};
-  lam_compose_opts o = {use0, NULL, LAM_DEFORM_AREA};
+  lam_compose_opts o = {use0, NULL, LAM_DEFORM_AREA, NULL};
   double *Y = su_compose(ctx, s, &o);
   assert_true(su_maxdist(Y, m->V, m->nv) <= 1e-10 * diag);
   /* no level at all: the base */
@@ -455,7 +455,7 @@ static void test_deform_rigid_and_scale(void **state) {
   double *P = malloc(sizeof(double) * 3 * nv), *RX = malloc(sizeof(double) * 3 * nv);
   double *X = su_compose(ctx, s, NULL);
   /* no deformation: the base given explicitly is the plain rebuild */
-  lam_compose_opts o = {NULL, b->V, LAM_DEFORM_AREA};
+  lam_compose_opts o = {NULL, b->V, LAM_DEFORM_AREA, NULL};
   double *Y = su_compose(ctx, s, &o);
   assert_true(su_maxdist(X, Y, nv) <= 1e-12 * diag);
   free(Y);
@@ -645,7 +645,7 @@ static void test_errors(void **state) {
   A[7] = NAN;
   assert_int_equal(lam_stack_insert_encoded(ctx, s, 0, NULL, A, d->V), LAM_ENONFINITE);
   assert_int_equal(lam_stack_nlevels(s), 2);
-  lam_compose_opts o = {NULL, A, LAM_DEFORM_AREA};
+  lam_compose_opts o = {NULL, A, LAM_DEFORM_AREA, NULL};
   double *X = malloc(sizeof(double) * 3 * b->nv);
   assert_int_equal(lam_stack_compose(ctx, s, &o, X, NULL), LAM_ENONFINITE);
   o.base = NULL;
