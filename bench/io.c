@@ -22,34 +22,7 @@
 #include <time.h>
 #include <unistd.h>
 
-static double now_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-/* CPU time of this process (user + system): on a shared machine the wall
- * clock also counts the time other processes had the core. */
-static double cpu_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-typedef struct {
-  double med, lo, hi;
-} stats;
-
-static stats summarize(double *t, int n) {
-  qsort(t, (size_t)n, sizeof *t, cmp_double);
-  stats s = {n % 2 ? t[n / 2] : 0.5 * (t[n / 2 - 1] + t[n / 2]), t[0], t[n - 1]};
-  return s;
-}
+#include "bench.h"
 
 static size_t file_size(const char *path) {
   struct stat sb;
@@ -57,20 +30,20 @@ static size_t file_size(const char *path) {
 }
 
 /* The baseline: fread of the whole file into one buffer. */
-static stats bench_fread(const char *path, int reps) {
+static bench_stats bench_fread(const char *path, int reps) {
   size_t n = file_size(path);
   char *buf = malloc(n + 1);
   double t[64];
   for (int r = 0; r < reps; r++) {
-    double t0 = now_ms();
+    double t0 = bench_now_ms();
     FILE *f = fopen(path, "rb");
     size_t got = f ? fread(buf, 1, n, f) : 0;
     if (f) fclose(f);
-    t[r] = now_ms() - t0;
+    t[r] = bench_now_ms() - t0;
     if (got != n) fprintf(stderr, "short fread of %s\n", path);
   }
   free(buf);
-  return summarize(t, reps);
+  return bench_summarize(t, reps);
 }
 
 int main(int argc, char **argv) {
@@ -85,13 +58,13 @@ int main(int argc, char **argv) {
   lam_ctx *ctx = NULL;
   if (lam_ctx_new(&ctx, &o)) return 1;
   lam_mesh *m = NULL;
-  double t0 = now_ms();
+  double t0 = bench_now_ms();
   if (lam_mesh_sphere(ctx, &m, level, 1.0)) {
     fprintf(stderr, "%s\n", lam_errmsg(ctx));
     return 1;
   }
   printf("mesh: icosphere level %d, %d vertices, %d triangles (generated in %.0f ms)\n", level,
-         m->nv, m->nf, now_ms() - t0);
+         m->nv, m->nf, bench_now_ms() - t0);
 
   const char *tmp = getenv("TMPDIR");
   char dir[4096];
@@ -111,29 +84,29 @@ int main(int argc, char **argv) {
   for (size_t k = 0; k < sizeof fmts / sizeof fmts[0]; k++) {
     char path[4200];
     snprintf(path, sizeof path, "%s/sphere.%s", dir, fmts[k].ext);
-    double w0 = now_ms();
+    double w0 = bench_now_ms();
     if (lam_mesh_write(ctx, m, path, LAM_FMT_AUTO)) {
       fprintf(stderr, "%s\n", lam_errmsg(ctx));
       rc = 1;
       break;
     }
-    double wms = now_ms() - w0;
+    double wms = bench_now_ms() - w0;
     double mb = file_size(path) / 1e6;
     double t[64], c[64];
     for (int r = 0; r < reps; r++) {
       lam_mesh *in = NULL;
-      double r0 = now_ms(), c0 = cpu_ms();
+      double r0 = bench_now_ms(), c0 = bench_cpu_ms();
       int st = lam_mesh_read(ctx, &in, path, LAM_FMT_AUTO, NULL);
-      t[r] = now_ms() - r0;
-      c[r] = cpu_ms() - c0;
+      t[r] = bench_now_ms() - r0;
+      c[r] = bench_cpu_ms() - c0;
       if (st < 0 || in->nf != m->nf) {
         fprintf(stderr, "reading %s: %s\n", path, lam_errmsg(ctx));
         rc = 1;
       }
       lam_mesh_free(in);
     }
-    stats s = summarize(t, reps), sc = summarize(c, reps);
-    stats f = bench_fread(path, reps);
+    bench_stats s = bench_summarize(t, reps), sc = bench_summarize(c, reps);
+    bench_stats f = bench_fread(path, reps);
     printf("%-14s %8.1f %8.0f %8.1f %8.1f - %8.1f %7.0f %7.2f %8.1f %8.0f %10.0f %9.1fx\n",
            fmts[k].label, mb, wms, s.med, s.lo, s.hi, mb / (s.med * 1e-3),
            m->nf / (s.med * 1e-3) / 1e6, sc.med, mb / (sc.med * 1e-3), mb / (f.med * 1e-3),

@@ -25,10 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static int cmp_d(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
+#include "bench.h"
 
 static void *xmalloc(size_t n) {
   void *p = malloc(n ? n : 1);
@@ -93,7 +90,7 @@ static double time_ns(lam_ctx *ctx, bench *b, int k, int reps) {
     run(ctx, b, k);
     t[r] = (lam__now_ms() - t0) * 1e6 / b->nf;
   }
-  qsort(t, (size_t)reps, sizeof *t, cmp_d);
+  qsort(t, (size_t)reps, sizeof *t, bench_cmp_double);
   return t[0];
 }
 

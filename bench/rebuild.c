@@ -18,13 +18,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-static int cmp_d(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
+#include "bench.h"
 
 static void report(const char *what, double *v, int n) {
-  qsort(v, (size_t)n, sizeof *v, cmp_d);
+  qsort(v, (size_t)n, sizeof *v, bench_cmp_double);
   printf("  %-12s %9.1f ms  [%.1f-%.1f]\n", what, v[n / 2], v[0], v[n - 1]);
 }
 
@@ -85,7 +82,7 @@ int main(int argc, char **argv) {
     report("divergence", div, reps);
     report("solve", sol, reps);
     report("total", tot, reps);
-    qsort(ratio, (size_t)reps, sizeof *ratio, cmp_d);
+    qsort(ratio, (size_t)reps, sizeof *ratio, bench_cmp_double);
     printf("  rebuild / solve: %.2fx (target < 2x)\n", ratio[reps / 2]);
   }
   free(X);

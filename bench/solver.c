@@ -21,29 +21,12 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench.h"
+
 #ifdef LAM_HAVE_EIGEN
 int lam_bench_eigen(int64_t n, const int64_t *Ap, const int64_t *Ai, const double *Ax,
                     const double *B, double *X, int which, double t[4]);
 #endif
-
-static double now_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-static int cmp_d(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-typedef struct { double med, lo, hi; } stat3;
-
-static stat3 summarize(double *v, int n) {
-  qsort(v, (size_t)n, sizeof *v, cmp_d);
-  stat3 s = {n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]), v[0], v[n - 1]};
-  return s;
-}
 
 /* STREAM triad a = b + s c over arrays much larger than the caches; best of 5
  * (the sustainable bandwidth), bytes/ms. */
@@ -55,10 +38,10 @@ static double stream_triad(void) {
   for (size_t i = 0; i < n; i++) { a[i] = 0; b[i] = 1; c[i] = 2; }
   double best = 1e300;
   for (int r = 0; r < 5; r++) {
-    double t0 = now_ms();
+    double t0 = bench_now_ms();
 #pragma omp parallel for schedule(static)
     for (size_t i = 0; i < n; i++) a[i] = b[i] + 3.0 * c[i];
-    double t = now_ms() - t0;
+    double t = bench_now_ms() - t0;
     if (t < best) best = t;
   }
   volatile double sink = a[n / 2];
@@ -89,9 +72,9 @@ static const config configs[] = {
 static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int reps,
                       int use_eigen, double bw, FILE *csv) {
   lam_domain *d = NULL;
-  double t0 = now_ms();
+  double t0 = bench_now_ms();
   int st = lam_domain_new(ctx, &d, m, NULL);
-  double t_dom = now_ms() - t0;
+  double t_dom = bench_now_ms() - t0;
   if (st < 0) {
     fprintf(stderr, "%s: %s\n", label, lam_errmsg(ctx));
     return st;
@@ -213,7 +196,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     int n_ok = NOK[c];
     double nnzf = NNZF[c], *ta = TA[c], *tf = TF[c], *ts = TS[c];
     if (!n_ok) continue;
-    stat3 a = summarize(ta, n_ok), f = summarize(tf, n_ok), s = summarize(ts, n_ok);
+    bench_stats a = bench_summarize(ta, n_ok), f = bench_summarize(tf, n_ok), s = bench_summarize(ts, n_ok);
     double total = a.med + f.med + s.med;
     if (total < best_total) best_total = total;
     if (c == 0) engine_total = total;

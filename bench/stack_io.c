@@ -31,32 +31,7 @@
 #include <time.h>
 #include <unistd.h>
 
-static double now_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-static double cpu_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-typedef struct {
-  double med, lo, hi;
-} stats;
-
-static stats summarize(double *t, int n) {
-  qsort(t, (size_t)n, sizeof *t, cmp_double);
-  stats s = {n % 2 ? t[n / 2] : 0.5 * (t[n / 2 - 1] + t[n / 2]), t[0], t[n - 1]};
-  return s;
-}
+#include "bench.h"
 
 static double file_mb(const char *path) {
   struct stat sb;
@@ -92,13 +67,13 @@ static double payload_mb(const lam_stack *s) {
 }
 
 /* Plain fwrite + fsync, then fread, of n bytes: the anchor. */
-static void anchor(const char *path, size_t n, int reps, stats *w, stats *r) {
+static void anchor(const char *path, size_t n, int reps, bench_stats *w, bench_stats *r) {
   char *buf = malloc(n);
   double tw[64], tr[64];
   if (!buf) return;
   memset(buf, 0x5a, n);
   for (int k = 0; k < reps; k++) {
-    double t0 = now_ms();
+    double t0 = bench_now_ms();
     FILE *f = fopen(path, "wb");
     if (f) {
       fwrite(buf, 1, n, f);
@@ -106,19 +81,19 @@ static void anchor(const char *path, size_t n, int reps, stats *w, stats *r) {
       fsync(fileno(f));
       fclose(f);
     }
-    tw[k] = now_ms() - t0;
-    t0 = now_ms();
+    tw[k] = bench_now_ms() - t0;
+    t0 = bench_now_ms();
     f = fopen(path, "rb");
     if (f) {
       if (fread(buf, 1, n, f) != n) fprintf(stderr, "short read of %s\n", path);
       fclose(f);
     }
-    tr[k] = now_ms() - t0;
+    tr[k] = bench_now_ms() - t0;
   }
   unlink(path);
   free(buf);
-  *w = summarize(tw, reps);
-  *r = summarize(tr, reps);
+  *w = bench_summarize(tw, reps);
+  *r = bench_summarize(tr, reps);
 }
 
 /* Full rebuilds of s and of its float32 file; max vertex error / diagonal.
@@ -164,7 +139,7 @@ int main(int argc, char **argv) {
   lam_mesh *m = NULL;
   lam_stack *s = NULL;
   double *A1 = NULL, *A2 = NULL, *A3 = NULL;
-  double t0 = now_ms();
+  double t0 = bench_now_ms();
   if (lam_mesh_bumpy_sphere(ctx, &m, level, 0.2)) return fail(ctx, "mesh");
   A1 = displaced(m, m->V, 0, 0.04);
   A2 = A1 ? displaced(m, A1, 1, 0.5) : NULL;
@@ -177,7 +152,7 @@ int main(int argc, char **argv) {
     return fail(ctx, "stack");
   printf("stack: bumpy sphere level %d, %d vertices, %d triangles, %d levels (built in %.0f ms, "
          "%d threads)\n",
-         level, m->nv, m->nf, s->nlev, now_ms() - t0, lam_ctx_threads(ctx));
+         level, m->nv, m->nf, s->nlev, bench_now_ms() - t0, lam_ctx_threads(ctx));
 
   const char *tmp = getenv("TMPDIR");
   char dir[4096], path[4200], p32[4200], pdec[4200];
@@ -193,11 +168,11 @@ int main(int argc, char **argv) {
   /* the domain rebuild every read includes */
   double td[64];
   for (int r = 0; r < reps; r++) {
-    double d0 = now_ms();
+    double d0 = bench_now_ms();
     if (lam__stack_init_domain(ctx, s) < 0) return fail(ctx, "domain");
-    td[r] = now_ms() - d0;
+    td[r] = bench_now_ms() - d0;
   }
-  stats dom = summarize(td, reps);
+  bench_stats dom = bench_summarize(td, reps);
   printf("domain rebuild from the base (part of every read): %.0f ms median\n", dom.med);
   printf("folder %s; %d writes and reads per row, medians (min - max)\n\n", dir, reps);
 
@@ -221,22 +196,22 @@ int main(int argc, char **argv) {
     if (k == 0) mb_dense = mb;
     double tw[64], cw[64], tr[64], cr[64];
     for (int r = 0; r < reps && !rc; r++) {
-      double w0 = now_ms(), c0 = cpu_ms();
+      double w0 = bench_now_ms(), c0 = bench_cpu_ms();
       if (lam_stack_write(ctx, s, path, &wo)) rc = fail(ctx, "write");
-      tw[r] = now_ms() - w0;
-      cw[r] = cpu_ms() - c0;
+      tw[r] = bench_now_ms() - w0;
+      cw[r] = bench_cpu_ms() - c0;
     }
     for (int r = 0; r < reps && !rc; r++) {
       lam_stack *in = NULL;
-      double r0 = now_ms(), c0 = cpu_ms();
+      double r0 = bench_now_ms(), c0 = bench_cpu_ms();
       if (lam_stack_read(ctx, &in, path) < 0) rc = fail(ctx, "read");
-      tr[r] = now_ms() - r0;
-      cr[r] = cpu_ms() - c0;
+      tr[r] = bench_now_ms() - r0;
+      cr[r] = bench_cpu_ms() - c0;
       lam_stack_free(in);
     }
     if (rc) break;
-    stats w = summarize(tw, reps), c = summarize(cw, reps), r = summarize(tr, reps),
-          rc_ = summarize(cr, reps);
+    bench_stats w = bench_summarize(tw, reps), c = bench_summarize(cw, reps), r = bench_summarize(tr, reps),
+          rc_ = bench_summarize(cr, reps);
     printf("%-22s %8.1f %8.1f %9.0f %9.0f - %9.0f %8.0f %8.0f %9.0f %9.0f - %9.0f %8.0f %8.0f "
            "%9.0f\n",
            cfg[k].label, mb, file_mb(path), w.med, w.lo, w.hi, mb / (w.med * 1e-3),
@@ -252,7 +227,7 @@ int main(int argc, char **argv) {
   }
   for (int j = 0; j < s->nlev && !rc; j++) lam_stack_set_sparse(ctx, s, j, 0, 0);
   if (!rc) {
-    stats aw, ar;
+    bench_stats aw, ar;
     char raw[4200];
     snprintf(raw, sizeof raw, "%s/raw.bin", dir);
     anchor(raw, (size_t)(mb_dense * 1e6), reps, &aw, &ar);
@@ -268,7 +243,7 @@ int main(int argc, char **argv) {
     lam_stack *s32 = NULL;
     size_t n = 3 * (size_t)m->nv;
     double *X = malloc(n * sizeof *X), *Y = malloc(n * sizeof *Y);
-    double c0 = now_ms();
+    double c0 = bench_now_ms();
     if (!X || !Y || lam_stack_read(ctx, &s32, p32) < 0 ||
         lam_stack_compose(ctx, s, NULL, X, NULL) < 0 ||
         lam_stack_compose(ctx, s32, NULL, Y, NULL) < 0) {
@@ -282,7 +257,7 @@ int main(int argc, char **argv) {
       char label[64];
       snprintf(label, sizeof label, "this stack (level %d), 3", level);
       printf("%-28s %8d %8d %12.3g %14.3g   (%.0f ms)\n", label, m->nv, m->nf, e32 / diag,
-             e64 / diag, now_ms() - c0);
+             e64 / diag, bench_now_ms() - c0);
     }
     free(X);
     free(Y);

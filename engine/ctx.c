@@ -106,14 +106,15 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
   return code;
 }
 
-/* Large per-triangle arrays are touched once per rebuild, and on these VMs
- * faulting in fresh 4 KiB pages costs more than the kernels that fill them
- * (a 3-level compose at 1.3 M triangles allocates ~280 MB). Blocks of 4 MiB
- * and more are therefore 2 MiB-aligned and advised to use transparent huge
- * pages; they stay ordinary free()-able blocks. */
+/* Large arrays are touched once right after allocation, and on these VMs
+ * faulting in fresh 4 KiB pages costs more than the work that fills them
+ * (a 3-level compose at 1.3 M triangles allocates ~280 MB; a third of a
+ * binary PLY read was page faults). Blocks of 4 MiB and more are therefore
+ * 2 MiB-aligned and advised to use transparent huge pages; they stay
+ * ordinary free()-able blocks. */
 #define LAM__HUGE_MIN ((size_t)4 << 20)
 
-static void *lam__big(size_t bytes) {
+void *lam__huge_malloc(size_t bytes) {
   if (bytes < LAM__HUGE_MIN) return malloc(bytes ? bytes : 1);
   void *p = NULL;
   if (posix_memalign(&p, (size_t)2 << 20, bytes)) return NULL;
@@ -121,10 +122,19 @@ static void *lam__big(size_t bytes) {
   return p;
 }
 
+void *lam__huge_calloc(size_t n, size_t sz) {
+  size_t bytes;
+  if (lam__mul(n, sz, &bytes)) return NULL;
+  if (bytes < LAM__HUGE_MIN) return calloc(n ? n : 1, sz ? sz : 1);
+  void *p = lam__huge_malloc(bytes);
+  if (p) memset(p, 0, bytes);
+  return p;
+}
+
 void *lam__alloc(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
   size_t bytes;
   void *p = NULL;
-  if (lam__mul(n, sz, &bytes) == 0) p = lam__big(bytes);
+  if (lam__mul(n, sz, &bytes) == 0) p = lam__huge_malloc(bytes);
   if (!p)
     LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating %s (%zu x %zu bytes)",
               what, n, sz);
@@ -132,12 +142,7 @@ void *lam__alloc(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
 }
 
 void *lam__calloc(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
-  size_t bytes;
-  void *p = NULL;
-  if (lam__mul(n, sz, &bytes) == 0) {
-    if (bytes < LAM__HUGE_MIN) p = calloc(n ? n : 1, sz ? sz : 1);
-    else if ((p = lam__big(bytes))) memset(p, 0, bytes);
-  }
+  void *p = lam__huge_calloc(n, sz);
   if (!p)
     LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating %s (%zu x %zu bytes)",
               what, n, sz);

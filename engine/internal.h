@@ -44,6 +44,10 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
  * failure (then the ctx has LAM_ENOMEM with what was asked for). */
 void *lam__alloc(lam_ctx *ctx, size_t n, size_t sz, const char *what);
 void *lam__calloc(lam_ctx *ctx, size_t n, size_t sz, const char *what);
+/* malloc / calloc that give blocks of 4 MiB and more transparent huge pages
+ * (engine/ctx.c says why); NULL on failure or overflow; free() frees. */
+void *lam__huge_malloc(size_t bytes);
+void *lam__huge_calloc(size_t n, size_t sz);
 /* a*b without overflow: returns 0 and sets *out, or -1 on overflow. */
 static inline int lam__mul(size_t a, size_t b, size_t *out) {
   if (a && b > (size_t)-1 / a) return -1;

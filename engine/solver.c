@@ -33,7 +33,6 @@
 #include <omp.h>
 #include <pthread.h>
 #include <stdio.h>
-#include <sys/mman.h>
 
 /* AUTO rules, set by bench/solver.c on this kind of machine (2 cores,
  * OpenBLAS, analyze + factor + solve of 3 columns, median of 5, ms):
@@ -176,31 +175,13 @@ static void threads_end(thr_save t) {
  * (measured: bunny00 simplicial factor 111 -> 62 ms, 127 -> 92 ms with
  * 2 MiB pages). SuiteSparse takes its allocator from the process-wide
  * SuiteSparse_config, so large blocks are given transparent huge pages
- * there, once per process; small ones stay with malloc. Blocks stay
- * free()-able, so CHOLMOD's realloc/free keep working unchanged.
- * LAMINA_NO_HUGEPAGES=1 in the environment turns this off. */
-#define LAM__HUGE_MIN (4u << 20)
-
-static void *huge_malloc(size_t n) {
-  if (n < LAM__HUGE_MIN) return malloc(n);
-  void *p = NULL;
-  if (posix_memalign(&p, 2u << 20, n)) return NULL;
-  madvise(p, n, MADV_HUGEPAGE); /* advice only: failure is harmless */
-  return p;
-}
-
-static void *huge_calloc(size_t n, size_t sz) {
-  if (sz && n > (size_t)-1 / sz) return NULL;
-  if (n * sz < LAM__HUGE_MIN) return calloc(n, sz);
-  void *p = huge_malloc(n * sz);
-  if (p) memset(p, 0, n * sz);
-  return p;
-}
-
+ * there (lam__huge_malloc), once per process; small ones stay with malloc.
+ * Blocks stay free()-able, so CHOLMOD's realloc/free keep working
+ * unchanged. LAMINA_NO_HUGEPAGES=1 in the environment turns this off. */
 static void install_allocator(void) {
   if (getenv("LAMINA_NO_HUGEPAGES")) return; /* for A/B measurements */
-  SuiteSparse_config.malloc_func = huge_malloc;
-  SuiteSparse_config.calloc_func = huge_calloc;
+  SuiteSparse_config.malloc_func = lam__huge_malloc;
+  SuiteSparse_config.calloc_func = lam__huge_calloc;
 }
 
 static pthread_once_t lam__alloc_once = PTHREAD_ONCE_INIT;

@@ -8,14 +8,12 @@
  * counts against the bytes that follow before they allocate, so a tiny file
  * announcing 10^12 elements costs nothing.
  */
-#define _GNU_SOURCE /* MADV_HUGEPAGE */
 #include "io/mesh_io.h"
 #include "io/atomic.h"
 
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -118,7 +116,7 @@ static int lam__load(lam_ctx *ctx, const char *path, char **buf, size_t *size) {
     goto cleanup;
   }
   size_t n = (size_t)sb.st_size, got = 0;
-  *buf = lam__alloc_big(ctx, n + 1, 1, "file contents");
+  *buf = lam__alloc(ctx, n + 1, 1, "file contents");
   if (!*buf) {
     st = LAM_ENOMEM;
     goto cleanup;
@@ -162,18 +160,6 @@ int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path, lam_mesh_forma
 
 /* ---- shared reader helpers ---------------------------------------------- */
 
-void *lam__alloc_big(lam_ctx *ctx, size_t n, size_t sz, const char *what) {
-  void *p = lam__alloc(ctx, n, sz, what);
-#ifdef MADV_HUGEPAGE
-  const uintptr_t huge = (uintptr_t)2 << 20;
-  if (p && n * sz >= 2 * huge) { /* lam__alloc checked n * sz */
-    uintptr_t a = ((uintptr_t)p + huge - 1) & ~(huge - 1), b = ((uintptr_t)p + n * sz) & ~(huge - 1);
-    if (b > a) madvise((void *)a, b - a, MADV_HUGEPAGE); /* a hint: failure is fine */
-  }
-#endif
-  return p;
-}
-
 int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
   if (t->n + more <= t->cap) return LAM_OK;
   if (t->n + more > (size_t)INT32_MAX || t->n + more < t->n)
@@ -181,7 +167,7 @@ int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
   size_t cap = t->cap < 1024 ? 1024 : t->cap;
   while (cap < t->n + more) cap *= 2;
   if (cap > (size_t)INT32_MAX) cap = (size_t)INT32_MAX;
-  int32_t *F = lam__alloc_big(ctx, 3 * cap, sizeof *F, "faces");
+  int32_t *F = lam__alloc(ctx, 3 * cap, sizeof *F, "faces");
   if (!F) return LAM_ENOMEM;
   if (t->n) memcpy(F, t->F, 3 * t->n * sizeof *F);
   free(t->F);
@@ -230,7 +216,7 @@ cleanup:
   return st;
 }
 
-char *lam__fmt_int(char *p, int64_t v) {
+static char *fmt_int(char *p, int64_t v) {
   char tmp[24];
   int n = 0;
   uint64_t u = v < 0 ? (uint64_t)0 - (uint64_t)v : (uint64_t)v;
@@ -241,6 +227,26 @@ char *lam__fmt_int(char *p, int64_t v) {
   if (v < 0) *p++ = '-';
   while (n) *p++ = tmp[--n];
   return p;
+}
+
+void lam__write_text_body(FILE *fp, const lam_mesh *m, const char *vtag, char ftag, int base) {
+  /* %.17g round-trips every double exactly */
+  for (int32_t i = 0; i < m->nv; i++) {
+    const double *v = m->V + 3 * (size_t)i;
+    fprintf(fp, "%s%.17g %.17g %.17g\n", vtag, v[0], v[1], v[2]);
+  }
+  char line[80];
+  for (int32_t f = 0; f < m->nf; f++) {
+    const int32_t *t = m->F + 3 * (size_t)f;
+    char *p = line;
+    *p++ = ftag;
+    for (int c = 0; c < 3; c++) {
+      *p++ = ' ';
+      p = fmt_int(p, (int64_t)t[c] + base);
+    }
+    *p++ = '\n';
+    fwrite(line, 1, (size_t)(p - line), fp);
+  }
 }
 
 /* ---- writing ------------------------------------------------------------- */

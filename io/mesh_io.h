@@ -44,12 +44,6 @@ int lam__write_stl(lam_ctx *ctx, const lam_mesh *m, FILE *fp);
 
 /* ---- shared reader helpers -------------------------------------------- */
 
-/* lam__alloc for the big arrays of a read (file buffer, V, F): beyond a few
- * MiB it asks for transparent huge pages, as first-touch page faults on
- * fresh memory cost more than parsing a binary file (measured: a third of
- * a binary PLY read in 4 KiB faults on these VMs). Freed with free(). */
-void *lam__alloc_big(lam_ctx *ctx, size_t n, size_t sz, const char *what);
-
 /* Triangles being collected: F holds 3*n int32, room for cap triangles. */
 typedef struct lam__tris {
   int32_t *F;
@@ -90,7 +84,9 @@ static inline uint64_t lam__sat_add(uint64_t a, uint64_t b) {
   return a + b < a ? UINT64_MAX : a + b;
 }
 
-/* Writes a signed decimal integer at p (no terminator), returns the end. */
-char *lam__fmt_int(char *p, int64_t v);
+/* The text body shared by OFF and OBJ: one line "VTAG x y z" per vertex
+ * (round-trip precision), then one line "FTAG i j k" per face with indices
+ * offset by base (0 for OFF, 1 for OBJ). */
+void lam__write_text_body(FILE *fp, const lam_mesh *m, const char *vtag, char ftag, int base);
 
 #endif

@@ -59,7 +59,7 @@ int lam__read_obj(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
                    (long long)nvl);
     goto cleanup;
   }
-  V = lam__alloc_big(ctx, 3 * (size_t)nvl, sizeof *V, "vertices");
+  V = lam__alloc(ctx, 3 * (size_t)nvl, sizeof *V, "vertices");
   if (!V) {
     st = LAM_ENOMEM;
     goto cleanup;
@@ -195,22 +195,6 @@ cleanup:
 
 int lam__write_obj(lam_ctx *ctx, const lam_mesh *m, FILE *fp) {
   fprintf(fp, "# lamina: %d vertices, %d triangles\n", m->nv, m->nf);
-  /* %.17g round-trips every double exactly */
-  for (int32_t i = 0; i < m->nv; i++) {
-    const double *v = m->V + 3 * (size_t)i;
-    fprintf(fp, "v %.17g %.17g %.17g\n", v[0], v[1], v[2]);
-  }
-  char line[80];
-  for (int32_t f = 0; f < m->nf; f++) {
-    const int32_t *t = m->F + 3 * (size_t)f;
-    char *p = line;
-    *p++ = 'f';
-    for (int c = 0; c < 3; c++) {
-      *p++ = ' ';
-      p = lam__fmt_int(p, (int64_t)t[c] + 1);
-    }
-    *p++ = '\n';
-    fwrite(line, 1, (size_t)(p - line), fp);
-  }
+  lam__write_text_body(fp, m, "v ", 'f', 1);
   return LAM_OK;
 }

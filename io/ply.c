@@ -630,7 +630,7 @@ int lam__read_ply(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
                    (long long)h->e[h->iface].line);
     goto cleanup;
   }
-  o.V = lam__alloc_big(ctx, 3 * (size_t)o.nv, sizeof *o.V, "vertices");
+  o.V = lam__alloc(ctx, 3 * (size_t)o.nv, sizeof *o.V, "vertices");
   if (!o.V) {
     st = LAM_ENOMEM;
     goto cleanup;

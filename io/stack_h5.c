@@ -29,7 +29,6 @@
  * Threads: HDF5 1.10 is called from the calling thread only (io/h5_priv.h);
  * OpenMP threads only shuffle, compress and checksum memory.
  */
-#define _GNU_SOURCE /* MADV_HUGEPAGE */
 #include "engine/stack_priv.h"
 #include "io/atomic.h"
 #include "io/h5_priv.h"
@@ -40,7 +39,6 @@
 #include <math.h>
 #include <signal.h>
 #include <stdio.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -871,20 +869,6 @@ cleanup:
   return st;
 }
 
-/* Large arrays are filled once, right away: transparent huge pages (where
- * the system grants them on request) save one page fault per 4 KiB, which
- * costs ~35% of a read of a large stack on our virtual machines. */
-static void huge_pages(void *p, size_t n) {
-#ifdef MADV_HUGEPAGE
-  const uintptr_t H = (uintptr_t)2 << 20;
-  uintptr_t a = ((uintptr_t)p + H - 1) & ~(H - 1), e = ((uintptr_t)p + n) & ~(H - 1);
-  if (n >= 4 * H && e > a) madvise((void *)a, e - a, MADV_HUGEPAGE);
-#else
-  (void)p;
-  (void)n;
-#endif
-}
-
 typedef enum dkind { DK_F64, DK_REAL, DK_I32, DK_U8 } dkind; /* REAL: float64 or float32 */
 #define DIM_ANY ((hsize_t)-1)
 
@@ -971,7 +955,6 @@ static int rd_dset(rd *r, hid_t grp, const char *gpath, const char *name, dkind 
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  huge_pages(buf, count * msz);
   if (count) {
     /* Our parallel decoder for our own pipeline when no conversion but
      * float32 -> float64 is needed; else HDF5 converts and filters. */

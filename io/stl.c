@@ -70,8 +70,8 @@ static int stl_weld(lam_ctx *ctx, lam_mesh **out, const char *name, const double
   int st = LAM_OK;
   size_t cap = 1024;
   while (cap < nc / 2) cap *= 2;
-  int32_t *slot = lam__alloc_big(ctx, cap, sizeof *slot, "weld table");
-  double *V = lam__alloc_big(ctx, 3 * nc, sizeof *V, "vertices");
+  int32_t *slot = lam__alloc(ctx, cap, sizeof *slot, "weld table");
+  double *V = lam__alloc(ctx, 3 * nc, sizeof *V, "vertices");
   lam__tris tr = {0};
   if (!slot || !V) {
     st = LAM_ENOMEM;
@@ -100,7 +100,7 @@ static int stl_weld(lam_ctx *ctx, lam_mesh **out, const char *name, const double
         if ((size_t)nv + 1 > cap / 2) { /* grow and rehash, then insert */
           free(slot);
           cap *= 2;
-          slot = lam__alloc_big(ctx, cap, sizeof *slot, "weld table");
+          slot = lam__alloc(ctx, cap, sizeof *slot, "weld table");
           if (!slot) {
             st = LAM_ENOMEM;
             goto cleanup;
@@ -198,7 +198,7 @@ static int stl_push(lam_ctx *ctx, stl_corners *c, const double *p, const char *n
       return LAM_ERROR(ctx, LAM_ECOUNT, "%s:%lld: more than %d triangles", name,
                        (long long)line, INT32_MAX / 3);
     if (cap > limit) cap = limit;
-    double *C = lam__alloc_big(ctx, 3 * cap, sizeof *C, "corners");
+    double *C = lam__alloc(ctx, 3 * cap, sizeof *C, "corners");
     if (!C) return LAM_ENOMEM;
     if (c->nc) memcpy(C, c->C, 3 * c->nc * sizeof *C);
     free(c->C);

@@ -151,3 +151,49 @@ double fx_maxrel(const double *a, const double *b, size_t n) {
   for (size_t i = 0; i < n; i++) if (fabs(b[i]) > s) s = fabs(b[i]);
   return fx_maxabs(a, b, n) / s;
 }
+
+lam_ctx *fx_ctx_state(void **state) {
+  lam_device dev = *(const lam_device *)*state;
+  lam_ctx *ctx = fx_ctx(dev);
+  if (dev == LAM_DEVICE_CL) {
+    int st = lam_ctx_cl_init(ctx, NULL);
+    if (st != LAM_OK) fail_msg("OpenCL device unavailable: %s", lam_errmsg(ctx));
+  }
+  return ctx;
+}
+
+lam_domain *fx_domain(lam_ctx *ctx, const lam_mesh *m, const lam_domain_opts *o) {
+  lam_domain *d = NULL;
+  int st = lam_domain_new(ctx, &d, m, o);
+  if (st < 0) fail_msg("lam_domain_new: %s (%s)", lam_strerror(st), lam_errmsg(ctx));
+  assert_non_null(d);
+  return d;
+}
+
+double fx_urand(unsigned *s) {
+  *s = *s * 1103515245u + 12345u;
+  return ((*s >> 8) & 0xffffff) / (double)0x1000000 * 2 - 1;
+}
+
+void fx_smooth_field(const lam_mesh *m, double *Y) {
+  for (int32_t v = 0; v < m->nv; v++) {
+    const double *p = m->V + 3 * (size_t)v;
+    Y[3 * v] = sin(2 * p[0]) + p[1] * p[2];
+    Y[3 * v + 1] = cos(p[1] + p[2]) - 0.5 * p[0];
+    Y[3 * v + 2] = p[0] * p[0] - p[2] + 0.3 * sin(3 * p[1]);
+  }
+}
+
+lam_mesh *fx_needle_grid(lam_ctx *ctx) {
+  lam_mesh *m = NULL;
+  const double h = 1.0 / 8;
+  assert_int_equal(lam_mesh_grid(ctx, &m, 9, 0.0), LAM_OK);
+  for (int32_t v = 0; v < m->nv; v++) {
+    double *p = m->V + 3 * (size_t)v;
+    if (v / 9 == 4) {
+      p[0] += h / 2;
+      p[1] = 5 * h - 1e-4 + 1e-5 * (v % 3);
+    }
+  }
+  return m;
+}

@@ -32,6 +32,21 @@ lam_mesh *fx_two_comp(void);
 lam_mesh *fx_slivers(void);
 lam_mesh *fx_from_arrays(int32_t nv, const double *V, int32_t nf, const int32_t *F);
 
+/* A context on the device held in a cmocka prestate (a lam_device*), with
+ * the OpenCL device opened when it is LAM_DEVICE_CL; fails the test if it
+ * cannot be. Caller frees. */
+lam_ctx *fx_ctx_state(void **state);
+/* lam_domain_new that fails the test on an error (warnings pass). */
+lam_domain *fx_domain(lam_ctx *ctx, const lam_mesh *m, const lam_domain_opts *o);
+/* Deterministic uniform numbers in [-1, 1). */
+double fx_urand(unsigned *seed);
+/* Y (#V by 3): a smooth field of the positions that is not the mesh itself. */
+void fx_smooth_field(const lam_mesh *m, double *Y);
+/* A flat 9x9 grid whose row 4 is shifted by half a cell and pushed to 1e-4
+ * below row 5: its vertices sit almost on the midpoints of row 5's edges,
+ * giving needles (angles near 180 degrees) and caps (angles near 0). */
+lam_mesh *fx_needle_grid(lam_ctx *ctx);
+
 /* A mesh of CGAL's data set by file name ("fandisk.off"). Fails the test when
  * the data set is missing (setup.sh installs it), unless LAMINA_SKIP_CGAL=1,
  * where it returns NULL and the caller skips. */

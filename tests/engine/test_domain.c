@@ -13,56 +13,6 @@
 static const double pi = 3.14159265358979323846;
 static const lam_device dev_c = LAM_DEVICE_C, dev_cl = LAM_DEVICE_CL;
 
-static lam_ctx *ctx_of(void **state) {
-  lam_device dev = *(const lam_device *)*state;
-  lam_ctx *ctx = fx_ctx(dev);
-  if (dev == LAM_DEVICE_CL) {
-    int st = lam_ctx_cl_init(ctx, NULL);
-    if (st != LAM_OK) fail_msg("OpenCL device unavailable: %s", lam_errmsg(ctx));
-  }
-  return ctx;
-}
-
-static lam_domain *domain_of(lam_ctx *ctx, const lam_mesh *m, const lam_domain_opts *o) {
-  lam_domain *d = NULL;
-  int st = lam_domain_new(ctx, &d, m, o);
-  if (st < 0) fail_msg("lam_domain_new: %s (%s)", lam_strerror(st), lam_errmsg(ctx));
-  assert_non_null(d);
-  return d;
-}
-
-static double urand(unsigned *s) {
-  *s = *s * 1103515245u + 12345u;
-  return ((*s >> 8) & 0xffffff) / (double)0x1000000 * 2 - 1;
-}
-
-/* A smooth field that is not the mesh itself. */
-static void smooth_field(const lam_mesh *m, double *Y) {
-  for (int32_t v = 0; v < m->nv; v++) {
-    const double *p = m->V + 3 * (size_t)v;
-    Y[3 * v] = sin(2 * p[0]) + p[1] * p[2];
-    Y[3 * v + 1] = cos(p[1] + p[2]) - 0.5 * p[0];
-    Y[3 * v + 2] = p[0] * p[0] - p[2] + 0.3 * sin(3 * p[1]);
-  }
-}
-
-/* A flat grid whose row 4 is shifted by half a cell and pushed to 1e-4
- * below row 5: its vertices sit almost on the midpoints of row 5's edges,
- * giving needles (angles near 180 degrees) and caps (angles near 0). */
-static lam_mesh *needle_grid(lam_ctx *ctx) {
-  lam_mesh *m = NULL;
-  const double h = 1.0 / 8;
-  assert_int_equal(lam_mesh_grid(ctx, &m, 9, 0.0), LAM_OK);
-  for (int32_t v = 0; v < m->nv; v++) {
-    double *p = m->V + 3 * (size_t)v;
-    if (v / 9 == 4) {
-      p[0] += h / 2;
-      p[1] = 5 * h - 1e-4 + 1e-5 * (v % 3);
-    }
-  }
-  return m;
-}
-
 /* ---- geometry ------------------------------------------------------------ */
 
 static void check_geometry(const lam_domain *d, int expect_clamp_free) {
@@ -178,14 +128,14 @@ static void compare_with_twin(lam_ctx *ctx, const lam_domain *d) {
 }
 
 static void test_geometry(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *ms[4] = {NULL};
   assert_int_equal(lam_mesh_sphere(ctx, &ms[0], 3, 1.5), LAM_OK);
   assert_int_equal(lam_mesh_grid(ctx, &ms[1], 12, 0.3), LAM_OK);
   ms[2] = fx_cone();
   ms[3] = fx_slivers();
   for (int i = 0; i < 4; i++) {
-    lam_domain *d = domain_of(ctx, ms[i], NULL);
+    lam_domain *d = fx_domain(ctx, ms[i], NULL);
     check_geometry(d, i < 3);
     compare_with_twin(ctx, d);
     lam_domain_free(d);
@@ -195,8 +145,8 @@ static void test_geometry(void **state) {
 }
 
 static void test_needles_clamped_psd(void **state) {
-  lam_ctx *ctx = ctx_of(state);
-  lam_mesh *m = needle_grid(ctx);
+  lam_ctx *ctx = fx_ctx_state(state);
+  lam_mesh *m = fx_needle_grid(ctx);
   lam_domain *d = NULL;
   assert_int_equal(lam_domain_new(ctx, &d, m, NULL), LAM_WDEGENERATE);
   assert_non_null(strstr(lam_errmsg(ctx), "clamped"));
@@ -224,7 +174,7 @@ static void test_needles_clamped_psd(void **state) {
 static double sphere_area(lam_ctx *ctx, int level, double r) {
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_sphere(ctx, &m, level, r), LAM_OK);
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   double s = 0;
   for (int32_t f = 0; f < m->nf; f++) s += lam_domain_areas(d)[f];
   lam_domain_free(d);
@@ -233,7 +183,7 @@ static double sphere_area(lam_ctx *ctx, int level, double r) {
 }
 
 static void test_sphere_area(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   double r = 2, exact = 4 * pi * r * r;
   double e4 = exact - sphere_area(ctx, 4, r), e5 = exact - sphere_area(ctx, 5, r);
   /* inscribed: the deficit is positive, small, and second order in h */
@@ -243,12 +193,12 @@ static void test_sphere_area(void **state) {
 }
 
 static void test_translation(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL, *mt = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 2, 0.2), LAM_OK);
   assert_int_equal(lam_mesh_copy(ctx, &mt, m), LAM_OK);
   for (int32_t k = 0; k < 3 * m->nv; k++) mt->V[k] += 1e6;
-  lam_domain *d = domain_of(ctx, m, NULL), *dt = domain_of(ctx, mt, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL), *dt = fx_domain(ctx, mt, NULL);
   size_t nf = (size_t)m->nf;
   double *J = malloc(sizeof(double) * 9 * nf), *Jt = malloc(sizeof(double) * 9 * nf);
   double *Y = malloc(sizeof(double) * 3 * (size_t)m->nv);
@@ -257,7 +207,7 @@ static void test_translation(void **state) {
   double e = fx_maxrel(Jt, J, 9 * nf);
   assert_true(e < 1e-9);
   /* a field far from the origin too */
-  smooth_field(m, Y);
+  fx_smooth_field(m, Y);
   assert_int_equal(lam_domain_jacobian(ctx, d, Y, J), LAM_OK);
   for (int32_t k = 0; k < 3 * m->nv; k++) Y[k] += 1e6;
   assert_int_equal(lam_domain_jacobian(ctx, d, Y, Jt), LAM_OK);
@@ -308,13 +258,13 @@ static double *dense_reference(const lam_domain *d) {
 }
 
 static void test_stiffness(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *ms[3] = {fx_cone(), NULL, NULL};
   assert_int_equal(lam_mesh_grid(ctx, &ms[1], 7, 0.4), LAM_OK);
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &ms[2], 1, 0.3), LAM_OK);
   unsigned seed = 7;
   for (int i = 0; i < 3; i++) {
-    lam_domain *d = domain_of(ctx, ms[i], NULL);
+    lam_domain *d = fx_domain(ctx, ms[i], NULL);
     int32_t n = ms[i]->nv;
     double *D = dense_L(d), *R = dense_reference(d);
     double scale = 0;
@@ -328,7 +278,7 @@ static void test_stiffness(void **state) {
     }
     /* energy identity: x^T L x = sum_T A_T |J_T(x)|^2 */
     double *x = malloc(sizeof(double) * 3 * n), *J = malloc(sizeof(double) * 9 * ms[i]->nf);
-    for (int32_t k = 0; k < 3 * n; k++) x[k] = urand(&seed);
+    for (int32_t k = 0; k < 3 * n; k++) x[k] = fx_urand(&seed);
     assert_int_equal(lam_domain_jacobian(ctx, d, x, J), LAM_OK);
     double eL = 0, eJ = 0;
     for (int c = 0; c < 3; c++)
@@ -350,8 +300,8 @@ static void test_stiffness(void **state) {
 /* div(J(Y)) = L Y exactly, with or without clamping: the divergence uses the
  * element matrices of L (DESIGN §2), which is what makes P(J(Y)) = Y. */
 static void test_divergence_matches_L(void **state) {
-  lam_ctx *ctx = ctx_of(state);
-  lam_mesh *ms[3] = {needle_grid(ctx), fx_slivers(), NULL};
+  lam_ctx *ctx = fx_ctx_state(state);
+  lam_mesh *ms[3] = {fx_needle_grid(ctx), fx_slivers(), NULL};
   assert_int_equal(lam_mesh_grid(ctx, &ms[2], 10, 0.2), LAM_OK);
   for (int i = 0; i < 3; i++) {
     lam_domain *d = NULL;
@@ -360,7 +310,7 @@ static void test_divergence_matches_L(void **state) {
     int32_t n = ms[i]->nv;
     double *Y = malloc(sizeof(double) * 3 * n), *J = malloc(sizeof(double) * 9 * ms[i]->nf);
     double *b = malloc(sizeof(double) * 3 * n), *LY = calloc(3 * (size_t)n, sizeof(double));
-    smooth_field(ms[i], Y);
+    fx_smooth_field(ms[i], Y);
     assert_int_equal(lam_domain_jacobian(ctx, d, Y, J), LAM_OK);
     assert_int_equal(lam_domain_divergence(ctx, d, J, b), LAM_OK);
     for (int32_t v = 0; v < n; v++)
@@ -389,7 +339,7 @@ static void test_divergence_matches_L(void **state) {
 /* ---- degenerate input, gauge, info ---------------------------------------- */
 
 static void test_slivers_info(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = fx_slivers();
   lam_domain *d = NULL;
   assert_int_equal(lam_domain_new(ctx, &d, m, NULL), LAM_WDEGENERATE);
@@ -423,7 +373,7 @@ static lam_mesh *shifted_sphere(lam_ctx *ctx, int level, double r, double dx) {
 }
 
 static void test_pins_islands(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   /* big sphere + an isolated vertex + tiny sphere (an island) + small sphere */
   lam_mesh *a = shifted_sphere(ctx, 2, 1, 0), *tiny = shifted_sphere(ctx, 1, 1e-12, 3);
   lam_mesh *small = shifted_sphere(ctx, 1, 1e-3, -3), *iso = NULL, *t1 = NULL, *t2 = NULL, *m = NULL;
@@ -464,7 +414,7 @@ static void test_pins_islands(void **state) {
 }
 
 static void test_errors(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_domain *d = NULL;
   lam_mesh *m = fx_cone();
   m->F[4] = 7;
@@ -515,7 +465,7 @@ static void test_copy_and_determinism(void **state) {
   assert_int_equal(lam_ctx_new(&c2, &co), LAM_OK);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(c1, &m, 3, 0.3), LAM_OK);
-  lam_domain *d1 = domain_of(c1, m, NULL), *d2 = domain_of(c2, m, NULL);
+  lam_domain *d1 = fx_domain(c1, m, NULL), *d2 = fx_domain(c2, m, NULL);
   m->V[0] += 1; /* the domain must not see this */
   assert_true(lam_domain_mesh(d1)->V[0] != m->V[0]);
   assert_int_equal(d1->info.nnz_L, d2->info.nnz_L);
@@ -529,7 +479,7 @@ static void test_copy_and_determinism(void **state) {
   double *W = malloc(sizeof(double) * 9 * (size_t)m->nf), *b1 = malloc(sizeof(double) * 3 * nv),
          *b2 = malloc(sizeof(double) * 3 * nv);
   unsigned seed = 3;
-  for (int32_t k = 0; k < 9 * m->nf; k++) W[k] = urand(&seed);
+  for (int32_t k = 0; k < 9 * m->nf; k++) W[k] = fx_urand(&seed);
   assert_int_equal(lam_domain_divergence(c1, d1, W, b1), LAM_OK);
   assert_int_equal(lam_domain_divergence(c2, d2, W, b2), LAM_OK);
   assert_memory_equal(b1, b2, sizeof(double) * 3 * nv);

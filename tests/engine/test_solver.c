@@ -12,58 +12,12 @@
 
 static const lam_device dev_c = LAM_DEVICE_C, dev_cl = LAM_DEVICE_CL;
 
-static lam_ctx *ctx_of(void **state) {
-  lam_device dev = *(const lam_device *)*state;
-  lam_ctx *ctx = fx_ctx(dev);
-  if (dev == LAM_DEVICE_CL) {
-    int st = lam_ctx_cl_init(ctx, NULL);
-    if (st != LAM_OK) fail_msg("OpenCL device unavailable: %s", lam_errmsg(ctx));
-  }
-  return ctx;
-}
-
-static lam_domain *domain_of(lam_ctx *ctx, const lam_mesh *m, const lam_domain_opts *o) {
-  lam_domain *d = NULL;
-  int st = lam_domain_new(ctx, &d, m, o);
-  if (st < 0) fail_msg("lam_domain_new: %s (%s)", lam_strerror(st), lam_errmsg(ctx));
-  assert_non_null(d);
-  return d;
-}
-
 static lam_solver *solver_of(lam_ctx *ctx, const lam_domain *d, const int32_t *pins,
                              int32_t npins, const lam_solver_opts *o) {
   lam_solver *s = NULL;
   int st = lam_solver_new(ctx, &s, d, pins, npins, o);
   if (st != LAM_OK) fail_msg("lam_solver_new: %s (%s)", lam_strerror(st), lam_errmsg(ctx));
   return s;
-}
-
-static double urand(unsigned *s) {
-  *s = *s * 1103515245u + 12345u;
-  return ((*s >> 8) & 0xffffff) / (double)0x1000000 * 2 - 1;
-}
-
-static void smooth_field(const lam_mesh *m, double *Y) {
-  for (int32_t v = 0; v < m->nv; v++) {
-    const double *p = m->V + 3 * (size_t)v;
-    Y[3 * v] = sin(2 * p[0]) + p[1] * p[2];
-    Y[3 * v + 1] = cos(p[1] + p[2]) - 0.5 * p[0];
-    Y[3 * v + 2] = p[0] * p[0] - p[2] + 0.3 * sin(3 * p[1]);
-  }
-}
-
-static lam_mesh *needle_grid(lam_ctx *ctx) {
-  lam_mesh *m = NULL;
-  const double h = 1.0 / 8;
-  assert_int_equal(lam_mesh_grid(ctx, &m, 9, 0.0), LAM_OK);
-  for (int32_t v = 0; v < m->nv; v++) {
-    double *p = m->V + 3 * (size_t)v;
-    if (v / 9 == 4) {
-      p[0] += h / 2;
-      p[1] = 5 * h - 1e-4 + 1e-5 * (v % 3);
-    }
-  }
-  return m;
 }
 
 /* P(J(Y)) on domain d through solver s, default pins at Y's values; returns
@@ -98,7 +52,7 @@ static double check_identity(lam_ctx *ctx, lam_mesh *m, const char *what) {
   lam_solver *s = solver_of(ctx, d, NULL, 0, NULL);
   double e = identity_on(ctx, d, s, m->V);
   double *Y = malloc(sizeof(double) * 3 * (size_t)m->nv);
-  smooth_field(m, Y);
+  fx_smooth_field(m, Y);
   double ey = identity_on(ctx, d, s, Y);
   lam_domain_info info;
   lam_domain_get_info(d, &info);
@@ -116,7 +70,7 @@ static double check_identity(lam_ctx *ctx, lam_mesh *m, const char *what) {
 /* ---- the Poisson identity ------------------------------------------------ */
 
 static void test_identity_generated(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL, *a = NULL, *b = NULL;
   assert_int_equal(lam_mesh_sphere(ctx, &m, 4, 1.3), LAM_OK);
   check_identity(ctx, m, "sphere");
@@ -141,11 +95,11 @@ static void test_identity_generated(void **state) {
 /* Dropped and clamped triangles: the identity holds because the divergence
  * is built from the same element matrices as L. */
 static void test_identity_degenerate(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = fx_slivers();
   check_identity(ctx, m, "fx_slivers");
   lam_mesh_free(m);
-  m = needle_grid(ctx);
+  m = fx_needle_grid(ctx);
   check_identity(ctx, m, "needle grid");
   lam_mesh_free(m);
   lam_ctx_free(ctx);
@@ -162,7 +116,7 @@ static const char *cgal_names[NCGAL] = {"fandisk.off", "bunny00.off", "ChineseDr
 static lam_mesh *cgal_cache[NCGAL]; /* read once for both devices */
 
 static void test_identity_cgal(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   for (int i = 0; i < NCGAL; i++) {
     if (!cgal_cache[i]) cgal_cache[i] = fx_cgal(cgal_names[i]);
     if (!cgal_cache[i]) {
@@ -184,10 +138,10 @@ static int free_cgal(void **state) {
 
 /* Three columns solved together equal three separate solves. */
 static void test_columns_together(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.2), LAM_OK);
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   /* a few pins, so the pin columns of L matter */
   const int32_t pins[] = {0, 17, 100, 333};
   lam_solver *s = solver_of(ctx, d, pins, 4, NULL);
@@ -196,8 +150,8 @@ static void test_columns_together(void **state) {
   double *b1 = calloc(3 * nv, sizeof(double)), *X1 = malloc(sizeof(double) * 3 * nv);
   double pp[12], pp1[12];
   unsigned seed = 11;
-  for (size_t k = 0; k < 3 * nv; k++) b[k] = urand(&seed);
-  for (int k = 0; k < 12; k++) pp[k] = urand(&seed);
+  for (size_t k = 0; k < 3 * nv; k++) b[k] = fx_urand(&seed);
+  for (int k = 0; k < 12; k++) pp[k] = fx_urand(&seed);
   double res;
   assert_int_equal(lam_solver_solve(ctx, s, b, pp, X, &res), LAM_OK);
   assert_true(res < 1e-12);
@@ -263,14 +217,14 @@ static void test_columns_together(void **state) {
 }
 
 static void test_kinds_orderings(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.3), LAM_OK);
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   size_t nv = (size_t)m->nv;
   double *W = malloc(sizeof(double) * 9 * (size_t)m->nf), *X0 = malloc(sizeof(double) * 3 * nv),
          *X = malloc(sizeof(double) * 3 * nv), *Y = malloc(sizeof(double) * 3 * nv);
-  smooth_field(m, Y);
+  fx_smooth_field(m, Y);
   assert_int_equal(lam_domain_jacobian(ctx, d, Y, W), LAM_OK);
   int first = 1;
   const lam_factor_kind kinds[] = {LAM_FACTOR_SIMPLICIAL, LAM_FACTOR_SUPERNODAL};
@@ -301,17 +255,17 @@ static void test_kinds_orderings(void **state) {
 }
 
 static void test_refactor(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL, *m2 = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.2), LAM_OK);
   assert_int_equal(lam_mesh_copy(ctx, &m2, m), LAM_OK);
   unsigned seed = 5;
-  for (int32_t k = 0; k < 3 * m2->nv; k++) m2->V[k] = 2.5 * m2->V[k] + 0.01 * urand(&seed);
-  lam_domain *d = domain_of(ctx, m, NULL), *d2 = domain_of(ctx, m2, NULL);
+  for (int32_t k = 0; k < 3 * m2->nv; k++) m2->V[k] = 2.5 * m2->V[k] + 0.01 * fx_urand(&seed);
+  lam_domain *d = fx_domain(ctx, m, NULL), *d2 = fx_domain(ctx, m2, NULL);
   size_t nv = (size_t)m->nv;
   double *b = malloc(sizeof(double) * 3 * nv), *X1 = malloc(sizeof(double) * 3 * nv),
          *X2 = malloc(sizeof(double) * 3 * nv);
-  for (size_t k = 0; k < 3 * nv; k++) b[k] = urand(&seed);
+  for (size_t k = 0; k < 3 * nv; k++) b[k] = fx_urand(&seed);
   double pp[3] = {1, 2, 3};
   for (int k = 0; k < 2; k++) {
     lam_solver_opts so;
@@ -344,7 +298,7 @@ static void test_refactor(void **state) {
 }
 
 static void test_refactor_mismatch(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL, *o = NULL, *p = NULL;
   assert_int_equal(lam_mesh_sphere(ctx, &m, 2, 1), LAM_OK);
   assert_int_equal(lam_mesh_sphere(ctx, &o, 3, 1), LAM_OK);
@@ -352,7 +306,7 @@ static void test_refactor_mismatch(void **state) {
   int32_t t = p->F[30]; /* same counts, one face re-wired */
   p->F[30] = p->F[31];
   p->F[31] = t;
-  lam_domain *d = domain_of(ctx, m, NULL), *dd = domain_of(ctx, o, NULL), *dp = domain_of(ctx, p, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL), *dd = fx_domain(ctx, o, NULL), *dp = fx_domain(ctx, p, NULL);
   lam_solver *s = solver_of(ctx, d, NULL, 0, NULL);
   assert_int_equal(lam_solver_refactor(ctx, s, dd), LAM_EMISMATCH);
   assert_int_equal(lam_solver_refactor(ctx, s, dp), LAM_EMISMATCH);
@@ -386,9 +340,9 @@ static void test_refactor_mismatch(void **state) {
 }
 
 static void test_bad_pins(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = fx_two_comp();
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   lam_solver *s = NULL;
   int32_t np;
   const int32_t *dp = lam_domain_pins(d, &np);
@@ -423,7 +377,7 @@ static void test_bad_pins(void **state) {
   assert_int_equal(lam_mesh_new(ctx, &iso, 1, 0), LAM_OK);
   iso->V[0] = iso->V[1] = iso->V[2] = 4;
   assert_int_equal(lam_mesh_concat(ctx, &ci, c, iso), LAM_OK);
-  d = domain_of(ctx, ci, NULL);
+  d = fx_domain(ctx, ci, NULL);
   const int32_t p0[] = {0};
   assert_int_equal(lam_solver_new(ctx, &s, d, p0, 1, NULL), LAM_EINVAL);
   assert_non_null(strstr(lam_errmsg(ctx), "vertex 7 is on no kept triangle"));
@@ -441,10 +395,10 @@ static void test_bad_pins(void **state) {
  * diagonal in the domain's L (no real mesh gives that: element matrices are
  * PSD after the clamp). */
 static void test_indefinite(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_grid(ctx, &m, 12, 0.2), LAM_OK);
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   int32_t v = 70;
   double *diag = &d->Lx[d->Lp[v + 1] - 1];
   double keep = *diag;
@@ -487,7 +441,7 @@ static void test_indefinite(void **state) {
 
 /* The tiny island is pinned whole; the identity holds on the rest. */
 static void test_island(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *a = NULL, *b = NULL, *m = NULL;
   assert_int_equal(lam_mesh_sphere(ctx, &a, 3, 1), LAM_OK);
   assert_int_equal(lam_mesh_sphere(ctx, &b, 1, 1e-12), LAM_OK);
@@ -509,7 +463,7 @@ static void test_island(void **state) {
 /* Far from the origin: the solve works relative to a pin of each component,
  * so an offset of 1e6 costs no more than the rounding of the coordinates. */
 static void test_far_from_origin(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.2), LAM_OK);
   for (int32_t k = 0; k < 3 * m->nv; k++) m->V[k] += 1e6;
@@ -520,9 +474,9 @@ static void test_far_from_origin(void **state) {
 
 /* The reduced matrix is lent as it was factorized. */
 static void test_matrix(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = fx_two_comp();
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   lam_domain_info info;
   lam_domain_get_info(d, &info);
   assert_true(info.geometry_ms >= 0 && info.assemble_ms >= 0);
@@ -564,10 +518,10 @@ static void test_matrix(void **state) {
 /* Screened system (M + tL) X = M Y: no pins needed, pins honoured when
  * given, the residual checked against the domain's L directly. */
 static void test_screened(void **state) {
-  lam_ctx *ctx = ctx_of(state);
+  lam_ctx *ctx = fx_ctx_state(state);
   lam_mesh *m = NULL;
   assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.3), LAM_OK);
-  lam_domain *d = domain_of(ctx, m, NULL);
+  lam_domain *d = fx_domain(ctx, m, NULL);
   int32_t nv = m->nv;
   double *mass = calloc((size_t)nv, sizeof(double)), *b = malloc(sizeof(double) * 3 * nv);
   double *X = malloc(sizeof(double) * 3 * nv), *r = malloc(sizeof(double) * 3 * nv);
