@@ -1,9 +1,3 @@
-target_sources(lamina_engine PRIVATE
-  ctx.c
-  mesh.c
-  topology.c
-  domain.c
-  solver.c
-  stack.c
-  decompose.c
-  region.c)
+# engine/ — every *.c here is part of the engine library.
+file(GLOB LAM_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)
+target_sources(lamina_engine PRIVATE ${LAM_ENGINE_SOURCES})

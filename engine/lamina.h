@@ -589,6 +589,23 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path);
  * LAM_EUNSUPPORTED, LAM_EINDEX, LAM_ENOMEM. */
 int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 
+/* ------------------------------------------------------------------------ */
+/* Smoothers and decomposition recipes (engine/smooth.c, DESIGN.md §6)       */
+/* ------------------------------------------------------------------------ */
+
+/* ------------------------------------------------------------------------ */
+/* Deforming the base (engine/deform.c, DESIGN.md §5)                        */
+/* ------------------------------------------------------------------------ */
+
+/* ------------------------------------------------------------------------ */
+/* Displacement baseline and quality metrics (engine/baseline.c,            */
+/* engine/metrics.c, DESIGN.md §8)                                           */
+/* ------------------------------------------------------------------------ */
+
+/* ------------------------------------------------------------------------ */
+/* Re-targeting onto compatible targets (engine/retarget.c, DESIGN.md §7)    */
+/* ------------------------------------------------------------------------ */
+
 #ifdef __cplusplus
 }
 #endif

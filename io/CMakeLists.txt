@@ -1,12 +1,3 @@
-# io/ — mesh file formats (OFF, OBJ, PLY, STL), atomic file writing.
-target_sources(lamina_engine PRIVATE
-  mesh_io.c
-  textscan.c
-  atomic.c
-  off.c
-  obj.c
-  ply.c
-  stl.c
-  stack_h5.c
-  vtkhdf.c
-  idlist.c)
+# io/ — mesh file formats, HDF5 stacks, VTKHDF, atomic file writing: every *.c here.
+file(GLOB LAM_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)
+target_sources(lamina_engine PRIVATE ${LAM_IO_SOURCES})

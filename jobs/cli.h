@@ -36,6 +36,25 @@ extern const char lam_cli_common_help[];
 
 double lam_cli_now_ms(void); /* monotonic milliseconds */
 
+/* jobs/args.c: value parsers return 0 on success, -1 on a bad value. */
+int lam_cli_parse_long(const char *s, long lo, long hi, long *out);
+int lam_cli_parse_double(const char *s, double *out);     /* finite only */
+int lam_cli_parse_doubles(const char *s, double *v, int n); /* exactly n, "a,b,c" */
+int lam_cli_parse_int_list(const char *s, int **out, int *n); /* *out: free() */
+int lam_cli_parse_assign(const char *s, int *j, double *val); /* "J=VALUE" */
+/* Region spec: sphere:x,y,z,r | box:x0,y0,z0,x1,y1,z1 | faces:FILE |
+ * vertices:FILE. For the list kinds *ids_path points into spec (read it with
+ * lam_idlist_read); r->ids stays NULL. falloff is left 0. */
+int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path);
+int lam_cli_ends_with(const char *s, const char *suffix); /* case-insensitive */
+void lam_cli_common_init(lam_cli_common *c);
+/* lam_ctx_new with the common options; prints the error; returns an exit code. */
+int lam_cli_make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx);
+/* "lamina CMD: FILE: <ctx message>" for errors on data already read. */
+int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status);
+/* Prints a warning's message as a note (st > 0 only). */
+void lam_cli_note(const char *cmd, lam_ctx *ctx, int st);
+
 int lam_cmd_info(int argc, char **argv);
 int lam_cmd_rebuild(int argc, char **argv);
 /* jobs/cli_stack.c */

@@ -13,121 +13,6 @@
 #include <string.h>
 #include <sys/stat.h>
 
-/* ---- parsing helpers ------------------------------------------------------ */
-
-static int parse_long(const char *s, long lo, long hi, long *out) {
-  char *end;
-  errno = 0;
-  long v = strtol(s, &end, 10);
-  if (!*s || *end || errno || v < lo || v > hi) return -1;
-  *out = v;
-  return 0;
-}
-
-static int parse_double(const char *s, double *out) {
-  char *end;
-  errno = 0;
-  double v = strtod(s, &end);
-  if (!*s || *end || errno || !isfinite(v)) return -1;
-  *out = v;
-  return 0;
-}
-
-/* Exactly n comma-separated finite numbers. */
-static int parse_doubles(const char *s, double *v, int n) {
-  char buf[512];
-  if (strlen(s) >= sizeof buf) return -1;
-  strcpy(buf, s);
-  char *p = buf;
-  for (int k = 0; k < n; k++) {
-    char *c = strchr(p, ',');
-    if ((c != NULL) != (k + 1 < n)) return -1;
-    if (c) *c = 0;
-    if (parse_double(p, &v[k])) return -1;
-    p = c ? c + 1 : p;
-  }
-  return 0;
-}
-
-/* Comma-separated non-negative integers; *out is the caller's (free()). */
-static int parse_int_list(const char *s, int **out, int *n) {
-  *out = NULL;
-  *n = 0;
-  size_t cnt = 1;
-  for (const char *p = s; *p; p++)
-    cnt += *p == ',';
-  int *v = malloc(cnt * sizeof *v);
-  if (!v) return -1;
-  const char *p = s;
-  for (size_t k = 0; k < cnt; k++) {
-    const char *c = strchr(p, ',');
-    size_t len = c ? (size_t)(c - p) : strlen(p);
-    char tmp[32];
-    long x;
-    if (len == 0 || len >= sizeof tmp) goto bad;
-    memcpy(tmp, p, len);
-    tmp[len] = 0;
-    if (parse_long(tmp, 0, 1 << 20, &x)) goto bad;
-    v[k] = (int)x;
-    p = c ? c + 1 : p + len;
-  }
-  *out = v;
-  *n = (int)cnt;
-  return 0;
-bad:
-  free(v);
-  return -1;
-}
-
-/* "J=VALUE" */
-static int parse_assign(const char *s, int *j, double *val) {
-  const char *eq = strchr(s, '=');
-  char tmp[32];
-  long x;
-  if (!eq || (size_t)(eq - s) >= sizeof tmp || eq == s) return -1;
-  memcpy(tmp, s, (size_t)(eq - s));
-  tmp[eq - s] = 0;
-  if (parse_long(tmp, 0, 1 << 20, &x) || parse_double(eq + 1, val)) return -1;
-  *j = (int)x;
-  return 0;
-}
-
-static int ends_with(const char *s, const char *suffix) {
-  size_t a = strlen(s), b = strlen(suffix);
-  if (a < b) return 0;
-  for (size_t i = 0; i < b; i++) {
-    char c = s[a - b + i];
-    if (c >= 'A' && c <= 'Z') c = (char)(c - 'A' + 'a');
-    if (c != suffix[i]) return 0;
-  }
-  return 1;
-}
-
-/* Makes the context of a command. */
-static int make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx) {
-  int st = lam_ctx_new(ctx, &c->ctx);
-  if (st) return lam_cli_fail(cmd, *ctx, st);
-  return LAM_EXIT_OK;
-}
-
-static void common_init(lam_cli_common *c) {
-  lam_ctx_opts_default(&c->ctx);
-  lam_solver_opts_default(&c->solver);
-}
-
-/* Prints "lamina CMD: FILE: <ctx message>" for errors whose message does not
- * name the file (operations on data already read); returns the exit code. */
-static int fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status) {
-  const char *msg = lam_errmsg(ctx);
-  fprintf(stderr, "lamina %s: %s: %s\n", cmd, file, *msg ? msg : lam_strerror(status));
-  return lam_cli_exit_code(status);
-}
-
-/* Prints a warning's message as a note (the command still succeeds). */
-static void note(const char *cmd, lam_ctx *ctx, int st) {
-  if (st > 0) fprintf(stderr, "lamina %s: note: %s\n", cmd, lam_errmsg(ctx));
-}
-
 static void print_levels(const lam_stack *s) {
   int n = lam_stack_nlevels(s);
   printf("levels: %d\n", n);
@@ -177,7 +62,7 @@ int lam_cmd_decompose(int argc, char **argv) {
   double t_rel = 1.0;
   lam_stack_write_opts wo = {0, 4};
   lam_cli_common c;
-  common_init(&c);
+  lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
@@ -190,10 +75,10 @@ int lam_cmd_decompose(int argc, char **argv) {
       if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a file name", a);
       out = argv[i];
     } else if (!strcmp(a, "--passes")) {
-      if (++i >= argc || parse_long(argv[i], 1, 64, &passes))
+      if (++i >= argc || lam_cli_parse_long(argv[i], 1, 64, &passes))
         return lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
     } else if (!strcmp(a, "--t")) {
-      if (++i >= argc || parse_double(argv[i], &t_rel) || !(t_rel > 0))
+      if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) || !(t_rel > 0))
         return lam_cli_usage_error(cmd, "--t needs a positive number");
     } else if (!strcmp(a, "--f32")) {
       wo.f32 = 1;
@@ -212,16 +97,16 @@ int lam_cmd_decompose(int argc, char **argv) {
   lam_mesh *m = NULL;
   lam_stack *s = NULL;
   double *X = NULL;
-  int st = make_ctx(cmd, &c, &ctx);
+  int st = lam_cli_make_ctx(cmd, &c, &ctx);
   if (st) return st;
   double t0 = lam_cli_now_ms();
   if ((st = lam_mesh_read(ctx, &m, path, LAM_FMT_AUTO, NULL)) < 0) goto done;
   int dst = lam_decompose_implicit(ctx, &s, m, (int)passes, t_rel);
   if ((st = dst) < 0) {
-    st = fail_file(cmd, path, ctx, st);
+    st = lam_cli_fail_file(cmd, path, ctx, st);
     goto cleanup;
   }
-  note(cmd, ctx, dst);
+  lam_cli_note(cmd, ctx, dst);
   double t_dec = lam_cli_now_ms() - t0;
   X = malloc(sizeof(double) * 3 * (size_t)m->nv);
   if (!X) {
@@ -232,7 +117,7 @@ int lam_cmd_decompose(int argc, char **argv) {
   lam_compose_stats cs;
   t0 = lam_cli_now_ms();
   if ((st = lam_stack_compose(ctx, s, NULL, X, &cs)) < 0) {
-    st = fail_file(cmd, path, ctx, st);
+    st = lam_cli_fail_file(cmd, path, ctx, st);
     goto cleanup;
   }
   double t_comp = lam_cli_now_ms() - t0;
@@ -274,7 +159,7 @@ int lam_cmd_encode(int argc, char **argv) {
   int np = 0;
   lam_stack_write_opts wo = {0, 4};
   lam_cli_common c;
-  common_init(&c);
+  lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
@@ -302,16 +187,16 @@ int lam_cmd_encode(int argc, char **argv) {
   lam_ctx *ctx = NULL;
   lam_mesh *b = NULL, *d = NULL;
   lam_stack *s = NULL;
-  int st = make_ctx(cmd, &c, &ctx);
+  int st = lam_cli_make_ctx(cmd, &c, &ctx);
   if (st) return st;
   if ((st = lam_mesh_read(ctx, &b, paths[0], LAM_FMT_AUTO, NULL)) < 0) goto done;
   if ((st = lam_mesh_read(ctx, &d, paths[1], LAM_FMT_AUTO, NULL)) < 0) goto done;
   int est = lam_encode_base_first(ctx, &s, b, d);
   if ((st = est) < 0) {
-    st = fail_file(cmd, paths[1], ctx, st);
+    st = lam_cli_fail_file(cmd, paths[1], ctx, st);
     goto cleanup;
   }
-  note(cmd, ctx, est);
+  lam_cli_note(cmd, ctx, est);
   if ((st = lam_stack_write(ctx, s, out, &wo)) < 0) goto done;
   printf("base: %s\ndetail: %s\nvertices: %d  faces: %d\n", paths[0], paths[1], b->nv, b->nf);
   print_levels(s);
@@ -376,7 +261,7 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
   memset(o, 0, sizeof *o);
   o->nlevels = -1;
   o->mode = LAM_DEFORM_AREA;
-  common_init(&o->c);
+  lam_cli_common_init(&o->c);
   o->wts = calloc((size_t)argc, sizeof *o->wts);
   o->masks = calloc((size_t)argc, sizeof *o->masks);
   o->invs = calloc((size_t)argc, sizeof *o->invs);
@@ -398,12 +283,12 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
     } else if (!strcmp(a, "--levels")) {
       free(o->levels);
       o->levels = NULL;
-      if (++i >= argc || parse_int_list(argv[i], &o->levels, &o->nlevels))
+      if (++i >= argc || lam_cli_parse_int_list(argv[i], &o->levels, &o->nlevels))
         return lam_cli_usage_error(cmd, "--levels needs a list of level indices like 0,2");
     } else if (!strcmp(a, "--weight") || !strcmp(a, "--mask")) {
       int mask = !strcmp(a, "--mask");
       assign *x = mask ? &o->masks[o->nm] : &o->wts[o->nw];
-      if (++i >= argc || parse_assign(argv[i], &x->j, &x->v) || (mask && x->v != 0 && x->v != 1))
+      if (++i >= argc || lam_cli_parse_assign(argv[i], &x->j, &x->v) || (mask && x->v != 0 && x->v != 1))
         return lam_cli_usage_error(cmd, "%s needs %s", a, mask ? "J=0 or J=1" : "J=A (a number)");
       if (mask)
         o->nm++;
@@ -411,7 +296,7 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
         o->nw++;
     } else if (!strcmp(a, "--invert")) {
       long j;
-      if (++i >= argc || parse_long(argv[i], 0, 1 << 20, &j))
+      if (++i >= argc || lam_cli_parse_long(argv[i], 0, 1 << 20, &j))
         return lam_cli_usage_error(cmd, "--invert needs a level index");
       o->invs[o->ni++] = (int)j;
     } else if (!strcmp(a, "--base")) {
@@ -450,7 +335,7 @@ int lam_cmd_compose(int argc, char **argv) {
   lam_stack *s = NULL;
   lam_mesh *pb = NULL, *res = NULL;
   uint8_t *use = NULL, *zero = NULL;
-  if ((st = make_ctx(cmd, &o.c, &ctx))) {
+  if ((st = lam_cli_make_ctx(cmd, &o.c, &ctx))) {
     compose_args_free(&o);
     return st;
   }
@@ -473,13 +358,13 @@ int lam_cmd_compose(int argc, char **argv) {
   for (int k = 0; k < o.nm && st >= 0; k++)
     st = lam_stack_set_mask(ctx, s, o.masks[k].j, o.masks[k].v ? NULL : zero);
   if (st < 0) {
-    st = fail_file(cmd, o.path, ctx, st);
+    st = lam_cli_fail_file(cmd, o.path, ctx, st);
     goto cleanup;
   }
   lam_compose_opts co = {NULL, NULL, o.mode, &o.c.solver};
   if (o.nlevels >= 0) {
     if (!(use = calloc((size_t)nl + 1, 1))) {
-      st = fail_file(cmd, o.path, ctx, LAM_ENOMEM);
+      st = lam_cli_fail_file(cmd, o.path, ctx, LAM_ENOMEM);
       goto cleanup;
     }
     for (int k = 0; k < o.nlevels; k++) {
@@ -513,11 +398,11 @@ int lam_cmd_compose(int argc, char **argv) {
   double t0 = lam_cli_now_ms();
   if ((st = lam_mesh_copy(ctx, &res, base)) < 0 ||
       (st = lam_stack_compose(ctx, s, &co, res->V, &cs)) < 0) {
-    st = fail_file(cmd, o.path, ctx, st);
+    st = lam_cli_fail_file(cmd, o.path, ctx, st);
     goto cleanup;
   }
   double t_all = lam_cli_now_ms() - t0;
-  st = ends_with(o.out, ".hdf") ? lam_vtkhdf_write(ctx, res, o.out)
+  st = lam_cli_ends_with(o.out, ".hdf") ? lam_vtkhdf_write(ctx, res, o.out)
                                 : lam_mesh_write(ctx, res, o.out, LAM_FMT_AUTO);
   if (st < 0) {
     st = lam_cli_fail(cmd, ctx, st);
@@ -599,7 +484,7 @@ int lam_cmd_level(int argc, char **argv) {
   int have_region = 0;
   lam_stack_write_opts wo = {0, 4};
   lam_cli_common c;
-  common_init(&c);
+  lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
@@ -612,34 +497,23 @@ int lam_cmd_level(int argc, char **argv) {
       if (++i >= argc) return lam_cli_usage_error(cmd, "--name needs a value");
       name = argv[i];
     } else if (!strcmp(a, "--at")) {
-      if (++i >= argc || parse_long(argv[i], 0, 1 << 20, &at))
+      if (++i >= argc || lam_cli_parse_long(argv[i], 0, 1 << 20, &at))
         return lam_cli_usage_error(cmd, "--at needs a level position");
     } else if (!strcmp(a, "--falloff")) {
-      if (++i >= argc || parse_double(argv[i], &reg.falloff) || reg.falloff < 0)
+      if (++i >= argc || lam_cli_parse_double(argv[i], &reg.falloff) || reg.falloff < 0)
         return lam_cli_usage_error(cmd, "--falloff needs a non-negative width");
     } else if (!strcmp(a, "--sphere") || !strcmp(a, "--box") || !strcmp(a, "--faces") ||
                !strcmp(a, "--vertices")) {
       if (have_region) return lam_cli_usage_error(cmd, "one region only");
       have_region = 1;
       if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a value", a);
-      if (!strcmp(a, "--sphere")) {
-        double v[4];
-        if (parse_doubles(argv[i], v, 4) || v[3] < 0)
-          return lam_cli_usage_error(cmd, "--sphere needs x,y,z,r (r >= 0)");
-        reg.kind = LAM_REGION_SPHERE;
-        memcpy(reg.center, v, sizeof reg.center);
-        reg.radius = v[3];
-      } else if (!strcmp(a, "--box")) {
-        double v[6];
-        if (parse_doubles(argv[i], v, 6) || v[0] > v[3] || v[1] > v[4] || v[2] > v[5])
-          return lam_cli_usage_error(cmd, "--box needs x0,y0,z0,x1,y1,z1 with x0<=x1, ...");
-        reg.kind = LAM_REGION_BOX;
-        memcpy(reg.lo, v, sizeof reg.lo);
-        memcpy(reg.hi, v + 3, sizeof reg.hi);
-      } else {
-        reg.kind = !strcmp(a, "--faces") ? LAM_REGION_FACES : LAM_REGION_VERTICES;
-        ids_path = argv[i];
-      }
+      char spec[600];
+      double falloff = reg.falloff;
+      snprintf(spec, sizeof spec, "%s:%s", a + 2, argv[i]);
+      if (strlen(argv[i]) > 512 || lam_cli_parse_region(spec, &reg, &ids_path))
+        return lam_cli_usage_error(cmd, "bad %s '%s' (sphere: x,y,z,r with r >= 0; box: "
+                                   "x0,y0,z0,x1,y1,z1 with x0<=x1, ...)", a, argv[i]);
+      reg.falloff = falloff;
     } else if (!strcmp(a, "--f32")) {
       wo.f32 = 1;
     } else if (a[0] == '-' && !(op && a[1] >= '0' && a[1] <= '9')) {
@@ -677,20 +551,20 @@ int lam_cmd_level(int argc, char **argv) {
   int *perm = NULL, nperm = 0;
   double val = 0;
   if (k == 5) {
-    if (parse_int_list(pos[0], &perm, &nperm))
+    if (lam_cli_parse_int_list(pos[0], &perm, &nperm))
       return lam_cli_usage_error(cmd, "reorder needs a permutation like 2,0,1");
-  } else if (parse_long(pos[0], 0, 1 << 20, &j)) {
+  } else if (lam_cli_parse_long(pos[0], 0, 1 << 20, &j)) {
     return lam_cli_usage_error(cmd, "%s: '%s' is not a level index", op, pos[0]);
   }
-  if (k == 7 && parse_double(pos[1], &val))
+  if (k == 7 && lam_cli_parse_double(pos[1], &val))
     return free(perm), lam_cli_usage_error(cmd, "weight needs a number (got '%s')", pos[1]);
-  if (k == 9 && npos > 1 && (parse_double(pos[1], &val) || val < 0))
+  if (k == 9 && npos > 1 && (lam_cli_parse_double(pos[1], &val) || val < 0))
     return free(perm), lam_cli_usage_error(cmd, "sparse needs a tolerance >= 0 (got '%s')", pos[1]);
 
   lam_ctx *ctx = NULL;
   lam_stack *s = NULL;
   int32_t *ids = NULL;
-  int st = make_ctx(cmd, &c, &ctx);
+  int st = lam_cli_make_ctx(cmd, &c, &ctx);
   if (st) {
     free(perm);
     return st;
@@ -751,7 +625,7 @@ int lam_cmd_level(int argc, char **argv) {
     break;
   }
   if (st < 0) {
-    st = fail_file(cmd, path, ctx, st);
+    st = lam_cli_fail_file(cmd, path, ctx, st);
     goto cleanup;
   }
   if ((st = lam_stack_write(ctx, s, path, &wo)) < 0) goto done;

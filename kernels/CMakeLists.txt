@@ -18,10 +18,6 @@ add_custom_command(
   VERBATIM)
 add_custom_target(lamina_cl_embed DEPENDS ${LAM_CL_EMBED})
 add_dependencies(lamina_engine lamina_cl_embed)
-target_sources(lamina_engine PRIVATE
-  clrt.c
-  kernels.c
-  ref_geometry.c)
-
-# The level kernels (issue 3) add their C sources here.
-include(${CMAKE_CURRENT_SOURCE_DIR}/levels.cmake OPTIONAL)
+# Host side of the kernels: dispatchers and their plain-C twins (every *.c).
+file(GLOB LAM_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)
+target_sources(lamina_engine PRIVATE ${LAM_KERNEL_SOURCES})

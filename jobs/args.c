@@ -1,0 +1,152 @@
+/* args.c — parsing and reporting helpers shared by every `lamina` command
+ * (numbers, lists, region specs, contexts, error lines). */
+#include "cli.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+int lam_cli_parse_long(const char *s, long lo, long hi, long *out) {
+  char *end;
+  errno = 0;
+  long v = strtol(s, &end, 10);
+  if (!*s || *end || errno || v < lo || v > hi) return -1;
+  *out = v;
+  return 0;
+}
+
+int lam_cli_parse_double(const char *s, double *out) {
+  char *end;
+  errno = 0;
+  double v = strtod(s, &end);
+  if (!*s || *end || errno || !isfinite(v)) return -1;
+  *out = v;
+  return 0;
+}
+
+/* Exactly n comma-separated finite numbers. */
+int lam_cli_parse_doubles(const char *s, double *v, int n) {
+  char buf[512];
+  if (strlen(s) >= sizeof buf) return -1;
+  strcpy(buf, s);
+  char *p = buf;
+  for (int k = 0; k < n; k++) {
+    char *c = strchr(p, ',');
+    if ((c != NULL) != (k + 1 < n)) return -1;
+    if (c) *c = 0;
+    if (lam_cli_parse_double(p, &v[k])) return -1;
+    p = c ? c + 1 : p;
+  }
+  return 0;
+}
+
+/* Comma-separated non-negative integers; *out is the caller's (free()). */
+int lam_cli_parse_int_list(const char *s, int **out, int *n) {
+  *out = NULL;
+  *n = 0;
+  size_t cnt = 1;
+  for (const char *p = s; *p; p++)
+    cnt += *p == ',';
+  int *v = malloc(cnt * sizeof *v);
+  if (!v) return -1;
+  const char *p = s;
+  for (size_t k = 0; k < cnt; k++) {
+    const char *c = strchr(p, ',');
+    size_t len = c ? (size_t)(c - p) : strlen(p);
+    char tmp[32];
+    long x;
+    if (len == 0 || len >= sizeof tmp) goto bad;
+    memcpy(tmp, p, len);
+    tmp[len] = 0;
+    if (lam_cli_parse_long(tmp, 0, 1 << 20, &x)) goto bad;
+    v[k] = (int)x;
+    p = c ? c + 1 : p + len;
+  }
+  *out = v;
+  *n = (int)cnt;
+  return 0;
+bad:
+  free(v);
+  return -1;
+}
+
+/* "J=VALUE" */
+int lam_cli_parse_assign(const char *s, int *j, double *val) {
+  const char *eq = strchr(s, '=');
+  char tmp[32];
+  long x;
+  if (!eq || (size_t)(eq - s) >= sizeof tmp || eq == s) return -1;
+  memcpy(tmp, s, (size_t)(eq - s));
+  tmp[eq - s] = 0;
+  if (lam_cli_parse_long(tmp, 0, 1 << 20, &x) || lam_cli_parse_double(eq + 1, val)) return -1;
+  *j = (int)x;
+  return 0;
+}
+
+int lam_cli_ends_with(const char *s, const char *suffix) {
+  size_t a = strlen(s), b = strlen(suffix);
+  if (a < b) return 0;
+  for (size_t i = 0; i < b; i++) {
+    char c = s[a - b + i];
+    if (c >= 'A' && c <= 'Z') c = (char)(c - 'A' + 'a');
+    if (c != suffix[i]) return 0;
+  }
+  return 1;
+}
+
+/* Makes the context of a command. */
+int lam_cli_make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx) {
+  int st = lam_ctx_new(ctx, &c->ctx);
+  if (st) return lam_cli_fail(cmd, *ctx, st);
+  return LAM_EXIT_OK;
+}
+
+void lam_cli_common_init(lam_cli_common *c) {
+  lam_ctx_opts_default(&c->ctx);
+  lam_solver_opts_default(&c->solver);
+}
+
+/* Prints "lamina CMD: FILE: <ctx message>" for errors whose message does not
+ * name the file (operations on data already read); returns the exit code. */
+int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status) {
+  const char *msg = lam_errmsg(ctx);
+  fprintf(stderr, "lamina %s: %s: %s\n", cmd, file, *msg ? msg : lam_strerror(status));
+  return lam_cli_exit_code(status);
+}
+
+/* Prints a warning's message as a note (the command still succeeds). */
+void lam_cli_note(const char *cmd, lam_ctx *ctx, int st) {
+  if (st > 0) fprintf(stderr, "lamina %s: note: %s\n", cmd, lam_errmsg(ctx));
+}
+
+int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path) {
+  memset(r, 0, sizeof *r);
+  *ids_path = NULL;
+  const char *colon = strchr(spec, ':');
+  if (!colon || !colon[1]) return -1;
+  size_t klen = (size_t)(colon - spec);
+  const char *v = colon + 1;
+  double x[6];
+  if (klen == 6 && !strncmp(spec, "sphere", 6)) {
+    if (lam_cli_parse_doubles(v, x, 4) || x[3] < 0) return -1;
+    r->kind = LAM_REGION_SPHERE;
+    memcpy(r->center, x, sizeof r->center);
+    r->radius = x[3];
+  } else if (klen == 3 && !strncmp(spec, "box", 3)) {
+    if (lam_cli_parse_doubles(v, x, 6) || x[0] > x[3] || x[1] > x[4] || x[2] > x[5]) return -1;
+    r->kind = LAM_REGION_BOX;
+    memcpy(r->lo, x, sizeof r->lo);
+    memcpy(r->hi, x + 3, sizeof r->hi);
+  } else if (klen == 5 && !strncmp(spec, "faces", 5)) {
+    r->kind = LAM_REGION_FACES;
+    *ids_path = v;
+  } else if (klen == 8 && !strncmp(spec, "vertices", 8)) {
+    r->kind = LAM_REGION_VERTICES;
+    *ids_path = v;
+  } else {
+    return -1;
+  }
+  return 0;
+}
