@@ -606,6 +606,44 @@ int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 /* Re-targeting onto compatible targets (engine/retarget.c, DESIGN.md §7)    */
 /* ------------------------------------------------------------------------ */
 
+typedef enum lam_retarget_domain {
+  LAM_RETARGET_SOURCE = 0, /* solve on the source base: one factor for all targets */
+  LAM_RETARGET_TARGET      /* solve on each target's own domain (paper Eq. 12),
+                              all targets sharing one symbolic analysis */
+} lam_retarget_domain;
+
+typedef struct lam_retarget_opts {
+  lam_retarget_domain domain;     /* default LAM_RETARGET_SOURCE */
+  const lam_solver_opts *solver;  /* NULL: defaults with reuse on */
+} lam_retarget_opts;
+
+void lam_retarget_opts_default(lam_retarget_opts *o);
+
+/* Re-targeting of a source stack's levels onto compatible targets (same
+ * connectivity as the stack's base; the target is treated as a deformation
+ * of it, DESIGN §7). The stack is lent: it must outlive r, and attribute
+ * changes made on it between solves (weights, masks, inversion, enabled)
+ * take effect at the next solve. */
+typedef struct lam_retarget lam_retarget;
+
+int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
+                     const lam_retarget_opts *opts);
+void lam_retarget_free(lam_retarget *r);
+
+/* Sets the current target base Y (#V by 3 on the stack's connectivity;
+ * copied). Domain `target`: numeric factorization on Y's own domain (the
+ * symbolic analysis made for the first target is reused). Domain `source`:
+ * no factorization. LAM_EMISMATCH / LAM_ENONFINITE / LAM_ESOLVER. */
+int lam_retarget_set_target(lam_ctx *ctx, lam_retarget *r, const double *Y);
+
+/* Rebuilds the detailed surface on the current target: compose (opts->use,
+ * opts->deform; opts->base is ignored: the target is the base) ->
+ * deforming factors -> divergence -> one 3-column solve with the factor
+ * held. Every variant of one target (weights, masks, inversions, level
+ * choice) is a solve only. X is #V by 3. */
+int lam_retarget_solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *opts,
+                       double *X, lam_compose_stats *stats);
+
 #ifdef __cplusplus
 }
 #endif
