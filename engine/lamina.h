@@ -597,6 +597,48 @@ int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 /* Deforming the base (engine/deform.c, DESIGN.md §5)                        */
 /* ------------------------------------------------------------------------ */
 
+/* Global warps along an axis, for batch experiments (positions in place of
+ * a handle set-up). The axis runs through the bounding-box centre of X;
+ * t in [0,1] is the position along it between the box's two ends. */
+typedef enum lam_warp_kind {
+  LAM_WARP_TAPER = 0,   /* scale across the axis from a0 (t=0) to a1 (t=1) */
+  LAM_WARP_TWIST,       /* rotate about the axis from a0 to a1 radians */
+  LAM_WARP_BEND         /* bend the axis into a circular arc of total angle
+                           a0 radians, towards axis (axis+1)%3 */
+} lam_warp_kind;
+
+typedef struct lam_warp {
+  lam_warp_kind kind;
+  int axis;             /* 0 x, 1 y, 2 z */
+  double a0, a1;
+} lam_warp;
+
+/* Y = warp(X), both #V by 3 (may alias). LAM_EINVAL for a bad warp. */
+int lam_warp_apply(lam_ctx *ctx, const lam_warp *w, int32_t nv, const double *X, double *Y);
+/* Y = A X + b for A = M[0..2,0..2], b = M[0..2,3] (3x4 row-major). */
+void lam_affine_apply(const double M[12], int32_t nv, const double *X, double *Y);
+
+typedef enum lam_handle_method {
+  LAM_HANDLE_HARMONIC = 0,  /* L d = 0 on the free vertices */
+  LAM_HANDLE_BIHARMONIC     /* L M^-1 L d = 0 (thin plate) */
+} lam_handle_method;
+
+/* Handle-based deformation of a mesh: handle vertices move by an affine map,
+ * fixed vertices stay, the rest follows by a harmonic or bi-harmonic
+ * displacement field. The factorization is made once per set-up and serves
+ * every transform applied to it. */
+typedef struct lam_handle_deformer lam_handle_deformer;
+
+/* handle and fixed are #V flags (disjoint; at least one handle vertex).
+ * LAM_EINVAL (empty or overlapping sets), LAM_ESOLVER. */
+int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_mesh *m,
+                            const uint8_t *handle, const uint8_t *fixed,
+                            lam_handle_method method);
+void lam_handle_deformer_free(lam_handle_deformer *h);
+/* X (#V by 3): the deformed positions for handle transform M (3x4). */
+int lam_handle_deformer_apply(lam_ctx *ctx, lam_handle_deformer *h, const double M[12],
+                              double *X);
+
 /* ------------------------------------------------------------------------ */
 /* Displacement baseline and quality metrics (engine/baseline.c,            */
 /* engine/metrics.c, DESIGN.md §8)                                           */
