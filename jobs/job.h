@@ -27,6 +27,7 @@ void lam_job_free(lam_job *j);
 const char *lam_job_path(const lam_job *j);
 const char *lam_job_hash(const lam_job *j);  /* hex digest of the job's
                                                 canonical JSON (resume check) */
+const char *lam_job_output_dir(const lam_job *j); /* absolute or job-relative, resolved */
 int64_t lam_job_ntasks(const lam_job *j);
 int64_t lam_job_block_size(const lam_job *j);  /* tasks per Slurm array index */
 
@@ -72,6 +73,14 @@ typedef struct lam_job_worker lam_job_worker;
 int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char *err,
                        size_t errlen);
 void lam_job_worker_free(lam_job_worker *w);
+
+/* Work done once per run before the tasks (e.g. decompose and edit the
+ * source stack every task re-targets). Its outputs (0 when the job has no
+ * such phase) let the runner skip it on resume; every shard of a Slurm array
+ * runs it when they are missing (deterministic, written atomically, so
+ * concurrent shards agree). Runs in a worker. Returns res->status. */
+int lam_job_prepare_outputs(const lam_job *j, const char *const **paths);
+int lam_job_prepare_run(lam_job_worker *w, lam_task_result *res);
 
 /* Runs task t: every output written atomically; on failure no output of
  * the task is left. Returns res->status. */
