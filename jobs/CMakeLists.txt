@@ -1,8 +1,12 @@
-# jobs/ — the `lamina` command line and the batch runner (every *.c here).
+# jobs/ — the `lamina` command line and the batch runner. Every *.c here
+# except main.c goes into lamina_jobs, so tests can link the commands.
 find_library(JANSSON_LIBRARY jansson REQUIRED)
 find_path(JANSSON_INCLUDE_DIR jansson.h REQUIRED)
 file(GLOB LAM_JOBS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)
-add_executable(lamina ${LAM_JOBS_SOURCES})
-target_compile_definitions(lamina PRIVATE _POSIX_C_SOURCE=200809L)
-target_include_directories(lamina PRIVATE ${CMAKE_SOURCE_DIR} ${JANSSON_INCLUDE_DIR})
-target_link_libraries(lamina PRIVATE lamina_engine ${JANSSON_LIBRARY} OpenMP::OpenMP_C)
+list(REMOVE_ITEM LAM_JOBS_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.c)
+add_library(lamina_jobs STATIC ${LAM_JOBS_SOURCES})
+target_compile_definitions(lamina_jobs PUBLIC _POSIX_C_SOURCE=200809L)
+target_include_directories(lamina_jobs PUBLIC ${CMAKE_SOURCE_DIR} ${JANSSON_INCLUDE_DIR})
+target_link_libraries(lamina_jobs PUBLIC lamina_engine ${JANSSON_LIBRARY} OpenMP::OpenMP_C)
+add_executable(lamina main.c)
+target_link_libraries(lamina PRIVATE lamina_jobs)

@@ -1,0 +1,1 @@
+# tests/jobs — job files and the batch runner (link lamina_jobs).
