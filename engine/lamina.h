@@ -656,7 +656,9 @@ typedef enum lam_retarget_domain {
 
 typedef struct lam_retarget_opts {
   lam_retarget_domain domain;     /* default LAM_RETARGET_SOURCE */
-  const lam_solver_opts *solver;  /* NULL: defaults with reuse on */
+  const lam_solver_opts *solver;  /* NULL: defaults with reuse on (copied by
+                                     lam_retarget_new; domain `source`: used
+                                     only if the stack has no factor yet) */
 } lam_retarget_opts;
 
 void lam_retarget_opts_default(lam_retarget_opts *o);
@@ -668,23 +670,69 @@ void lam_retarget_opts_default(lam_retarget_opts *o);
  * take effect at the next solve. */
 typedef struct lam_retarget lam_retarget;
 
+/* opts may be NULL (defaults). No work is done until the first target.
+ * LAM_OK, LAM_EINVAL (NULL stack, unknown domain), LAM_ENOMEM. */
 int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
                      const lam_retarget_opts *opts);
 void lam_retarget_free(lam_retarget *r);
 
 /* Sets the current target base Y (#V by 3 on the stack's connectivity;
  * copied). Domain `target`: numeric factorization on Y's own domain (the
- * symbolic analysis made for the first target is reused). Domain `source`:
- * no factorization. LAM_EMISMATCH / LAM_ENONFINITE / LAM_ESOLVER. */
+ * symbolic analysis made for the first target is reused; a target that drops
+ * other triangles than the previous one, or needs other pins, gets a fresh
+ * one, counted in lam_retarget_stats). Its pins are the stack's pins at their
+ * DESIGN §3 positions plus, where the target's dropped triangles split a
+ * component or leave a vertex on no triangle, the target's own default pins
+ * at their target positions. Domain `source`: no factorization. On an error
+ * r holds no target until the next successful call. LAM_EMISMATCH /
+ * LAM_ENONFINITE (message names the vertex) / LAM_ESOLVER / LAM_EINVAL (NULL
+ * arguments) / LAM_ENOMEM, or LAM_WDEGENERATE (domain `target`: the target's
+ * domain dropped or clamped triangles; usable). */
 int lam_retarget_set_target(lam_ctx *ctx, lam_retarget *r, const double *Y);
 
 /* Rebuilds the detailed surface on the current target: compose (opts->use,
- * opts->deform; opts->base is ignored: the target is the base) ->
- * deforming factors -> divergence -> one 3-column solve with the factor
- * held. Every variant of one target (weights, masks, inversions, level
- * choice) is a solve only. X is #V by 3. */
+ * opts->deform; opts->base is ignored: the target is the base; opts->solver
+ * is ignored: the factor follows r's options) -> deforming factors ->
+ * divergence -> one 3-column solve with the factor held. Every variant of
+ * one target (weights, masks, inversions, level choice) is a solve only.
+ * X is #V by 3. Domain `source` is exactly lam_stack_compose with the
+ * target as deformed base (stats: its factor_ms is that of the stack's
+ * factor, made at the stack's first compose); domain `target` adds the
+ * W J+ pull-back to deform_ms and has factor_ms 0 (set_target factorizes:
+ * lam_retarget_stats). LAM_EINVAL (no target, NULL X, bad opts),
+ * LAM_ESOLVER, LAM_ENOMEM, LAM_ECL. */
 int lam_retarget_solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *opts,
                        double *X, lam_compose_stats *stats);
+
+/* lam_retarget_set_target for a target mesh: its connectivity is checked
+ * against the stack's base first (same #V, #F and face array, else
+ * LAM_EMISMATCH naming the first differing count or face). */
+int lam_retarget_set_target_mesh(lam_ctx *ctx, lam_retarget *r, const lam_mesh *target);
+
+/* Counters and timings of a re-targeting object (cumulative since
+ * lam_retarget_new unless marked "last"). */
+typedef struct lam_retarget_stats {
+  int64_t targets;        /* successful set_target calls */
+  int64_t solves;         /* successful solves */
+  int64_t analyses;       /* symbolic analyses made for it: domain `target`:
+                             1 for the first target, +1 for each target whose
+                             dropped triangles or extra pins differ from the
+                             previous one's (pattern changed); domain
+                             `source`: 1 if the stack's factor was made by one
+                             of its solves, else 0 */
+  int64_t factorizations; /* numeric factorizations (analyses included) */
+  int32_t extra_pins;     /* last target (domain `target`): pins added where
+                             the target's dropped triangles split a
+                             component or leave a vertex on no triangle */
+  int32_t dropped;        /* last target (domain `target`): triangles dropped
+                             as degenerate on the target's domain */
+  double domain_ms;       /* last target: the target's domain (geometry
+                             kernel, assembly of its L); 0 for `source` */
+  double factor_ms;       /* last target: analysis (if made) + factorization */
+  double pullback_ms;     /* last solve: the W J+ kernel (domain `target`) */
+} lam_retarget_stats;
+
+void lam_retarget_get_stats(const lam_retarget *r, lam_retarget_stats *st);
 
 #ifdef __cplusplus
 }

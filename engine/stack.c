@@ -748,19 +748,16 @@ cleanup:
   return st;
 }
 
-int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *X,
-                      lam_compose_stats *stats) {
+int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *W,
+                     double *pos, lam_compose_stats *cs) {
   int st = LAM_OK;
-  lam_compose_stats cs = {0};
-  if (!s) return LAM_ERROR(ctx, LAM_EINVAL, "stack is NULL");
-  if (!X) return LAM_ERROR(ctx, LAM_EINVAL, "output array is NULL");
   const lam_mesh *m = s->base;
   const lam_domain *d = s->domain;
   int32_t nv = m->nv, nf = m->nf, np = s->npins;
   const double *P = opts && opts->base ? opts->base : m->V;
   int mode = opts ? (int)opts->deform : (int)LAM_DEFORM_AREA;
   int *act = NULL, nact = 0;
-  double *Kc = NULL, *W = NULL, *b = NULL, *pos = NULL;
+  double *Kc = NULL;
   double *sub = NULL; /* reference-triangle deform: n, Q0, grad, K, W, Qp, D */
   int32_t *subF = NULL, *slot = NULL, *uniq = NULL;
   uint8_t *flags = NULL;
@@ -775,11 +772,8 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
 
   act = lam__alloc(ctx, (size_t)s->nlev, sizeof *act, "active levels");
   Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
-  W = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "target field");
-  b = lam__alloc(ctx, (size_t)nv, 3 * sizeof(double), "divergence");
-  pos = lam__alloc(ctx, (size_t)np, 3 * sizeof(double), "pin positions");
   flags = lam__alloc(ctx, (size_t)nf, 1, "deform flags");
-  if (!act || !Kc || !W || !b || !pos || !flags) {
+  if (!act || !Kc || !flags) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
@@ -789,8 +783,8 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
   double t0 = lam__now_ms();
   int32_t nfl = 0;
   LAM_TRY(st = compose_levels(ctx, s, act, nact, Kc, &nfl));
-  cs.flipped += nfl;
-  cs.compose_ms = lam__now_ms() - t0;
+  cs->flipped += nfl;
+  cs->compose_ms = lam__now_ms() - t0;
 
   t0 = lam__now_ms();
   lam__deform_in in = {
@@ -799,7 +793,7 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
   lam__deform_out dout = {W, NULL, NULL, flags};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   for (int32_t f = 0; f < nf; f++)
-    cs.flipped += (flags[f] & LAM_LV_FLIPPED) != 0;
+    cs->flipped += (flags[f] & LAM_LV_FLIPPED) != 0;
 
   /* pins: position on the current base plus the levels' offsets */
   const double *Q0 = lam_domain_frames(d);
@@ -874,7 +868,36 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
     for (int c = 0; c < 3; c++)
       pos[3 * (size_t)k + c] += z[c];
   }
-  cs.deform_ms = lam__now_ms() - t0;
+  cs->deform_ms = lam__now_ms() - t0;
+  st = LAM_OK;
+
+cleanup:
+  free(act);
+  free(Kc);
+  free(flags);
+  free(sub);
+  free(subF);
+  free(slot);
+  free(uniq);
+  return st;
+}
+
+int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *X,
+                      lam_compose_stats *stats) {
+  int st = LAM_OK;
+  lam_compose_stats cs = {0};
+  if (!s) return LAM_ERROR(ctx, LAM_EINVAL, "stack is NULL");
+  if (!X) return LAM_ERROR(ctx, LAM_EINVAL, "output array is NULL");
+  const lam_domain *d = s->domain;
+  double *W = lam__alloc(ctx, (size_t)s->base->nf, 9 * sizeof(double), "target field");
+  double *b = lam__alloc(ctx, (size_t)s->base->nv, 3 * sizeof(double), "divergence");
+  double *pos = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "pin positions");
+  double t0;
+  if (!W || !b || !pos) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  LAM_TRY(st = lam__stack_field(ctx, s, opts, W, pos, &cs));
 
   t0 = lam__now_ms();
   LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
@@ -896,16 +919,9 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
 
 cleanup:
   if (stats) *stats = cs;
-  free(act);
-  free(Kc);
   free(W);
   free(b);
   free(pos);
-  free(flags);
-  free(sub);
-  free(subF);
-  free(slot);
-  free(uniq);
   return st;
 }
 

@@ -53,4 +53,12 @@ int lam__stack_init_domain(lam_ctx *ctx, lam_stack *s);
 /* Appends room for one more level; returns its index or a negative code. */
 int lam__stack_grow(lam_ctx *ctx, lam_stack *s);
 
+/* The first half of lam_stack_compose: the target field W (#F by 9, on the
+ * stack's domain; DESIGN §5 when opts->base is a deformed base) and the
+ * positions of the stack's pins (#pins by 3, DESIGN §3), without the solve.
+ * Fills compose_ms, deform_ms and flipped of *cs (other fields untouched).
+ * Shared with engine/retarget.c, which solves the same field elsewhere. */
+int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *W,
+                     double *pos, lam_compose_stats *cs);
+
 #endif
