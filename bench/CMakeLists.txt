@@ -29,3 +29,6 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+# Compatible re-targeting onto N targets, domains source and target side by side.
+lam_bench(bench_retarget retarget.c)
+target_compile_definitions(bench_retarget PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")

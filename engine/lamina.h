@@ -670,7 +670,8 @@ void lam_retarget_opts_default(lam_retarget_opts *o);
  * take effect at the next solve. */
 typedef struct lam_retarget lam_retarget;
 
-/* opts may be NULL (defaults). No work is done until the first target.
+/* opts may be NULL (defaults). No work is done until the first target;
+ * r holds #F by 9 doubles of composite transforms between solves.
  * LAM_OK, LAM_EINVAL (NULL stack, unknown domain), LAM_ENOMEM. */
 int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
                      const lam_retarget_opts *opts);
@@ -695,12 +696,13 @@ int lam_retarget_set_target(lam_ctx *ctx, lam_retarget *r, const double *Y);
  * is ignored: the factor follows r's options) -> deforming factors ->
  * divergence -> one 3-column solve with the factor held. Every variant of
  * one target (weights, masks, inversions, level choice) is a solve only.
- * X is #V by 3. Domain `source` is exactly lam_stack_compose with the
- * target as deformed base (stats: its factor_ms is that of the stack's
- * factor, made at the stack's first compose); domain `target` adds the
- * W J+ pull-back to deform_ms and has factor_ms 0 (set_target factorizes:
- * lam_retarget_stats). LAM_EINVAL (no target, NULL X, bad opts),
- * LAM_ESOLVER, LAM_ENOMEM, LAM_ECL. */
+ * X is #V by 3. Domain `source` gives exactly lam_stack_compose with the
+ * target as deformed base (factor_ms: the stack's factor when this call made
+ * it); domain `target` adds the W J+ pull-back to deform_ms and has
+ * factor_ms 0 (set_target factorizes: lam_retarget_stats). The composite
+ * transforms are kept between calls (see lam_retarget_stats.composes):
+ * compose_ms is 0 when they were reused. LAM_EINVAL (no target, NULL X, bad
+ * opts), LAM_ESOLVER, LAM_ENOMEM, LAM_ECL. */
 int lam_retarget_solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *opts,
                        double *X, lam_compose_stats *stats);
 
@@ -721,6 +723,11 @@ typedef struct lam_retarget_stats {
                              `source`: 1 if the stack's factor was made by one
                              of its solves, else 0 */
   int64_t factorizations; /* numeric factorizations (analyses included) */
+  int64_t composes;       /* composite transforms computed: they do not
+                             depend on the target and are kept until the
+                             stack changes or another set of levels takes
+                             part (so N targets with the same levels cost
+                             one compose) */
   int32_t extra_pins;     /* last target (domain `target`): pins added where
                              the target's dropped triangles split a
                              component or leave a vertex on no triangle */

@@ -49,6 +49,15 @@ struct lam_retarget {
   int32_t npins;
   int32_t *pins;              /* sorted vertex ids */
   int32_t *pin_src;           /* per pin: index among the stack's pins, -1 extra */
+  /* composite transforms of the levels taking part (#F by 9): they do not
+   * depend on the target, so they are kept while the stack's version and
+   * the set of levels taking part stay the same */
+  double *Kc;
+  int kc_valid;
+  uint64_t kc_version;
+  uint8_t *kc_use;            /* #levels at the time: 1 = taking part */
+  int kc_nlev, kc_cap;
+  int32_t kc_flipped;
   lam_retarget_stats st;
 };
 
@@ -73,6 +82,8 @@ void lam_retarget_free(lam_retarget *r) {
   if (!r) return;
   drop_target(r);
   free(r->Y);
+  free(r->Kc);
+  free(r->kc_use);
   free(r);
 }
 
@@ -89,8 +100,9 @@ int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
   lam_retarget *r = lam__calloc(ctx, 1, sizeof *r, "re-targeting");
   if (!r) return LAM_ENOMEM;
   r->Y = lam__alloc(ctx, (size_t)src->base->nv, 3 * sizeof(double), "target positions");
-  if (!r->Y) {
-    free(r);
+  r->Kc = lam__alloc(ctx, (size_t)src->base->nf, 9 * sizeof(double), "composite transforms");
+  if (!r->Y || !r->Kc) {
+    lam_retarget_free(r);
     return LAM_ENOMEM;
   }
   r->src = src;
@@ -259,24 +271,72 @@ int lam_retarget_set_target_mesh(lam_ctx *ctx, lam_retarget *r, const lam_mesh *
   return lam_retarget_set_target(ctx, r, t->V);
 }
 
-/* Domain `target`: field on the source domain, pulled back, solved on the
- * target's domain. */
-static int solve_target(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, double *X,
-                        lam_compose_stats *cs) {
+/* The composite transforms for the levels taking part under o, from the
+ * cache when neither the stack nor the selection changed since. */
+static int composite(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o,
+                     lam_compose_stats *cs) {
+  lam_stack *s = r->src;
+  int same = r->kc_valid && r->kc_version == s->version && r->kc_nlev == s->nlev;
+  for (int j = 0; same && j < s->nlev; j++)
+    same = r->kc_use[j] == (o->use ? o->use[j] != 0 : s->lev[j].enabled != 0);
+  if (same) {
+    cs->flipped += r->kc_flipped;
+    return LAM_OK;
+  }
+  r->kc_valid = 0;
+  if (s->nlev >= r->kc_cap) {
+    free(r->kc_use);
+    r->kc_cap = 0;
+    r->kc_use = lam__alloc(ctx, (size_t)s->nlev + 1, 1, "level selection");
+    if (!r->kc_use) return LAM_ENOMEM;
+    r->kc_cap = s->nlev + 1;
+  }
+  r->kc_nlev = s->nlev;
+  for (int j = 0; j < s->nlev; j++)
+    r->kc_use[j] = o->use ? o->use[j] != 0 : s->lev[j].enabled != 0;
+  double t0 = lam__now_ms();
+  int st = lam__stack_composite(ctx, s, o, r->Kc, &r->kc_flipped);
+  if (st < 0) return st;
+  cs->compose_ms = lam__now_ms() - t0;
+  cs->flipped += r->kc_flipped;
+  r->kc_version = s->version;
+  r->kc_valid = 1;
+  r->st.composes++;
+  return LAM_OK;
+}
+
+/* Field on the source domain (W, the stack's pin positions spos), then the
+ * solve on the source domain (the stack's factor) or, pulled back, on the
+ * target's. */
+static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, double *X,
+                 lam_compose_stats *cs) {
   int st = LAM_OK;
   lam_stack *s = r->src;
   const lam_domain *ds = s->domain, *dt = r->dt;
+  int tdom = r->opts.domain == LAM_RETARGET_TARGET;
   size_t nv = (size_t)s->base->nv, nf = (size_t)s->base->nf;
   double *W = lam__alloc(ctx, nf, 9 * sizeof(double), "target field");
-  double *Wd = lam__alloc(ctx, nf, 9 * sizeof(double), "pulled-back field");
+  double *Wd = tdom ? lam__alloc(ctx, nf, 9 * sizeof(double), "pulled-back field") : NULL;
   double *b = lam__alloc(ctx, nv, 3 * sizeof(double), "divergence");
   double *spos = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "stack pin positions");
-  double *pos = lam__alloc(ctx, (size_t)r->npins, 3 * sizeof(double), "pin positions");
-  if (!W || !Wd || !b || !spos || !pos) {
+  double *pos = tdom ? lam__alloc(ctx, (size_t)r->npins, 3 * sizeof(double), "pin positions")
+                     : NULL;
+  if (!W || (tdom && (!Wd || !pos)) || !b || !spos) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  LAM_TRY(st = lam__stack_field(ctx, s, o, W, spos, cs));
+  LAM_TRY(st = composite(ctx, r, o, cs));
+  LAM_TRY(st = lam__stack_field(ctx, s, o, r->Kc, W, spos, cs));
+  if (!tdom) {
+    int had = s->solver != NULL;
+    LAM_TRY(st = lam__stack_solve(ctx, s, &r->so, W, spos, b, X, cs));
+    if (!had) {
+      r->st.analyses++;
+      r->st.factorizations++;
+      r->st.factor_ms = cs->factor_ms;
+    }
+    goto cleanup;
+  }
 
   double t0 = lam__now_ms();
   lam__pullback_in in = {s->base->nv,          s->base->V,          s->base->nf,
@@ -318,19 +378,8 @@ int lam_retarget_solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *op
   o.base = r->Y;
   o.solver = &r->so;
   lam_compose_stats cs = {0};
-  int st;
   r->st.pullback_ms = 0;
-  if (r->opts.domain == LAM_RETARGET_SOURCE) {
-    int had = r->src->solver != NULL;
-    st = lam_stack_compose(ctx, r->src, &o, X, &cs);
-    if (!had && r->src->solver) {
-      r->st.analyses++;
-      r->st.factorizations++;
-      r->st.factor_ms = cs.factor_ms;
-    }
-  } else {
-    st = solve_target(ctx, r, &o, X, &cs);
-  }
+  int st = solve(ctx, r, &o, X, &cs);
   if (stats) *stats = cs;
   if (st < 0) return st;
   r->st.solves++;

@@ -174,6 +174,7 @@ static int insert_slot(lam_ctx *ctx, lam_stack *s, int j) {
   lam__level tmp = s->lev[k];
   memmove(s->lev + j + 1, s->lev + j, (size_t)(k - j) * sizeof *s->lev);
   s->lev[j] = tmp;
+  s->version++;
   return j;
 }
 
@@ -181,6 +182,7 @@ static void remove_slot(lam_stack *s, int j) {
   lam__level_clear(&s->lev[j]);
   memmove(s->lev + j, s->lev + j + 1, (size_t)(s->nlev - j - 1) * sizeof *s->lev);
   s->nlev--;
+  s->version++;
 }
 
 /* Reference triangles of the pins (gauge rule in the banner). */
@@ -452,6 +454,7 @@ int lam_stack_reorder(lam_ctx *ctx, lam_stack *s, const int *perm) {
   free(s->lev);
   s->lev = l;
   l = NULL;
+  s->version++;
 cleanup:
   free(used);
   free(l);
@@ -465,6 +468,7 @@ int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a) {
   if (st) return st;
   if (!isfinite(a)) return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of level %d is not finite", a, j);
   s->lev[j].weight = a;
+  s->version++;
   return LAM_OK;
 }
 
@@ -481,6 +485,7 @@ int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w) {
   }
   free(s->lev[j].weights);
   s->lev[j].weights = c;
+  s->version++;
   return LAM_OK;
 }
 
@@ -488,6 +493,7 @@ int lam_stack_set_inverted(lam_ctx *ctx, lam_stack *s, int j, int on) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
   s->lev[j].inverted = on != 0;
+  s->version++;
   return LAM_OK;
 }
 
@@ -495,6 +501,7 @@ int lam_stack_set_enabled(lam_ctx *ctx, lam_stack *s, int j, int on) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
   s->lev[j].enabled = on != 0;
+  s->version++;
   return LAM_OK;
 }
 
@@ -511,6 +518,7 @@ int lam_stack_set_mask(lam_ctx *ctx, lam_stack *s, int j, const uint8_t *mask) {
   }
   free(s->lev[j].mask);
   s->lev[j].mask = c;
+  s->version++;
   return LAM_OK;
 }
 
@@ -523,6 +531,7 @@ int lam_stack_set_rank(lam_ctx *ctx, lam_stack *s, int j, const int32_t *rank) {
     return st;
   free(s->lev[j].rank);
   s->lev[j].rank = c;
+  s->version++;
   return LAM_OK;
 }
 
@@ -620,6 +629,7 @@ int lam_stack_set_sparse(lam_ctx *ctx, lam_stack *s, int j, int sparse, double t
   l->K = tmp.K;
   l->nstored = tmp.nstored;
   l->sparse = tmp.sparse;
+  s->version++;
   return LAM_OK;
 }
 
@@ -748,8 +758,26 @@ cleanup:
   return st;
 }
 
-int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *W,
-                     double *pos, lam_compose_stats *cs) {
+/* The levels taking part: opts->use, else the enabled ones (act: nlev). */
+static int active_levels(const lam_stack *s, const lam_compose_opts *opts, int *act) {
+  int nact = 0;
+  for (int j = 0; j < s->nlev; j++)
+    if (opts && opts->use ? opts->use[j] != 0 : s->lev[j].enabled) act[nact++] = j;
+  return nact;
+}
+
+int lam__stack_composite(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *Kc,
+                         int32_t *nflipped) {
+  int *act = lam__alloc(ctx, (size_t)s->nlev + 1, sizeof *act, "active levels");
+  if (!act) return LAM_ENOMEM;
+  *nflipped = 0;
+  int st = compose_levels(ctx, s, act, active_levels(s, opts, act), Kc, nflipped);
+  free(act);
+  return st;
+}
+
+int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
+                     const double *Kc_in, double *W, double *pos, lam_compose_stats *cs) {
   int st = LAM_OK;
   const lam_mesh *m = s->base;
   const lam_domain *d = s->domain;
@@ -770,26 +798,28 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, d
         return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the deformed base is not finite",
                          i / 3);
 
-  act = lam__alloc(ctx, (size_t)s->nlev, sizeof *act, "active levels");
-  Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
+  act = lam__alloc(ctx, (size_t)s->nlev + 1, sizeof *act, "active levels");
+  if (!Kc_in) Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
   flags = lam__alloc(ctx, (size_t)nf, 1, "deform flags");
-  if (!act || !Kc || !flags) {
+  if (!act || !(Kc_in || Kc) || !flags) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  for (int j = 0; j < s->nlev; j++)
-    if (opts && opts->use ? opts->use[j] != 0 : s->lev[j].enabled) act[nact++] = j;
+  nact = active_levels(s, opts, act);
 
   double t0 = lam__now_ms();
-  int32_t nfl = 0;
-  LAM_TRY(st = compose_levels(ctx, s, act, nact, Kc, &nfl));
-  cs->flipped += nfl;
-  cs->compose_ms = lam__now_ms() - t0;
+  if (!Kc_in) {
+    int32_t nfl = 0;
+    LAM_TRY(st = compose_levels(ctx, s, act, nact, Kc, &nfl));
+    cs->flipped += nfl;
+    cs->compose_ms = lam__now_ms() - t0;
+    Kc_in = Kc;
+  }
 
   t0 = lam__now_ms();
   lam__deform_in in = {
       nv, P,   nf, m->F, lam_domain_normals(d), lam_domain_frames(d), lam_domain_gradients(d),
-      Kc, mode};
+      Kc_in, mode};
   lam__deform_out dout = {W, NULL, NULL, flags};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   for (int32_t f = 0; f < nf; f++)
@@ -888,40 +918,46 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
   lam_compose_stats cs = {0};
   if (!s) return LAM_ERROR(ctx, LAM_EINVAL, "stack is NULL");
   if (!X) return LAM_ERROR(ctx, LAM_EINVAL, "output array is NULL");
-  const lam_domain *d = s->domain;
   double *W = lam__alloc(ctx, (size_t)s->base->nf, 9 * sizeof(double), "target field");
   double *b = lam__alloc(ctx, (size_t)s->base->nv, 3 * sizeof(double), "divergence");
   double *pos = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "pin positions");
-  double t0;
   if (!W || !b || !pos) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  LAM_TRY(st = lam__stack_field(ctx, s, opts, W, pos, &cs));
-
-  t0 = lam__now_ms();
-  LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
-  cs.divergence_ms = lam__now_ms() - t0;
-
-  if (!s->solver) {
-    lam_solver_opts so;
-    lam_solver_opts_default(&so);
-    so.reuse = 1; /* the factor serves every later compose */
-    if (opts && opts->solver) so = *opts->solver;
-    t0 = lam__now_ms();
-    LAM_TRY(st = lam_solver_new(ctx, &s->solver, d, s->pins, s->npins, &so));
-    cs.factor_ms = lam__now_ms() - t0;
-  }
-  t0 = lam__now_ms();
-  LAM_TRY(st = lam_solver_solve(ctx, s->solver, b, pos, X, &cs.residual));
-  cs.solve_ms = lam__now_ms() - t0;
-  st = LAM_OK;
+  LAM_TRY(st = lam__stack_field(ctx, s, opts, NULL, W, pos, &cs));
+  LAM_TRY(st = lam__stack_solve(ctx, s, opts ? opts->solver : NULL, W, pos, b, X, &cs));
 
 cleanup:
   if (stats) *stats = cs;
   free(W);
   free(b);
   free(pos);
+  return st;
+}
+
+int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *W,
+                     const double *pos, double *b, double *X, lam_compose_stats *cs) {
+  int st = LAM_OK;
+  const lam_domain *d = s->domain;
+  double t0 = lam__now_ms();
+  LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
+  cs->divergence_ms = lam__now_ms() - t0;
+
+  if (!s->solver) {
+    lam_solver_opts so;
+    lam_solver_opts_default(&so);
+    so.reuse = 1; /* the factor serves every later compose */
+    if (sopts) so = *sopts;
+    t0 = lam__now_ms();
+    LAM_TRY(st = lam_solver_new(ctx, &s->solver, d, s->pins, s->npins, &so));
+    cs->factor_ms = lam__now_ms() - t0;
+  }
+  t0 = lam__now_ms();
+  LAM_TRY(st = lam_solver_solve(ctx, s->solver, b, pos, X, &cs->residual));
+  cs->solve_ms = lam__now_ms() - t0;
+  st = LAM_OK;
+cleanup:
   return st;
 }
 

@@ -43,6 +43,10 @@ struct lam_stack {
    * kernels that fill it */
   double *ws;
   size_t ws_len;
+  /* bumped by every operation that changes what compose computes from the
+   * levels (insert, remove, reorder, collapse, extract, attributes, storage):
+   * caches of composite transforms (engine/retarget.c) compare it */
+  uint64_t version;
 };
 
 /* Frees the arrays of one level (not the struct). */
@@ -56,9 +60,22 @@ int lam__stack_grow(lam_ctx *ctx, lam_stack *s);
 /* The first half of lam_stack_compose: the target field W (#F by 9, on the
  * stack's domain; DESIGN §5 when opts->base is a deformed base) and the
  * positions of the stack's pins (#pins by 3, DESIGN §3), without the solve.
- * Fills compose_ms, deform_ms and flipped of *cs (other fields untouched).
- * Shared with engine/retarget.c, which solves the same field elsewhere. */
-int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *W,
-                     double *pos, lam_compose_stats *cs);
+ * Kc (#F by 9, nullable): the composite transforms of the levels taking
+ * part, as lam__stack_composite gives them; NULL = composed here (then
+ * compose_ms and the polar flips are added to *cs). Fills deform_ms and adds
+ * the deform flips. Shared with engine/retarget.c, which solves the same
+ * field elsewhere and keeps Kc between targets. */
+int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
+                     const double *Kc, double *W, double *pos, lam_compose_stats *cs);
+/* The second half of lam_stack_compose: divergence of W into b (#V by 3,
+ * scratch), the stack's factor made if it has none (sopts, NULL: defaults
+ * with reuse on), one 3-column solve into X with the pins at pos. Fills
+ * divergence_ms, factor_ms (when made), solve_ms and residual of *cs. */
+int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *W,
+                     const double *pos, double *b, double *X, lam_compose_stats *cs);
+/* Kc (#F by 9) = the composite transforms of the levels taking part
+ * (opts->use, else the enabled levels); *nflipped = polar flips met. */
+int lam__stack_composite(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, double *Kc,
+                         int32_t *nflipped);
 
 #endif

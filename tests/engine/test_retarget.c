@@ -233,7 +233,7 @@ static void test_variants_are_solves(void **state) {
       if (v == 0) su_ok(ctx, lam_stack_set_weight(ctx, s, 1, 2.0));
       if (v == 1) su_ok(ctx, lam_stack_set_mask(ctx, s, 0, mask));
       if (v == 2) su_ok(ctx, lam_stack_set_inverted(ctx, s, 1, 1));
-      if (v == 3) o.use = use1;
+      if (v >= 3) o.use = use1;
       if (v == 4) o.deform = LAM_DEFORM_NONE;
       double *X = rt_solve(ctx, r, NULL, &o, nv);
       /* the same as a fresh re-targeting of the edited stack */
@@ -260,6 +260,8 @@ static void test_variants_are_solves(void **state) {
     assert_int_equal(st1.factorizations, st0.factorizations); /* solves only */
     assert_int_equal(st1.analyses, st0.analyses);
     assert_int_equal(st1.solves, 6);
+    /* composed again for each change of the levels, not for the deform mode */
+    assert_int_equal(st1.composes, 5);
     assert_int_equal(st1.targets, 1);
     su_ok(ctx, lam_stack_set_weight(ctx, s, 1, 1.0));
     su_ok(ctx, lam_stack_set_mask(ctx, s, 0, NULL));
@@ -293,10 +295,12 @@ static void test_analysis_reuse(void **state) {
   assert_int_equal(st.analyses, 1);
   assert_int_equal(st.factorizations, 4);
   assert_int_equal(st.extra_pins, 0);
+  assert_int_equal(st.composes, 1); /* the levels did not change */
   /* the source domain: the stack's one factor for all four */
   lam_retarget_get_stats(rs, &st);
   assert_int_equal(st.analyses, 1);
   assert_int_equal(st.factorizations, 1);
+  assert_int_equal(st.composes, 1);
   assert_non_null(s->solver);
   /* a target that drops a triangle changes the pattern: a fresh analysis,
    * counted; the next ordinary target is one more */
