@@ -78,6 +78,13 @@ static void make_target(const lam_mesh *b, double *Y, int kind, unsigned *seed) 
   }
 }
 
+/* Timing series per target (ms). */
+enum {
+  S_SET, S_KERN, S_COMPOSE, S_DEFORM, S_DIV, S_SOLVE, S_TOTAL,              /* source */
+  T_SET, T_DOMAIN, T_FACTOR, T_KERN, T_DEFORM, T_PULL, T_DIV, T_SOLVE, T_TOTAL, /* target */
+  NSERIES
+};
+
 static void row(const char *what, double *v, int n) {
   bench_stats s = bench_summarize(v, n);
   printf("    %-26s %10.1f ms  [%.1f-%.1f]\n", what, s.med, s.lo, s.hi);
@@ -91,7 +98,7 @@ static int run(lam_ctx *ctx, const lam_mesh *m, const char *label, int ntarg) {
   double *Y = malloc(sizeof(double) * 3 * (size_t)m->nv);
   double *Xs = malloc(sizeof(double) * 3 * (size_t)m->nv);
   double *Xt = malloc(sizeof(double) * 3 * (size_t)m->nv);
-  double *T = calloc((size_t)ntarg * 12, sizeof(double)); /* timings, 12 series */
+  double *T = calloc((size_t)ntarg * NSERIES, sizeof(double));
   double *dmax = calloc((size_t)ntarg, sizeof(double)), *drms = calloc((size_t)ntarg, sizeof(double));
   int *kind = calloc((size_t)ntarg, sizeof(int));
   if (!Y || !Xs || !Xt || !T || !dmax || !drms || !kind) {
@@ -132,29 +139,33 @@ static int run(lam_ctx *ctx, const lam_mesh *m, const char *label, int ntarg) {
   for (int i = 0; i < ntarg; i++) {
     kind[i] = i % NKIND;
     make_target(b, Y, kind[i], &seed);
-    double *t = T + 12 * (size_t)i;
+    double *t = T + NSERIES * (size_t)i;
     /* source */
     double a = bench_now_ms();
     if ((st = lam_retarget_set_target(ctx, rs, Y)) < 0) goto fail;
-    t[0] = bench_now_ms() - a;
+    t[S_SET] = bench_now_ms() - a;
     if ((st = lam_retarget_solve(ctx, rs, NULL, Xs, &cs)) < 0) goto fail;
-    t[1] = cs.compose_ms + cs.deform_ms + cs.divergence_ms;
-    t[2] = cs.solve_ms;
-    t[11] = cs.compose_ms;
-    t[3] = bench_now_ms() - a;
+    t[S_TOTAL] = bench_now_ms() - a;
+    t[S_KERN] = cs.compose_ms + cs.deform_ms + cs.divergence_ms;
+    t[S_COMPOSE] = cs.compose_ms;
+    t[S_DEFORM] = cs.deform_ms;
+    t[S_DIV] = cs.divergence_ms;
+    t[S_SOLVE] = cs.solve_ms;
     /* target */
     a = bench_now_ms();
     if ((st = lam_retarget_set_target(ctx, rt, Y)) < 0) goto fail;
-    t[4] = bench_now_ms() - a;
+    t[T_SET] = bench_now_ms() - a;
     lam_retarget_get_stats(rt, &rst);
-    t[5] = rst.domain_ms;
-    t[6] = rst.factor_ms;
+    t[T_DOMAIN] = rst.domain_ms;
+    t[T_FACTOR] = rst.factor_ms;
     if ((st = lam_retarget_solve(ctx, rt, NULL, Xt, &cs)) < 0) goto fail;
+    t[T_TOTAL] = bench_now_ms() - a;
     lam_retarget_get_stats(rt, &rst);
-    t[7] = cs.compose_ms + cs.deform_ms + cs.divergence_ms;
-    t[8] = rst.pullback_ms;
-    t[9] = cs.solve_ms;
-    t[10] = bench_now_ms() - a;
+    t[T_KERN] = cs.compose_ms + cs.deform_ms + cs.divergence_ms;
+    t[T_DEFORM] = cs.deform_ms - rst.pullback_ms;
+    t[T_PULL] = rst.pullback_ms;
+    t[T_DIV] = cs.divergence_ms;
+    t[T_SOLVE] = cs.solve_ms;
     double mx = 0, ss = 0;
     for (int32_t v = 0; v < m->nv; v++) {
       double d2 = 0;
@@ -177,29 +188,33 @@ static int run(lam_ctx *ctx, const lam_mesh *m, const char *label, int ntarg) {
   if (!col) goto fail;
 #define SERIES(j, name)                                          \
   do {                                                           \
-    for (int i = 0; i < ntarg; i++) col[i] = T[12 * (size_t)i + (j)]; \
+    for (int i = 0; i < ntarg; i++) col[i] = T[NSERIES * (size_t)i + (j)]; \
     row(name, col, ntarg);                                       \
   } while (0)
   printf("  domain source, per target (median of %d [min-max]); %lld analysis, %lld "
          "factorization in all:\n", ntarg, (long long)rss.analyses,
          (long long)rss.factorizations);
-  SERIES(0, "set_target");
-  SERIES(1, "kernels");
-  SERIES(11, "  of which compose");
-  SERIES(2, "solve");
-  SERIES(3, "total");
-  for (int i = 0; i < ntarg; i++) col[i] = T[12 * (size_t)i + 3];
+  SERIES(S_SET, "set_target");
+  SERIES(S_KERN, "kernels");
+  SERIES(S_COMPOSE, "  compose (kept: 0)");
+  SERIES(S_DEFORM, "  deform + pin offsets");
+  SERIES(S_DIV, "  divergence");
+  SERIES(S_SOLVE, "solve");
+  SERIES(S_TOTAL, "total");
+  for (int i = 0; i < ntarg; i++) col[i] = T[NSERIES * (size_t)i + S_TOTAL];
   double tot_s = bench_summarize(col, ntarg).med;
   printf("  domain target, per target; %lld analyses, %lld factorizations in all (warm-up "
          "included):\n", (long long)rst.analyses, (long long)rst.factorizations);
-  SERIES(4, "set_target");
-  SERIES(5, "  target domain (geometry+L)");
-  SERIES(6, "  factorization");
-  SERIES(7, "kernels");
-  SERIES(8, "  of which W J+");
-  SERIES(9, "solve");
-  SERIES(10, "total");
-  for (int i = 0; i < ntarg; i++) col[i] = T[12 * (size_t)i + 10];
+  SERIES(T_SET, "set_target");
+  SERIES(T_DOMAIN, "  target domain (geometry+L)");
+  SERIES(T_FACTOR, "  factorization");
+  SERIES(T_KERN, "kernels");
+  SERIES(T_DEFORM, "  deform + pin offsets");
+  SERIES(T_PULL, "  W J+");
+  SERIES(T_DIV, "  divergence");
+  SERIES(T_SOLVE, "solve");
+  SERIES(T_TOTAL, "total");
+  for (int i = 0; i < ntarg; i++) col[i] = T[NSERIES * (size_t)i + T_TOTAL];
   double tot_t = bench_summarize(col, ntarg).med;
   printf("  throughput: source %.2f targets/s, %.2f M triangles/s; target %.2f targets/s, "
          "%.2f M triangles/s; target/source time %.1fx\n",

@@ -58,6 +58,12 @@ struct lam_retarget {
   uint8_t *kc_use;            /* #levels at the time: 1 = taking part */
   int kc_nlev, kc_cap;
   int32_t kc_flipped;
+  /* solve workspace, kept between solves (re-faulting multi-MB arrays in
+   * every solve costs about as much as the kernels that fill them) */
+  double *W, *Wd;             /* #F by 9: field, pulled back (domain `target`) */
+  double *b;                  /* #V by 3: divergence */
+  double *spos;               /* stack pins by 3: their positions */
+  double *pos;                /* target pins by 3 (domain `target`) */
   lam_retarget_stats st;
 };
 
@@ -71,9 +77,11 @@ static void drop_target(lam_retarget *r) {
   lam_domain_free(r->dt);
   free(r->pins);
   free(r->pin_src);
+  free(r->pos);
   r->solver = NULL;
   r->dt = NULL;
   r->pins = r->pin_src = NULL;
+  r->pos = NULL;
   r->npins = 0;
   r->has_target = 0;
 }
@@ -84,6 +92,10 @@ void lam_retarget_free(lam_retarget *r) {
   free(r->Y);
   free(r->Kc);
   free(r->kc_use);
+  free(r->W);
+  free(r->Wd);
+  free(r->b);
+  free(r->spos);
   free(r);
 }
 
@@ -100,8 +112,15 @@ int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
   lam_retarget *r = lam__calloc(ctx, 1, sizeof *r, "re-targeting");
   if (!r) return LAM_ENOMEM;
   r->Y = lam__alloc(ctx, (size_t)src->base->nv, 3 * sizeof(double), "target positions");
-  r->Kc = lam__alloc(ctx, (size_t)src->base->nf, 9 * sizeof(double), "composite transforms");
-  if (!r->Y || !r->Kc) {
+  size_t nf = (size_t)src->base->nf;
+  r->Kc = lam__alloc(ctx, nf, 9 * sizeof(double), "composite transforms");
+  r->W = lam__alloc(ctx, nf, 9 * sizeof(double), "target field");
+  if (o.domain == LAM_RETARGET_TARGET)
+    r->Wd = lam__alloc(ctx, nf, 9 * sizeof(double), "pulled-back field");
+  r->b = lam__alloc(ctx, (size_t)src->base->nv, 3 * sizeof(double), "divergence");
+  r->spos = lam__alloc(ctx, (size_t)src->npins + 1, 3 * sizeof(double), "stack pin positions");
+  if (!r->Y || !r->Kc || !r->W || (o.domain == LAM_RETARGET_TARGET && !r->Wd) || !r->b ||
+      !r->spos) {
     lam_retarget_free(r);
     return LAM_ENOMEM;
   }
@@ -181,6 +200,7 @@ static int set_target_domain(lam_ctx *ctx, lam_retarget *r) {
   lam_stack *s = r->src;
   lam_domain *dt = NULL;
   int32_t *pins = NULL, *pin_src = NULL, npins = 0;
+  double *pos = NULL;
   lam_mesh tm = {s->base->nv, s->base->nf, r->Y, s->base->F};
   double t0 = lam__now_ms();
   LAM_TRY(st = wst = lam_domain_new(ctx, &dt, &tm, &s->dopts));
@@ -189,6 +209,11 @@ static int set_target_domain(lam_ctx *ctx, lam_retarget *r) {
   r->st.domain_ms = lam__now_ms() - t0;
   r->st.dropped = info.dropped;
   LAM_TRY(st = target_pins(ctx, s, dt, &pins, &pin_src, &npins));
+  pos = lam__alloc(ctx, (size_t)npins, 3 * sizeof(double), "pin positions");
+  if (!pos) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
 
   t0 = lam__now_ms();
   int same = r->solver && npins == r->npins &&
@@ -215,8 +240,10 @@ static int set_target_domain(lam_ctx *ctx, lam_retarget *r) {
   r->st.factor_ms = lam__now_ms() - t0;
   free(r->pins);
   free(r->pin_src);
+  free(r->pos);
   r->pins = pins;
   r->pin_src = pin_src;
+  r->pos = pos;
   r->npins = npins;
   r->st.extra_pins = 0;
   for (int32_t k = 0; k < npins; k++) r->st.extra_pins += pin_src[k] < 0;
@@ -226,6 +253,7 @@ cleanup:
   lam_domain_free(dt);
   free(pins);
   free(pin_src);
+  free(pos);
   drop_target(r);
   return st;
 }
@@ -314,17 +342,7 @@ static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, doubl
   lam_stack *s = r->src;
   const lam_domain *ds = s->domain, *dt = r->dt;
   int tdom = r->opts.domain == LAM_RETARGET_TARGET;
-  size_t nv = (size_t)s->base->nv, nf = (size_t)s->base->nf;
-  double *W = lam__alloc(ctx, nf, 9 * sizeof(double), "target field");
-  double *Wd = tdom ? lam__alloc(ctx, nf, 9 * sizeof(double), "pulled-back field") : NULL;
-  double *b = lam__alloc(ctx, nv, 3 * sizeof(double), "divergence");
-  double *spos = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "stack pin positions");
-  double *pos = tdom ? lam__alloc(ctx, (size_t)r->npins, 3 * sizeof(double), "pin positions")
-                     : NULL;
-  if (!W || (tdom && (!Wd || !pos)) || !b || !spos) {
-    st = LAM_ENOMEM;
-    goto cleanup;
-  }
+  double *W = r->W, *Wd = r->Wd, *b = r->b, *spos = r->spos, *pos = r->pos;
   LAM_TRY(st = composite(ctx, r, o, cs));
   LAM_TRY(st = lam__stack_field(ctx, s, o, r->Kc, W, spos, cs));
   if (!tdom) {
@@ -335,7 +353,7 @@ static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, doubl
       r->st.factorizations++;
       r->st.factor_ms = cs->factor_ms;
     }
-    goto cleanup;
+    return LAM_OK;
   }
 
   double t0 = lam__now_ms();
@@ -359,11 +377,6 @@ static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, doubl
   LAM_TRY(st = lam_solver_solve(ctx, r->solver, b, pos, X, &cs->residual));
   cs->solve_ms = lam__now_ms() - t0;
 cleanup:
-  free(W);
-  free(Wd);
-  free(b);
-  free(spos);
-  free(pos);
   return st;
 }
 
