@@ -7,7 +7,8 @@
  * deforming factors), built by the stack's own compose path
  * (lam__stack_field). The two domains differ in where it is solved:
  *  - `source`: on the source domain, i.e. lam_stack_compose with the target
- *    as deformed base. The stack's factor (made once) serves every target.
+ *    as deformed base (lam__stack_field + lam__stack_solve). The stack's
+ *    factor (made once) serves every target.
  *  - `target`: on the target's own domain (its cotan L and element
  *    matrices), with W pulled back to the target's tangent planes,
  *    W_dst = W J+ (kernels/retarget.h), one numeric factorization per
@@ -27,11 +28,15 @@
  * positions (no recorded offset exists for them), so the detail of a part
  * cut off only on the target moves it by nothing at its pin.
  *
+ * The composite transforms of the levels (the polar / weight / product
+ * kernels, most of a compose) do not depend on the target: they are kept
+ * and recomputed only when the stack's version or the set of levels taking
+ * part changes, so a batch of targets pays for them once.
+ *
  * Both domains are equivariant under rigid motion of the target (and under
  * uniform scale with `area`/`linear`): the field, the pull-back, the target
  * domain's operators and the pin offsets all transform with it.
  */
-#include "domain_priv.h"
 #include "stack_priv.h"
 #include "kernels/retarget.h"
 

@@ -161,6 +161,7 @@ int lam__stack_grow(lam_ctx *ctx, lam_stack *s) {
     s->cap = cap;
   }
   level_defaults(&s->lev[s->nlev]);
+  s->version++;
   return s->nlev++;
 }
 

@@ -164,6 +164,46 @@ static void test_rigid_and_scale(void **state) {
   lam_mesh_free(d);
 }
 
+/* A real decomposition (3 implicit passes of CGAL's elephant: 90 of its
+ * triangles have clamped cotangents, so the divergence rows g differ from
+ * A grad phi there): round trip and rigid motion in both domains. */
+static void test_cgal_elephant(void **state) {
+  lam_ctx *ctx = su_ctx(state);
+  lam_mesh *m = fx_cgal("elephant.off");
+  if (!m) skip();
+  lam_stack *s = NULL;
+  int st = lam_decompose_implicit(ctx, &s, m, 3, 1.0);
+  if (st < 0) fail_msg("decompose: %s", lam_errmsg(ctx));
+  const lam_mesh *b = lam_domain_mesh(lam_stack_domain(s));
+  int32_t nv = m->nv;
+  double diag = su_diag(m);
+  double *X0 = su_compose(ctx, s, NULL);
+  double *P = malloc(sizeof(double) * 3 * nv), *RX = malloc(sizeof(double) * 3 * nv);
+  rigid(X0, RX, nv, 1.0);
+  for (int k = 0; k < 2; k++) {
+    lam_retarget *r = rt_new(ctx, s, domains[k]);
+    memcpy(P, b->V, sizeof(double) * 3 * nv);
+    double *X = rt_solve(ctx, r, P, NULL, nv);
+    double e0 = su_maxdist(X, m->V, nv) / diag;
+    free(X);
+    rigid(b->V, P, nv, 1.0);
+    X = rt_solve(ctx, r, P, NULL, nv);
+    double e1 = su_maxdist(X, RX, nv) / diag;
+    print_message("elephant, %s domain: round trip %.3e, rigid motion %.3e\n", dname[k], e0, e1);
+    assert_true(e0 <= 1e-10);
+    /* rounding of the rotated field amplified by the conditioning of the
+     * solve (thin legs and trunk): 1.7e-9 measured on the source domain */
+    assert_true(e1 <= 1e-8);
+    free(X);
+    lam_retarget_free(r);
+  }
+  free(P);
+  free(RX);
+  free(X0);
+  lam_stack_free(s);
+  lam_mesh_free(m);
+}
+
 /* ---- the two domains ----------------------------------------------------------------------- */
 
 static void test_domains_compare(void **state) {
@@ -535,7 +575,8 @@ int main(void) {
       SU_BOTH(test_roundtrip),         SU_BOTH(test_rigid_and_scale),
       SU_BOTH(test_domains_compare),   SU_BOTH(test_variants_are_solves),
       SU_BOTH(test_analysis_reuse),    SU_BOTH(test_dropped_one_side),
-      SU_BOTH(test_errors),            cmocka_unit_test(test_pullback_twin),
+      SU_BOTH(test_errors),            SU_BOTH(test_cgal_elephant),
+      cmocka_unit_test(test_pullback_twin),
   };
   return cmocka_run_group_tests(tests, NULL, su_teardown);
 }
