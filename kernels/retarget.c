@@ -26,7 +26,7 @@ int lam__k_pullback(lam_ctx *ctx, const lam__pullback_in *in, double *Wd) {
                     LAM__OUT(Wd, m9),
                     LAM__SCALAR(&nf)};
   /* rounded up to a multiple of 256 like the level kernels: one work-group
-   * size per kernel (PoCL compiles one per size) */
+   * size for every mesh (PoCL compiles one per size) */
   return lam__cl_launch(ctx, "lam_rt_pullback", (n + 255) / 256 * 256, a,
                         (int)(sizeof a / sizeof a[0]));
 }

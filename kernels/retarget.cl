@@ -6,8 +6,11 @@
  * agree to rounding.
  *
  * Defines expected: none (common.cl comes first; uses its lam_v3 / lam_m3
- * helpers). One work-item per triangle, branch-free (selects), memory-bound
- * like the Jacobian kernel.
+ * helpers). One work-item per triangle, global size rounded up to 256.
+ * The choice between W J+, I - n'n'^T and 0 is a blend with 0/1 weights, not
+ * a select: measured on 1.3 M triangles (PoCL 3.1), selects of whole
+ * matrices ran 3x slower than the C twin, 8-triangle chunks per work-item
+ * (as in levels.cl) 2x slower; the blend runs at the twin's speed.
  */
 
 __kernel void lam_rt_pullback(__global const double *restrict P, __global const int *restrict F,
@@ -28,14 +31,13 @@ __kernel void lam_rt_pullback(__global const double *restrict P, __global const 
                lam_v3_add(lam_v3_scale(g1, d1.z), lam_v3_scale(g2, d2.z))};
   lam_m3 Wp = lam_m3_mul(lam_m3_load(W, t), Jp);
   lam_v3 n = lam_v3_load(nt, t), m = lam_v3_load(ns, t);
-  /* I - n' n'^T */
-  lam_m3 T = {{1.0 - n.x * n.x, -(n.x * n.y), -(n.x * n.z)},
-              {-(n.y * n.x), 1.0 - n.y * n.y, -(n.y * n.z)},
-              {-(n.z * n.x), -(n.z * n.y), 1.0 - n.z * n.z}};
-  int skept = lam_v3_dot(m, m) > 0.5, tkept = lam_v3_dot(n, n) > 0.5;
-  lam_v3 z = lam_v3_make(0, 0, 0);
-  lam_m3 R = {lam_v3_pick(tkept, lam_v3_pick(skept, Wp.r0, T.r0), z),
-              lam_v3_pick(tkept, lam_v3_pick(skept, Wp.r1, T.r1), z),
-              lam_v3_pick(tkept, lam_v3_pick(skept, Wp.r2, T.r2), z)};
+  double sk = lam_v3_dot(m, m) > 0.5 ? 1.0 : 0.0, tk = lam_v3_dot(n, n) > 0.5 ? 1.0 : 0.0;
+  double a = tk * sk, c = tk - a; /* weights of W J+ and of I - n'n'^T */
+  lam_m3 R = {{a * Wp.r0.x + c * (1.0 - n.x * n.x), a * Wp.r0.y - c * (n.x * n.y),
+               a * Wp.r0.z - c * (n.x * n.z)},
+              {a * Wp.r1.x - c * (n.y * n.x), a * Wp.r1.y + c * (1.0 - n.y * n.y),
+               a * Wp.r1.z - c * (n.y * n.z)},
+              {a * Wp.r2.x - c * (n.z * n.x), a * Wp.r2.y - c * (n.z * n.y),
+               a * Wp.r2.z + c * (1.0 - n.z * n.z)}};
   lam_m3_store(R, Wd, t);
 }
