@@ -26,6 +26,7 @@
 #include <string.h>
 
 #include "bench.h"
+#include "kernels/retarget.h" /* the W J+ kernel, timed against its C twin */
 
 #ifndef LAM_CGAL_DATA
 #define LAM_CGAL_DATA "."
@@ -90,8 +91,47 @@ static void row(const char *what, double *v, int n) {
   printf("    %-26s %10.1f ms  [%.1f-%.1f]\n", what, s.med, s.lo, s.hi);
 }
 
+/* The W J+ kernel alone on the base (source) and Y (target): ns/triangle,
+ * median of 9, on ctx's device and on the C twin (cctx). */
+static int time_pullback(lam_ctx *ctx, lam_ctx *cctx, const lam_mesh *b, const double *Y,
+                         double ns[2]) {
+  int st = LAM_OK;
+  lam_mesh tm = *b;
+  tm.V = (double *)Y;
+  lam_domain *ds = NULL, *dt = NULL;
+  double *W = NULL, *Wd = NULL;
+  size_t nf = (size_t)b->nf;
+  if ((st = lam_domain_new(ctx, &ds, b, NULL)) < 0 || (st = lam_domain_new(ctx, &dt, &tm, NULL)) < 0)
+    goto done;
+  W = lam__huge_malloc(nf * 9 * sizeof(double));
+  Wd = lam__huge_malloc(nf * 9 * sizeof(double));
+  if (!W || !Wd) {
+    st = LAM_ENOMEM;
+    goto done;
+  }
+  /* a tangent field of the source: its own Jacobian */
+  if ((st = lam_domain_jacobian(ctx, ds, b->V, W)) < 0) goto done;
+  lam__pullback_in in = {b->nv, b->V, b->nf, b->F, lam_domain_normals(ds),
+                         lam_domain_normals(dt), lam_domain_gradients(dt), W};
+  for (int d = 0; d < 2; d++) {
+    double t[9];
+    for (int r = 0; r < 10; r++) {
+      double a = bench_now_ms();
+      if ((st = lam__k_pullback(d ? cctx : ctx, &in, Wd)) < 0) goto done;
+      if (r) t[r - 1] = (bench_now_ms() - a) * 1e6 / (double)nf; /* first: warm-up */
+    }
+    ns[d] = bench_summarize(t, 9).med;
+  }
+done:
+  free(W);
+  free(Wd);
+  lam_domain_free(ds);
+  lam_domain_free(dt);
+  return st;
+}
+
 /* One mesh: decompose, warm up, N targets in both domains. */
-static int run(lam_ctx *ctx, const lam_mesh *m, const char *label, int ntarg) {
+static int run(lam_ctx *ctx, lam_ctx *cctx, const lam_mesh *m, const char *label, int ntarg) {
   int st = LAM_OK;
   lam_stack *s = NULL;
   lam_retarget *rs = NULL, *rt = NULL;
@@ -236,6 +276,11 @@ static int run(lam_ctx *ctx, const lam_mesh *m, const char *label, int ntarg) {
            sr.hi);
   }
   free(col);
+  double pb[2];
+  if ((st = time_pullback(ctx, cctx, b, Y, pb)) < 0) goto fail;
+  printf("  W J+ kernel alone: %.1f ns/triangle (%s), C twin %.1f ns/triangle (%d threads)\n",
+         pb[0], lam_ctx_device(ctx) == LAM_DEVICE_CL ? "OpenCL" : "C", pb[1],
+         lam_ctx_threads(cctx));
   goto done;
 fail:
   fprintf(stderr, "bench_retarget: %s\n", lam_errmsg(ctx));
@@ -281,9 +326,14 @@ int main(int argc, char **argv) {
   lam_ctx_opts_default(&o);
   o.device = dev;
   o.threads = threads;
-  lam_ctx *ctx = NULL;
+  lam_ctx *ctx = NULL, *cctx = NULL;
   lam_mesh *m = NULL, *big_m = NULL;
   if (lam_ctx_new(&ctx, &o)) return 3;
+  o.device = LAM_DEVICE_C;
+  if (lam_ctx_new(&cctx, &o)) {
+    lam_ctx_free(ctx);
+    return 3;
+  }
   int st = LAM_OK;
   char path[4096];
   snprintf(path, sizeof path, "%s/%s", LAM_CGAL_DATA, name);
@@ -292,7 +342,7 @@ int main(int argc, char **argv) {
   printf("bench_retarget: %d targets per mesh, device %s (%s), threads %d\n", ntarg,
          dev == LAM_DEVICE_CL ? "OpenCL" : "C", lam_ctx_cl_device_name(ctx),
          lam_ctx_threads(ctx));
-  if ((st = run(ctx, m, name, ntarg)) < 0) goto out;
+  if ((st = run(ctx, cctx, m, name, ntarg)) < 0) goto out;
   if (big && sub > 0) {
     big_m = m;
     m = NULL;
@@ -304,7 +354,7 @@ int main(int argc, char **argv) {
     }
     char label[256];
     snprintf(label, sizeof label, "%s subdivided %dx", name, sub);
-    if ((st = run(ctx, big_m, label, ntarg)) < 0) goto out;
+    if ((st = run(ctx, cctx, big_m, label, ntarg)) < 0) goto out;
   }
   goto out;
 fail:
@@ -313,5 +363,6 @@ out:
   lam_mesh_free(m);
   lam_mesh_free(big_m);
   lam_ctx_free(ctx);
+  lam_ctx_free(cctx);
   return st < 0 ? 3 : 0;
 }
