@@ -265,7 +265,10 @@ cleanup:
 
 int lam_retarget_set_target(lam_ctx *ctx, lam_retarget *r, const double *Y) {
   if (!r) return LAM_ERROR(ctx, LAM_EINVAL, "re-targeting object is NULL");
-  if (!Y) return LAM_ERROR(ctx, LAM_EINVAL, "target positions are NULL");
+  if (!Y) {
+    drop_target(r);
+    return LAM_ERROR(ctx, LAM_EINVAL, "target positions are NULL");
+  }
   const lam_mesh *m = r->src->base;
   for (size_t i = 0; i < 3 * (size_t)m->nv; i++)
     if (!isfinite(Y[i])) {

@@ -480,7 +480,13 @@ static void test_errors(void **state) {
     assert_int_equal(lam_retarget_solve(ctx, r, NULL, X, NULL), LAM_EINVAL);
     assert_non_null(strstr(lam_errmsg(ctx), "no target"));
     assert_int_equal(lam_retarget_set_target(ctx, r, NULL), LAM_EINVAL);
-    /* not finite */
+    /* a failed set_target leaves no target, not the previous one */
+    su_ok(ctx, lam_retarget_set_target(ctx, r, b->V));
+    su_ok(ctx, lam_retarget_solve(ctx, r, NULL, X, NULL));
+    assert_int_equal(lam_retarget_set_target(ctx, r, NULL), LAM_EINVAL);
+    assert_int_equal(lam_retarget_solve(ctx, r, NULL, X, NULL), LAM_EINVAL);
+    /* not finite (after a good target: that one is dropped) */
+    su_ok(ctx, lam_retarget_set_target(ctx, r, b->V));
     memcpy(Y, b->V, sizeof(double) * 3 * nv);
     Y[3 * 17 + 1] = NAN;
     assert_int_equal(lam_retarget_set_target(ctx, r, Y), LAM_ENONFINITE);
