@@ -277,6 +277,8 @@ static int run(lam_ctx *ctx, lam_ctx *cctx, const lam_mesh *m, const char *label
   }
   free(col);
   double pb[2];
+  /* below ~50k triangles thread wake-ups, not the kernel, are timed */
+  if (m->nf < 50000) goto done;
   if ((st = time_pullback(ctx, cctx, b, Y, pb)) < 0) goto fail;
   printf("  W J+ kernel alone: %.1f ns/triangle (%s), C twin %.1f ns/triangle (%d threads)\n",
          pb[0], lam_ctx_device(ctx) == LAM_DEVICE_CL ? "OpenCL" : "C", pb[1],
