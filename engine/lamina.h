@@ -606,6 +606,14 @@ typedef enum lam_warp_kind {
   LAM_WARP_BEND         /* bend the axis into a circular arc of total angle
                            a0 radians, towards axis (axis+1)%3 */
 } lam_warp_kind;
+/* Details (engine/deform.c): the axis keeps the box centre fixed. Taper
+ * scales the offsets from the axis by a0 + (a1-a0) t, the axis coordinate
+ * unchanged. Twist rotates right-handed about the axis by a0 + (a1-a0) t.
+ * Bend is exact-arc: the axis segment through the centre becomes an arc of
+ * radius R = L/a0 (L the box's extent along the axis) tangent to the axis at
+ * the centre, with its length L kept; a point at height h towards the bend
+ * lands on the circle of radius R - h (cross-sections stay planar and
+ * normal to the arc); a1 is ignored; a0 = 0 is the identity. */
 
 typedef struct lam_warp {
   lam_warp_kind kind;
@@ -613,9 +621,11 @@ typedef struct lam_warp {
   double a0, a1;
 } lam_warp;
 
-/* Y = warp(X), both #V by 3 (may alias). LAM_EINVAL for a bad warp. */
+/* Y = warp(X), both #V by 3 (may alias). LAM_EINVAL for a bad warp (kind,
+ * axis, non-finite a0/a1) or when X has no extent along the axis. */
 int lam_warp_apply(lam_ctx *ctx, const lam_warp *w, int32_t nv, const double *X, double *Y);
-/* Y = A X + b for A = M[0..2,0..2], b = M[0..2,3] (3x4 row-major). */
+/* Y = A X + b for A = M[0..2,0..2], b = M[0..2,3] (3x4 row-major); X and Y
+ * (#V by 3) may alias. */
 void lam_affine_apply(const double M[12], int32_t nv, const double *X, double *Y);
 
 typedef enum lam_handle_method {
