@@ -56,5 +56,7 @@ static inline int lam__mul(size_t a, size_t b, size_t *out) {
 }
 
 double lam__now_ms(void);   /* monotonic clock in milliseconds */
+/* English name of a CHOLMOD status code (engine/solver.c). */
+const char *lam__cholmod_status(int status);
 
 #endif

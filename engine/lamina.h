@@ -639,15 +639,44 @@ typedef enum lam_handle_method {
  * every transform applied to it. */
 typedef struct lam_handle_deformer lam_handle_deformer;
 
-/* handle and fixed are #V flags (disjoint; at least one handle vertex).
- * LAM_EINVAL (empty or overlapping sets), LAM_ESOLVER. */
+/* handle and fixed are #V flags (disjoint; at least one handle vertex;
+ * fixed may be NULL = none). The mesh is copied (m may be freed
+ * afterwards). The unknowns are displacements d = X - P of the free
+ * vertices: A_ff d_f = -A_fc d_c with A = L (harmonic) or A = L M^-1 L
+ * (bi-harmonic, M the lumped mass: the standard constrained form, the
+ * mesh boundary left free with natural conditions, no extra ring fixed).
+ * Vertices of a connected component holding no handle or fixed vertex, and
+ * vertices on no kept triangle, are held where they are (counted in
+ * lam_handle_deformer_info.held) so every system is well posed. The domain
+ * (degenerate triangles dropped, as lam_domain_new) and the factorization
+ * are made here. Returns LAM_OK, LAM_WDEGENERATE (usable), LAM_EINVAL
+ * (empty handle, overlapping sets, unknown method), LAM_ESOLVER (CHOLMOD
+ * failure, not positive definite included), LAM_ENOMEM, or lam_domain_new's
+ * errors on the mesh. */
 int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_mesh *m,
                             const uint8_t *handle, const uint8_t *fixed,
                             lam_handle_method method);
 void lam_handle_deformer_free(lam_handle_deformer *h);
-/* X (#V by 3): the deformed positions for handle transform M (3x4). */
+/* X (#V by 3): the deformed positions for handle transform M (3x4, as
+ * lam_affine_apply): handle vertices are exactly M applied to their rest
+ * positions, fixed and held vertices exactly at rest, the free ones a
+ * 3-column back-substitution (checked by its residual). LAM_OK, LAM_EINVAL
+ * (non-finite M), LAM_ESOLVER (residual rejected), LAM_ENOMEM. */
 int lam_handle_deformer_apply(lam_ctx *ctx, lam_handle_deformer *h, const double M[12],
                               double *X);
+
+typedef struct lam_handle_deformer_info {
+  lam_handle_method method;
+  int32_t handle, fixed;  /* vertices flagged */
+  int32_t held;           /* free vertices held at rest (see _new) */
+  int64_t n_free;         /* unknowns per column */
+  int64_t nnz_A;          /* entries of A_ff factorized (upper triangle) */
+  double factor_ms;       /* _new: domain, assembly, analysis, factorization */
+  double solve_ms;        /* the last _apply */
+  double residual;        /* the last _apply: ||A_ff d_f - rhs|| / ||rhs|| */
+} lam_handle_deformer_info;
+
+void lam_handle_deformer_get_info(const lam_handle_deformer *h, lam_handle_deformer_info *info);
 
 /* ------------------------------------------------------------------------ */
 /* Displacement baseline and quality metrics (engine/baseline.c,            */

@@ -128,6 +128,8 @@ static const char *cm_status_name(int s) {
   }
 }
 
+const char *lam__cholmod_status(int s) { return cm_status_name(s); }
+
 /* Translates a failed CHOLMOD call. what names the step. */
 static int cm_fail(lam_ctx *ctx, const lam_solver *s, const cm_capture *cap, const char *what) {
   int cs = s->cm.status;
