@@ -150,3 +150,37 @@ int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path)
   }
   return 0;
 }
+
+int lam_cli_parse_deform_mode(const char *s, lam_deform_mode *mode) {
+  static const char *const names[] = {"area", "none", "linear"};
+  for (int k = 0; k < 3; k++)
+    if (!strcmp(s, names[k])) {
+      *mode = (lam_deform_mode)k;
+      return 0;
+    }
+  return -1;
+}
+
+int lam_cli_write_surface(lam_ctx *ctx, const lam_mesh *m, const char *path) {
+  return lam_cli_ends_with(path, ".hdf") ? lam_vtkhdf_write(ctx, m, path)
+                                         : lam_mesh_write(ctx, m, path, LAM_FMT_AUTO);
+}
+
+int lam_cli_levels_use(const char *cmd, const char *stack_path, const int *levels, int n,
+                       int nl, uint8_t **use) {
+  if (!(*use = calloc((size_t)nl + 1, 1))) {
+    fprintf(stderr, "lamina %s: out of memory\n", cmd);
+    return LAM_EXIT_INTERNAL;
+  }
+  for (int k = 0; k < n; k++) {
+    if (levels[k] >= nl) {
+      fprintf(stderr, "lamina %s: --levels: level %d out of range (%s has %d levels)\n", cmd,
+              levels[k], stack_path, nl);
+      free(*use);
+      *use = NULL;
+      return LAM_EXIT_USAGE;
+    }
+    (*use)[levels[k]] = 1;
+  }
+  return 0;
+}

@@ -47,6 +47,16 @@ int lam_cli_parse_assign(const char *s, int *j, double *val); /* "J=VALUE" */
  * lam_idlist_read); r->ids stays NULL. falloff is left 0. */
 int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path);
 int lam_cli_ends_with(const char *s, const char *suffix); /* case-insensitive */
+/* --deform-factor area|none|linear. */
+int lam_cli_parse_deform_mode(const char *s, lam_deform_mode *mode);
+/* Writes a rebuilt surface: VTKHDF when path ends in .hdf, else a mesh file
+ * by its extension (both atomic). Returns a lam_status. */
+int lam_cli_write_surface(lam_ctx *ctx, const lam_mesh *m, const char *path);
+/* The #nl use flags of `--levels` (n indices) for the stack at stack_path:
+ * *use is the caller's (free()). Returns 0, or prints the out-of-range level
+ * and returns LAM_EXIT_USAGE. */
+int lam_cli_levels_use(const char *cmd, const char *stack_path, const int *levels, int n,
+                       int nl, uint8_t **use);
 void lam_cli_common_init(lam_cli_common *c);
 /* lam_ctx_new with the common options; prints the error; returns an exit code. */
 int lam_cli_make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx);
@@ -63,5 +73,7 @@ int lam_cmd_encode(int argc, char **argv);
 int lam_cmd_compose(int argc, char **argv);
 int lam_cmd_level(int argc, char **argv);
 int lam_cmd_stack_info(const char *path); /* `lamina info STACK.h5` */
+/* jobs/cli_deform.c */
+int lam_cmd_deform(int argc, char **argv);
 
 #endif

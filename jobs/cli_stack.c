@@ -303,13 +303,8 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
       if (++i >= argc) return lam_cli_usage_error(cmd, "--base needs a mesh file");
       o->base_path = argv[i];
     } else if (!strcmp(a, "--deform-factor")) {
-      static const char *const names[] = {"area", "none", "linear"};
-      int k = -1;
-      if (++i < argc)
-        for (int q = 0; q < 3; q++)
-          if (!strcmp(argv[i], names[q])) k = q;
-      if (k < 0) return lam_cli_usage_error(cmd, "--deform-factor needs area, none or linear");
-      o->mode = (lam_deform_mode)k;
+      if (++i >= argc || lam_cli_parse_deform_mode(argv[i], &o->mode))
+        return lam_cli_usage_error(cmd, "--deform-factor needs area, none or linear");
     } else if (a[0] == '-') {
       return lam_cli_usage_error(cmd, "unknown option '%s'", a);
     } else if (o->path) {
@@ -363,19 +358,7 @@ int lam_cmd_compose(int argc, char **argv) {
   }
   lam_compose_opts co = {NULL, NULL, o.mode, &o.c.solver};
   if (o.nlevels >= 0) {
-    if (!(use = calloc((size_t)nl + 1, 1))) {
-      st = lam_cli_fail_file(cmd, o.path, ctx, LAM_ENOMEM);
-      goto cleanup;
-    }
-    for (int k = 0; k < o.nlevels; k++) {
-      if (o.levels[k] >= nl) {
-        fprintf(stderr, "lamina %s: --levels: level %d out of range (%s has %d levels)\n", cmd,
-                o.levels[k], o.path, nl);
-        st = LAM_EXIT_USAGE;
-        goto cleanup;
-      }
-      use[o.levels[k]] = 1;
-    }
+    if ((st = lam_cli_levels_use(cmd, o.path, o.levels, o.nlevels, nl, &use))) goto cleanup;
     co.use = use;
   }
   if (o.base_path) {
@@ -402,9 +385,7 @@ int lam_cmd_compose(int argc, char **argv) {
     goto cleanup;
   }
   double t_all = lam_cli_now_ms() - t0;
-  st = lam_cli_ends_with(o.out, ".hdf") ? lam_vtkhdf_write(ctx, res, o.out)
-                                : lam_mesh_write(ctx, res, o.out, LAM_FMT_AUTO);
-  if (st < 0) {
+  if ((st = lam_cli_write_surface(ctx, res, o.out)) < 0) {
     st = lam_cli_fail(cmd, ctx, st);
     goto cleanup;
   }

@@ -13,6 +13,7 @@
 
 typedef struct lam_deformspec lam_deformspec;
 
+/* An empty spec (every option unset). Returns LAM_OK or LAM_ENOMEM. */
 int lam_deformspec_new(lam_deformspec **out);
 void lam_deformspec_free(lam_deformspec *d);
 
@@ -30,6 +31,20 @@ int lam_deformspec_check(const lam_deformspec *d, char *err, size_t errlen);
 /* Deformed positions (#V by 3) of the base mesh m. Returns a lam_status
  * (message in ctx). */
 int lam_deformspec_apply(lam_ctx *ctx, const lam_deformspec *d, const lam_mesh *m, double *X);
+
+/* What lam_deformspec_apply_report did, for reports and the CLI. */
+typedef struct lam_deformspec_report {
+  lam_handle_deformer_info handle; /* the handle edit (all 0 without one) */
+  double centroid[3];              /* the handle's centroid at rest */
+  double transform[12];            /* the handle transform used (3x4) */
+  int warp_axis[3];                /* axis used by taper, twist, bend (indexed
+                                      by lam_warp_kind); -1 when not given */
+} lam_deformspec_report;
+
+/* lam_deformspec_apply that also fills *rep (nullable). On an error X is
+ * undefined. */
+int lam_deformspec_apply_report(lam_ctx *ctx, const lam_deformspec *d, const lam_mesh *m,
+                                double *X, lam_deformspec_report *rep);
 
 /* The options' --help text. */
 extern const char lam_deformspec_help[];

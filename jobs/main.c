@@ -23,6 +23,7 @@ static const char lam_usage[] =
     "                          inversion, masks, deformed base)\n"
     "  level STACK.h5 OP ...   edit levels in place: insert remove disable enable\n"
     "                          collapse reorder invert weight extract sparse dense rename\n"
+    "  deform STACK.h5 -o OUT  deform the base (handle, affine, taper/twist/bend), rebuild\n"
     "  version                 print the version\n"
     "\n"
     "Run `lamina <command> --help` for a command's options.\n"
@@ -137,6 +138,7 @@ int main(int argc, char **argv) {
   if (!strcmp(cmd, "encode")) return lam_cmd_encode(argc - 1, argv + 1);
   if (!strcmp(cmd, "compose")) return lam_cmd_compose(argc - 1, argv + 1);
   if (!strcmp(cmd, "level")) return lam_cmd_level(argc - 1, argv + 1);
+  if (!strcmp(cmd, "deform")) return lam_cmd_deform(argc - 1, argv + 1);
   fprintf(stderr, "lamina: unknown command '%s'\n\n%s", cmd, lam_usage);
   return LAM_EXIT_USAGE;
 }
