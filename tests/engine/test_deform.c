@@ -467,6 +467,110 @@ static void test_handle_errors(void **state) {
   lam_mesh_free(m);
 }
 
+/* ---- DESIGN §5 on bases deformed by these functions ---------------------- */
+
+static lam_stack *small_stack(lam_ctx *ctx) {
+  lam_mesh *m;
+  lam_stack *s = NULL;
+  su_ok(ctx, lam_mesh_bumpy_sphere(ctx, &m, 3, 0.25));
+  su_ok(ctx, lam_decompose_implicit(ctx, &s, m, 2, 1.0));
+  lam_mesh_free(m);
+  return s;
+}
+
+static const lam_deform_mode modes[3] = {LAM_DEFORM_AREA, LAM_DEFORM_NONE, LAM_DEFORM_LINEAR};
+
+/* Rebuilt on base B with mode k, compared with map M of the undeformed
+ * result X0: max distance / diagonal. */
+static double rebuilt_vs_map(lam_ctx *ctx, lam_stack *s, const double *B, lam_deform_mode mode,
+                             const double *X0, const double M[12]) {
+  const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
+  lam_compose_opts o = {.use = NULL, .base = B, .deform = mode, .solver = NULL};
+  double *X = su_compose(ctx, s, &o), *Y = malloc(sizeof(double) * 3 * base->nv);
+  lam_affine_apply(M, base->nv, X0, Y);
+  double e = su_maxdist(X, Y, base->nv) / su_diag(base);
+  free(X);
+  free(Y);
+  return e;
+}
+
+/* Rigid motion of the base, made by lam_affine_apply and by the handle
+ * deformer (a translated handle with nothing fixed moves everything), gives
+ * the same rigid motion of the rebuilt surface with every mode. */
+static void test_design5_rigid(void **state) {
+  lam_ctx *ctx = su_ctx(state);
+  lam_stack *s = small_stack(ctx);
+  const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
+  double *X0 = su_compose(ctx, s, NULL), *B = malloc(sizeof(double) * 3 * base->nv);
+  double R[12], ax[3] = {0.3, -1, 0.5}, c[3] = {0.2, 0.1, 0}, t[3] = {1.5, -0.5, 2};
+  rigid(R, 2.4, ax, c, t);
+  lam_affine_apply(R, base->nv, base->V, B);
+  for (int k = 0; k < 3; k++) assert_true(rebuilt_vs_map(ctx, s, B, modes[k], X0, R) < 1e-10);
+
+  uint8_t *hd = calloc(base->nv, 1);
+  for (int32_t v = 0; v < base->nv; v++) hd[v] = base->V[3 * v] > 0.4;
+  double T[12] = {1, 0, 0, 0.25, 0, 1, 0, -0.75, 0, 0, 1, 0.5};
+  lam_handle_deformer *h = deformer(ctx, base, hd, NULL, LAM_HANDLE_BIHARMONIC);
+  su_ok(ctx, lam_handle_deformer_apply(ctx, h, T, B));
+  for (int k = 0; k < 3; k++) assert_true(rebuilt_vs_map(ctx, s, B, modes[k], X0, T) < 1e-10);
+  lam_handle_deformer_free(h);
+  free(hd);
+  free(B);
+  free(X0);
+  lam_stack_free(s);
+}
+
+/* Uniform scale of the base: area and linear scale the result; none does
+ * not (heights keep their size while the base grows). */
+static void test_design5_scale(void **state) {
+  lam_ctx *ctx = su_ctx(state);
+  lam_stack *s = small_stack(ctx);
+  const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
+  double *X0 = su_compose(ctx, s, NULL), *B = malloc(sizeof(double) * 3 * base->nv);
+  const double l = 1.7, c[3] = {0.3, -0.2, 0.1};
+  double S[12] = {l, 0, 0, c[0] * (1 - l), 0, l, 0, c[1] * (1 - l), 0, 0, l, c[2] * (1 - l)};
+  lam_affine_apply(S, base->nv, base->V, B);
+  assert_true(rebuilt_vs_map(ctx, s, B, LAM_DEFORM_AREA, X0, S) < 1e-10);
+  assert_true(rebuilt_vs_map(ctx, s, B, LAM_DEFORM_LINEAR, X0, S) < 1e-10);
+  assert_true(rebuilt_vs_map(ctx, s, B, LAM_DEFORM_NONE, X0, S) > 1e-4);
+  free(B);
+  free(X0);
+  lam_stack_free(s);
+}
+
+/* A warped base (twist + taper): C and OpenCL agree, and the deforming
+ * factor changes the result where the taper changes areas. */
+static void test_design5_warped(void **state) {
+  (void)state;
+  lam_device devs[2] = {LAM_DEVICE_C, LAM_DEVICE_CL};
+  double *X[2][2];
+  for (int d = 0; d < 2; d++) {
+    void *dev = &devs[d];
+    lam_ctx *ctx = su_ctx(&dev);
+    lam_stack *s = small_stack(ctx);
+    const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
+    double *B = malloc(sizeof(double) * 3 * base->nv);
+    lam_warp tw = {.kind = LAM_WARP_TWIST, .axis = 2, .a0 = 0, .a1 = 1.2};
+    lam_warp tp = {.kind = LAM_WARP_TAPER, .axis = 2, .a0 = 0.6, .a1 = 1.4};
+    su_ok(ctx, lam_warp_apply(ctx, &tw, base->nv, base->V, B));
+    su_ok(ctx, lam_warp_apply(ctx, &tp, base->nv, B, B));
+    for (int k = 0; k < 2; k++) {
+      lam_compose_opts o = {.use = NULL, .base = B, .deform = modes[k], .solver = NULL};
+      X[d][k] = su_compose(ctx, s, &o);
+    }
+    if (d == 1) {
+      double diag = su_diag(base);
+      assert_true(su_maxdist(X[0][0], X[1][0], base->nv) / diag < 1e-11);
+      assert_true(su_maxdist(X[0][1], X[1][1], base->nv) / diag < 1e-11);
+      assert_true(su_maxdist(X[0][0], X[0][1], base->nv) / diag > 1e-4);
+    }
+    free(B);
+    lam_stack_free(s);
+  }
+  for (int d = 0; d < 2; d++)
+    for (int k = 0; k < 2; k++) free(X[d][k]);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_warp_identities),
@@ -480,6 +584,9 @@ int main(void) {
       SU_BOTH(test_handle_strip_profiles),
       cmocka_unit_test_prestate(test_handle_held_components, &su_dev_c),
       cmocka_unit_test_prestate(test_handle_errors, &su_dev_c),
+      SU_BOTH(test_design5_rigid),
+      SU_BOTH(test_design5_scale),
+      cmocka_unit_test(test_design5_warped),
   };
   return cmocka_run_group_tests(tests, NULL, su_teardown);
 }
