@@ -1,1 +1,3 @@
 # tests/jobs — job files and the batch runner (link lamina_jobs).
+lam_test(test_deformspec test_deformspec.c)
+target_link_libraries(test_deformspec PRIVATE lamina_jobs)
