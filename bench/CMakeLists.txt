@@ -29,3 +29,6 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+# Handle deformer set-up and apply on CGAL meshes, beside the Poisson factor.
+lam_bench(bench_deform deform.c)
+target_compile_definitions(bench_deform PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")

@@ -50,9 +50,10 @@ const char lam_deformspec_help[] =
     "  --bend DEG[,AXIS]       bend the axis into an arc of DEG degrees (length kept),\n"
     "                          towards the next axis (x->y, y->z, z->x)\n"
     "  --axis x|y|z            the default axis of --taper/--twist/--bend (default: the\n"
-    "                          longest side of the bounding box)\n"
-    "                          Global maps run after the handle edit, in the order given;\n"
-    "                          matrices must have det > 0 (no reflection or collapse).\n";
+    "                          longest side of the current bounding box)\n"
+    "Global maps run after the handle edit, in the order given, each on the current\n"
+    "shape (warps about the axis through its bounding-box centre, t = 0..1 from the low\n"
+    "to the high end). Matrices must have det > 0 (no reflection or collapse).\n";
 
 #define DS_PI 3.14159265358979323846
 
