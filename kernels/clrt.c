@@ -325,6 +325,13 @@ static int lam__cl_build_error(lam_ctx *ctx, struct lam__cl *cl, cl_int err) {
   return st;
 }
 
+/* PoCL asks LLVM to vectorize its work-item loops and LLVM reports every loop
+ * it could not vectorize as a warning, printed straight to stderr ("6
+ * warnings generated.") where it would pollute every command's output: they
+ * are remarks about PoCL's own loops, not about our code, so silence them.
+ * Real build errors still come back through the build log. */
+#define LAM__CL_BUILD_OPTS "-cl-std=CL1.2 -w"
+
 static int lam__cl_build(lam_ctx *ctx, struct lam__cl *cl) {
   cl_int err;
   cl->program = clCreateProgramWithSource(cl->context, LAM__CL_NSOURCES,
@@ -332,7 +339,7 @@ static int lam__cl_build(lam_ctx *ctx, struct lam__cl *cl) {
   if (err != CL_SUCCESS)
     return LAM__CLFAIL(ctx, err, "clCreateProgramWithSource failed: %s", lam__clerr(err));
   double t0 = lam__now_ms();
-  err = clBuildProgram(cl->program, 1, &cl->device, "-cl-std=CL1.2", NULL, NULL);
+  err = clBuildProgram(cl->program, 1, &cl->device, LAM__CL_BUILD_OPTS, NULL, NULL);
   cl->build_ms = lam__now_ms() - t0;
   if (err != CL_SUCCESS) return lam__cl_build_error(ctx, cl, err);
   size_t nk = 0;
