@@ -644,6 +644,158 @@ int lam_handle_deformer_apply(lam_ctx *ctx, lam_handle_deformer *h, const double
 /* engine/metrics.c, DESIGN.md §8)                                           */
 /* ------------------------------------------------------------------------ */
 
+/* Displacement baseline (DESIGN §8): the standard multiresolution encoding
+ * the paper compares against. Each detail vertex is stored as its offset
+ * from the base vertex in the base's local VERTEX frame F_v = [t1, t2, n]:
+ *   n  = area-weighted vertex normal (sum of the incident triangles' cross
+ *        products, normalized),
+ *   t1 = the projection onto the plane of n of the edge from v to its
+ *        reference neighbour u(v), normalized; u(v) is chosen once, at
+ *        encoding, as the far end of the first incident edge (corners in
+ *        increasing face order, edge to the next corner, then the previous)
+ *        whose projection keeps at least 1e-3 of its length, and the same
+ *        u(v) serves every apply (so frames follow the deformation
+ *        continuously),
+ *   t2 = n x t1.
+ * Full: c_v = F_v^T (detail_v - base_v); apply: x_v = p'_v + F'_v c_v with
+ * F' recomputed on the deformed base P'. Normal-only: the scalar height
+ * h_v = n . (detail_v - base_v); apply: x_v = p'_v + h_v n'_v.
+ * A vertex whose frame cannot be built (on no triangle of nonzero area, or
+ * every incident edge parallel to n) uses the world axes as its frame on
+ * that surface (not rigid-motion equivariant there); such vertices are
+ * counted. Per-vertex work: plain C with OpenMP (no kernel). */
+typedef enum lam_disp_kind {
+  LAM_DISP_FULL = 0,    /* 3 coordinates per vertex in the vertex frame */
+  LAM_DISP_NORMAL       /* one height per vertex along the vertex normal */
+} lam_disp_kind;
+
+typedef struct lam_displacement lam_displacement;
+
+/* Encodes detail (#V by 3, the connectivity of base) over base (copied:
+ * connectivity and reference neighbours; both may be freed afterwards).
+ * *nfallback (nullable) receives the count of vertices whose base frame
+ * fell back to the world axes. Returns LAM_OK, LAM_EINVAL (bad kind, NULL),
+ * LAM_EEMPTY, LAM_EINDEX, LAM_ENONFINITE (base or detail), LAM_ENOMEM. */
+int lam_displacement_encode(lam_ctx *ctx, lam_displacement **out, const lam_mesh *base,
+                            const double *detail, lam_disp_kind kind,
+                            int32_t *nfallback);
+void lam_displacement_free(lam_displacement *d);
+
+/* X (#V by 3) = the displacements re-applied on the deformed base P' (#V by
+ * 3, the encoded connectivity; P' = the encoded base gives back the detail
+ * to rounding for LAM_DISP_FULL). X may alias P. *nfallback (nullable):
+ * vertices whose frame on P' fell back to the world axes. Returns LAM_OK,
+ * LAM_EINVAL, LAM_ENONFINITE. */
+int lam_displacement_apply(lam_ctx *ctx, const lam_displacement *d, const double *P,
+                           double *X, int32_t *nfallback);
+
+/* Lent views: #V, the kind, and the coefficients (#V by 3 frame
+ * coordinates (t1, t2, n) for FULL; #V heights for NORMAL). */
+int32_t lam_displacement_nv(const lam_displacement *d);
+lam_disp_kind lam_displacement_kind(const lam_displacement *d);
+const double *lam_displacement_coeffs(const lam_displacement *d);
+
+/* Vertex frames of a surface as the baseline builds them at encoding: V #V
+ * by 3 on the faces F (#F by 3); frames #V by 9 row-major with columns t1,
+ * t2, n. *nfallback (nullable): world-axes frames. LAM_OK, LAM_EINDEX,
+ * LAM_ENOMEM. */
+int lam_vertex_frames(lam_ctx *ctx, int32_t nv, const double *V, int32_t nf,
+                      const int32_t *F, double *frames, int32_t *nfallback);
+
+/* Quality metrics (engine/metrics.c). Each compares surfaces of one
+ * connectivity; `sel` arrays are optional #V (vertex) or #F (triangle) flags,
+ * NULL = everything. */
+
+/* (1) Detail preservation: vertex-wise distances |x_v - y_v| between a
+ * result X and a reference Y (e.g. the detailed surface moved by the known
+ * similarity of a handle), over the selected vertices, divided by the
+ * bounding-box diagonal of the whole of Y.
+ *   rms, max:          as they are;
+ *   rms_rigid, max_rigid: after the best rigid motion of the selected part
+ *                      of X onto Y (least squares, Horn's quaternion method)
+ *                      -- separates a drift of the region as a whole (a
+ *                      gauge effect of the Poisson solve) from detail loss. */
+typedef struct lam_metric_dist {
+  int32_t n;            /* vertices measured */
+  double rms, max;
+  double rms_rigid, max_rigid;
+} lam_metric_dist;
+
+/* X, Y #V by 3. LAM_OK, LAM_EINVAL (nothing selected), LAM_ENONFINITE. */
+int lam_metric_distance(lam_ctx *ctx, int32_t nv, const double *X, const double *Y,
+                        const uint8_t *vsel, lam_metric_dist *out);
+
+/* (2) Distortion of the detail relative to the base: per triangle
+ *   r_T = |J_T(X) - W_T|_F / |W_T|_F,
+ * J_T the Jacobian on domain d (the undeformed base), W the target field of
+ * the detail on the (deformed) base. Over kept triangles with W_T != 0 (and
+ * selected): the mean weighted by the base areas A_T, and the max. r (#F,
+ * nullable) receives r_T (0 elsewhere). */
+typedef struct lam_metric_fit {
+  int32_t n;            /* triangles measured */
+  double mean, max;
+} lam_metric_fit;
+
+int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W,
+                            const double *X, const uint8_t *fsel, lam_metric_fit *out,
+                            double *r);
+
+/* The target field of the whole detail on a deformed base (DESIGN §3, §5):
+ * K = Q0^T E_detail E_base^-1 Q0 per triangle (encoded on the domain's
+ * frames; triangles degenerate in the detail get K = I), then W as §5 builds
+ * it from the deformed base P' (#V by 3; NULL = the undeformed base) in
+ * deform mode `mode`. It equals the field lam_stack_compose solves for when
+ * every level of a decomposition of `detail` takes part with weight 1 and
+ * no mask (the product of the levels' K telescopes), so
+ * lam_metric_fit_residual(W, X) is the Poisson fit residual of that
+ * rebuild, and measures any other result X (a displacement baseline)
+ * against the same field. W #F by 9. *ndegenerate (nullable): detail
+ * triangles given K = I. LAM_OK, LAM_EINVAL, LAM_ENOMEM, LAM_ECL. */
+int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail,
+                     const double *P, lam_deform_mode mode, double *W,
+                     int32_t *ndegenerate);
+
+/* (3) Normal deviation: the angle in degrees between the unit normals of
+ * triangle T in X and in Y (#V by 3, faces F #F by 3), over selected
+ * triangles of nonzero area in both: mean weighted by Y's areas, and max. */
+typedef struct lam_metric_normals {
+  int32_t n;            /* triangles measured */
+  double mean_deg, max_deg;
+} lam_metric_normals;
+
+int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const double *Y,
+                                int32_t nf, const int32_t *F, const uint8_t *fsel,
+                                lam_metric_normals *out);
+
+/* (4) Locally inverted triangles: count of T with n_X(T) . n_B(T) < 0 (the
+ * result X against the base B it was rebuilt on, both #V by 3 on F);
+ * triangles of zero area in either are not counted. flip (#F, nullable)
+ * receives 1 for counted triangles. Never fails. */
+int32_t lam_metric_inverted(int32_t nv, const double *X, const double *B, int32_t nf,
+                            const int32_t *F, uint8_t *flip);
+
+/* (5) Self-intersections: the number of unordered pairs of triangles of X
+ * (#V by 3 on F) that intersect and share no vertex index (pairs sharing a
+ * vertex or an edge are skipped whatever their overlap: fold-overs across a
+ * shared edge show in (4)). Triangles are closed sets: touching counts.
+ * Triangles with a repeated index are skipped. The test is Moller's (1997)
+ * interval overlap with 2D edge/containment tests for coplanar pairs, after
+ * an exact bounding-box rejection; signed distances below 1e-12 of the
+ * pair's scale count as zero. Candidate pairs come from a median-split AABB
+ * tree over the triangles traversed against itself: O(n log n + k).
+ * lam_metric_self_intersections_brute tests all n(n-1)/2 pairs with the
+ * same predicate (for tests: the counts must agree). Returns the count
+ * (>= 0) or LAM_ENOMEM / LAM_EINDEX / LAM_ENONFINITE. Zero-area
+ * triangles (|cross| <= 1e-12 longest_edge^2) intersect nothing. */
+int64_t lam_metric_self_intersections(lam_ctx *ctx, int32_t nv, const double *X, int32_t nf,
+                                      const int32_t *F);
+int64_t lam_metric_self_intersections_brute(lam_ctx *ctx, int32_t nv, const double *X,
+                                            int32_t nf, const int32_t *F);
+/* The predicate itself: nonzero when the closed triangles (a0,a1,a2) and
+ * (b0,b1,b2) intersect. */
+int lam_tri_tri_intersect(const double a0[3], const double a1[3], const double a2[3],
+                          const double b0[3], const double b1[3], const double b2[3]);
+
 /* ------------------------------------------------------------------------ */
 /* Re-targeting onto compatible targets (engine/retarget.c, DESIGN.md §7)    */
 /* ------------------------------------------------------------------------ */
