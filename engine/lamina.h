@@ -418,7 +418,11 @@ typedef enum lam_region_kind {
   LAM_REGION_SPHERE,    /* triangles whose centroid is within radius of center */
   LAM_REGION_BOX,       /* centroid in [lo, hi] */
   LAM_REGION_FACES,     /* the listed triangle ids */
-  LAM_REGION_VERTICES   /* triangles with all three corners listed */
+  LAM_REGION_VERTICES,  /* triangles with all three corners listed */
+  LAM_REGION_GEODESIC   /* triangles whose centroid is within radius of vertex
+                           seed, distances by Dijkstra over the edge lengths
+                           (an upper bound of the geodesic distance: at most
+                           ~8% longer on a regular grid) */
 } lam_region_kind;
 
 typedef struct lam_region {
@@ -429,13 +433,14 @@ typedef struct lam_region {
   int32_t nids;
   double falloff;              /* width of a smooth band outside the region
                                   (distance, mesh units; 0 = hard edge) */
+  int32_t seed;                /* GEODESIC: the seed vertex (radius above) */
 } lam_region;
 
 /* Per-triangle weights of a region on the domain's base: 1 inside, 0
  * outside, smoothstep over the falloff band (geodesic-free: distance of the
  * centroid to the region, Euclidean for SPHERE/BOX, through the mesh's
- * vertex graph for FACES/VERTICES). w is #F. LAM_OK / LAM_EINVAL (ids out of
- * range, negative radius, lo > hi). */
+ * vertex graph for FACES/VERTICES/GEODESIC). w is #F. LAM_OK / LAM_EINVAL
+ * (ids or seed out of range, negative radius, lo > hi). */
 int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r,
                        double *w);
 
@@ -592,6 +597,92 @@ int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 /* ------------------------------------------------------------------------ */
 /* Smoothers and decomposition recipes (engine/smooth.c, DESIGN.md §6)       */
 /* ------------------------------------------------------------------------ */
+
+/* Every smoother maps positions X (#V by 3, the mesh's connectivity) to
+ * smoothed positions. Length scales (t, sigma) are in units of the mean edge
+ * length of each connected component on the current surface. A region
+ * limits the work: only vertices whose every triangle is inside the region
+ * (centroid test on the mesh given, falloff ignored) and that are not on the
+ * mesh boundary move; the region's boundary is fixed, or smoothed along its
+ * curve when bdy = 1. Without a region the mesh boundary plays that part. */
+typedef enum lam_smoother {
+  LAM_SMOOTH_IMPLICIT = 0,  /* backward-Euler curvature flow (M + tL) X' = M X,
+                               lumped barycentric mass (Desbrun et al. 1999) */
+  LAM_SMOOTH_POISSON,       /* two-step (Yu et al. 2004): face normals filtered
+                               by a Gaussian of radius sigma (optionally
+                               bilateral in normal space, sigma_n), each
+                               triangle's gradient rotated onto its filtered
+                               normal by the minimal rotation, positions
+                               rebuilt with the Poisson operator of the
+                               current surface */
+  LAM_SMOOTH_TAUBIN,        /* lambda|mu umbrella steps (Taubin 1995), no
+                               shrinkage */
+  LAM_SMOOTH_BILATERAL,     /* feature-preserving vertex filter along the
+                               vertex normal (Fleishman et al. 2003) */
+  LAM_SMOOTH_MEMBRANE,      /* harmonic surface L X = 0, fixed vertices as
+                               boundary values (one solve) */
+  LAM_SMOOTH_THINPLATE      /* bi-Laplacian L M^-1 L X = 0 (M: mixed Voronoi
+                               mass; reproduces quadratics), fixed vertices
+                               and the first ring inside the mesh boundary
+                               as boundary values (one solve) */
+} lam_smoother;
+
+typedef struct lam_smooth_opts {
+  lam_smoother kind;
+  int iterations;       /* passes (implicit 1, poisson 1, taubin 10,
+                           bilateral 3; membrane / thinplate: 1 only) */
+  double t;             /* implicit: time step, mean-edge^2 units (1.0) */
+  double sigma;         /* poisson: sigma_f of the normal filter (1.0; the
+                           paper's Table 1 uses 1, 3, 6); bilateral: sigma_c,
+                           the spatial radius (1.0); mean-edge units */
+  double sigma_n;       /* poisson: normal-space sigma, |n_S - n_T| units
+                           (0 = off, plain Gaussian); bilateral: sigma_s, the
+                           height scale in mean-edge units (0: Fleishman's
+                           rule, the std deviation of the neighbourhood's
+                           heights) */
+  double lambda, mu;    /* taubin: 0.5 and -0.53 (mu < -lambda < 0) */
+  int bdy;              /* 0: boundary vertices fixed (default); 1: smoothed
+                           along the boundary curve (1D lambda|mu steps
+                           0.5|-0.53 per iteration; vertices where curves
+                           meet stay fixed) */
+  const lam_region *region; /* NULL = the whole mesh (lent) */
+} lam_smooth_opts;
+
+/* Fills *o with the defaults of smoother `kind`. */
+void lam_smooth_opts_default(lam_smooth_opts *o, lam_smoother kind);
+/* Static name of a smoother ("poisson"); "?" when unknown. */
+const char *lam_smoother_name(lam_smoother kind);
+
+/* Smooths m's positions into Y (#V by 3; may be m->V). moved (nullable, #V
+ * bytes) receives 1 for the vertices the smoother may move. Membrane and
+ * thinplate refuse (LAM_EINVAL) a connected component without a fixed
+ * vertex (a closed mesh without region): its harmonic surface would
+ * collapse to a point. Returns LAM_OK, LAM_WDEGENERATE (triangles dropped
+ * on an intermediate surface), LAM_EINVAL, LAM_ESOLVER, LAM_ENOMEM,
+ * LAM_ECL, or the domain's errors. */
+int lam_smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, double *Y,
+               uint8_t *moved);
+
+/* One step of a decomposition: a smoother, or (base != NULL) a given
+ * compatible mesh taken as the next surface (base-first decomposition as a
+ * step). */
+typedef struct lam_decompose_step {
+  lam_smooth_opts smooth; /* ignored for a base step */
+  const lam_mesh *base;   /* lent; same connectivity as the input
+                             (else LAM_EMISMATCH) */
+  const char *name;       /* level name (NULL: "<smoother> <step>") */
+} lam_decompose_step;
+
+/* Decomposition by a list of steps (DESIGN §6): Y0 = m, Yp = step_p(Y(p-1)),
+ * base S_0 = Yk, level i maps Y(k-i) -> Y(k-i-1) (level 0 comes from the
+ * last step, level k-1 from the first). Regions are evaluated on the input
+ * m. The level of a region step carries per-triangle weights: the region's
+ * (1 inside, 0 outside, smooth over its falloff band), and 1 on every
+ * triangle a moved vertex touches, so a full composition still gives back
+ * the input exactly. Returns as lam_smooth and lam_stack_new; LAM_EINVAL
+ * for nsteps outside [1, 64]. */
+int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
+                  const lam_decompose_step *steps, int nsteps);
 
 /* ------------------------------------------------------------------------ */
 /* Deforming the base (engine/deform.c, DESIGN.md §5)                        */

@@ -13,6 +13,12 @@
  *    is the smallest over its corners of (corner distance + |centroid -
  *    corner|). No geodesic computation: a graph distance overestimates the
  *    geodesic a little (zig-zag), which only widens the band slightly.
+ *  - GEODESIC: the same Dijkstra from the seed vertex alone; a triangle is
+ *    inside when its distance (as above) is at most the radius, and the
+ *    band is measured from there. Dijkstra over edges is an upper bound of
+ *    the geodesic distance (a straight path across a regular grid zig-zags:
+ *    at most ~8% longer with diagonals), so the region is never larger
+ *    than the geodesic disc.
  * VERTICES selects the triangles with all three corners listed.
  */
 #include "internal.h"
@@ -73,9 +79,9 @@ static heap_item heap_pop(heap_item *h, size_t *n) {
 }
 
 /* Graph distances (< limit; INFINITY beyond) from the corners of the
- * triangles with in[f] != 0. */
+ * triangles with in[f] != 0, or from vertex seed alone when in is NULL. */
 static int graph_distances(lam_ctx *ctx, const lam_mesh *m, const lam_topology *t,
-                           const uint8_t *in, double limit, double *dist) {
+                           const uint8_t *in, int32_t seed, double limit, double *dist) {
   int st = LAM_OK;
   int32_t nv = m->nv;
   /* vertex adjacency in CSR from the undirected edge list */
@@ -104,7 +110,11 @@ static int graph_distances(lam_ctx *ctx, const lam_mesh *m, const lam_topology *
   }
   for (int32_t v = 0; v < nv; v++)
     dist[v] = INFINITY;
-  for (int32_t f = 0; f < m->nf; f++)
+  if (!in) {
+    dist[seed] = 0;
+    heap_push(h, &hn, 0, seed);
+  }
+  for (int32_t f = 0; in && f < m->nf; f++)
     if (in[f])
       for (int c = 0; c < 3; c++) {
         int32_t v = m->F[3 * (size_t)f + c];
@@ -170,6 +180,13 @@ static int check_region(lam_ctx *ctx, const lam_mesh *m, const lam_region *r) {
                          (int)r->ids[i], (int)i, what, (int)lim);
     return LAM_OK;
   }
+  case LAM_REGION_GEODESIC:
+    if (r->seed < 0 || r->seed >= m->nv)
+      return LAM_ERROR(ctx, LAM_EINVAL, "geodesic seed %d is not a vertex of the mesh [0, %d)",
+                       (int)r->seed, (int)m->nv);
+    if (!(r->radius >= 0) || !isfinite(r->radius))
+      return LAM_ERROR(ctx, LAM_EINVAL, "geodesic radius %g must be finite and >= 0", r->radius);
+    return LAM_OK;
   }
   return LAM_ERROR(ctx, LAM_EINVAL, "unknown region kind %d", (int)r->kind);
 }
@@ -208,6 +225,23 @@ int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r, d
     return LAM_OK;
   }
 
+  if (r->kind == LAM_REGION_GEODESIC) {
+    double *gd = lam__alloc(ctx, (size_t)m->nv, sizeof *gd, "geodesic distances");
+    if (!gd) return LAM_ENOMEM;
+    st = graph_distances(ctx, m, lam_domain_topology(d), NULL, r->seed, INFINITY, gd);
+    for (int32_t f = 0; st == LAM_OK && f < nf; f++) {
+      double c[3], best = INFINITY;
+      centroid(m, f, c);
+      for (int k = 0; k < 3; k++) {
+        int32_t v = m->F[3 * (size_t)f + k];
+        if (isfinite(gd[v])) best = fmin(best, gd[v] + dist3(c, m->V + 3 * (size_t)v));
+      }
+      w[f] = smooth_weight(best - r->radius, r->falloff);
+    }
+    free(gd);
+    return st;
+  }
+
   /* FACES / VERTICES */
   uint8_t *in = lam__calloc(ctx, (size_t)nf, 1, "region triangles");
   uint8_t *vin = NULL;
@@ -235,7 +269,7 @@ int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r, d
       st = LAM_ENOMEM;
       goto cleanup;
     }
-    LAM_TRY(st = graph_distances(ctx, m, lam_domain_topology(d), in, r->falloff, dist));
+    LAM_TRY(st = graph_distances(ctx, m, lam_domain_topology(d), in, -1, r->falloff, dist));
   }
   for (int32_t f = 0; f < nf; f++) {
     if (in[f] || !dist) {

@@ -4,6 +4,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -139,6 +140,19 @@ int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path)
     r->kind = LAM_REGION_BOX;
     memcpy(r->lo, x, sizeof r->lo);
     memcpy(r->hi, x + 3, sizeof r->hi);
+  } else if (klen == 8 && !strncmp(spec, "geodesic", 8)) {
+    long seed;
+    const char *comma = strchr(v, ',');
+    char tmp[32];
+    if (!comma || (size_t)(comma - v) >= sizeof tmp) return -1;
+    memcpy(tmp, v, (size_t)(comma - v));
+    tmp[comma - v] = 0;
+    if (lam_cli_parse_long(tmp, 0, INT32_MAX, &seed) || lam_cli_parse_double(comma + 1, &x[0]) ||
+        x[0] < 0)
+      return -1;
+    r->kind = LAM_REGION_GEODESIC;
+    r->seed = (int32_t)seed;
+    r->radius = x[0];
   } else if (klen == 5 && !strncmp(spec, "faces", 5)) {
     r->kind = LAM_REGION_FACES;
     *ids_path = v;

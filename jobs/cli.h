@@ -43,7 +43,7 @@ int lam_cli_parse_doubles(const char *s, double *v, int n); /* exactly n, "a,b,c
 int lam_cli_parse_int_list(const char *s, int **out, int *n); /* *out: free() */
 int lam_cli_parse_assign(const char *s, int *j, double *val); /* "J=VALUE" */
 /* Region spec: sphere:x,y,z,r | box:x0,y0,z0,x1,y1,z1 | faces:FILE |
- * vertices:FILE. For the list kinds *ids_path points into spec (read it with
+ * vertices:FILE | geodesic:SEED,R (vertex id, radius). For the list kinds *ids_path points into spec (read it with
  * lam_idlist_read); r->ids stays NULL. falloff is left 0. */
 int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path);
 int lam_cli_ends_with(const char *s, const char *suffix); /* case-insensitive */
