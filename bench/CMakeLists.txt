@@ -29,3 +29,7 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+
+# The paper's comparison (Fig. 10-12): local transforms vs displacements.
+lam_bench(bench_compare compare.c)
+target_compile_definitions(bench_compare PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
