@@ -22,6 +22,7 @@
  *   (5) selfx   self-intersecting triangle pairs (BVH);
  *   ms          rebuild time, median of --reps (the factor is made before).
  * Reference rows: "input" (D against B at rest) and "deformed base" (P').
+ * Then (without --only) the cost of metric (5): BVH against brute force.
  *
  * --smoother NAME replaces every experiment's decomposition step by that
  * smoother with its defaults (poisson, bilateral, taubin, implicit; the
@@ -30,7 +31,7 @@
  *
  * usage: bench_compare [--csv FILE] [--only NAME] [--reps N] [--c]
  *                      [--threads T] [--data DIR] [--smoother NAME]
- *                      [--iterations N]
+ *                      [--iterations N] [--big]
  */
 #include "engine/lamina.h"
 #include "io/atomic.h"
@@ -262,7 +263,7 @@ static int measure(ctxt *c, const double *X, row *r) {
   if ((st = lam_metric_normal_deviation(ctx, 3 * B->nf, c->Xsoup, c->Ysoup, B->nf, c->Fsoup, NULL,
                                         &r->ndev)) < 0)
     return st;
-  r->inv = lam_metric_inverted(B->nv, X, c->P, B->nf, B->F, NULL);
+  r->inv = lam_metric_inverted(ctx, B->nv, X, c->P, B->nf, B->F, NULL);
   r->selfx = lam_metric_self_intersections(ctx, B->nv, X, B->nf, B->F);
   return r->selfx < 0 ? (int)r->selfx : LAM_OK;
 }
@@ -341,10 +342,10 @@ static int run(lam_ctx *ctx, const experiment *e, const char *dir, int reps, row
 
   row *r = row_add(out, e->name, "input");
   if (!r) goto nomem;
-  r->inv = lam_metric_inverted(nv, D->V, B->V, nf, B->F, NULL);
+  r->inv = lam_metric_inverted(ctx, nv, D->V, B->V, nf, B->F, NULL);
   r->selfx = lam_metric_self_intersections(ctx, nv, D->V, nf, D->F);
   if (!(r = row_add(out, e->name, "deformed base"))) goto nomem;
-  r->inv = lam_metric_inverted(nv, P, B->V, nf, B->F, NULL);
+  r->inv = lam_metric_inverted(ctx, nv, P, B->V, nf, B->F, NULL);
   r->selfx = lam_metric_self_intersections(ctx, nv, P, nf, B->F);
 
   static const char *const lt_names[] = {"LT area", "LT none", "LT linear"};
@@ -395,6 +396,57 @@ done:
   free(meas);
   free(sel);
   return st;
+}
+
+/* Metric (5)'s cost: the BVH count against brute force on fandisk, and the
+ * BVH on the bunny subdivided once (~300 k triangles; twice, ~1.2 M, with
+ * --big): near-linear growth. */
+static int bvh_scaling(lam_ctx *ctx, const char *dir, int big) {
+  char path[4096];
+  lam_mesh *m = NULL, *cur = NULL;
+  printf("\nself-intersections (metric 5): BVH (%d threads) vs brute force (1), wall ms, BVH median of 3\n", lam_ctx_threads(ctx));
+  printf("%-24s %9s %10s %10s %8s\n", "mesh", "faces", "bvh_ms", "brute_ms", "pairs");
+  static const char *const names[] = {"fandisk.off", "bunny00.off"};
+  for (int i = 0; i < 2; i++) {
+    snprintf(path, sizeof path, "%s/%s", dir, names[i]);
+    int st = lam_mesh_read(ctx, &m, path, LAM_FMT_AUTO, NULL);
+    if (st < 0) return st;
+    for (int lvl = 0; lvl <= (i ? 1 + big : 0); lvl++) {
+      if (lvl) {
+        lam_mesh *n = NULL;
+        if ((st = lam_mesh_subdivide(ctx, &n, cur)) < 0) break;
+        if (cur != m) lam_mesh_free(cur);
+        cur = n;
+      } else {
+        cur = m;
+      }
+      double tb[3], tf = -1;
+      int64_t k = 0, kb = 0;
+      for (int r = 0; r < 3; r++) {
+        double a = bench_now_ms();
+        k = lam_metric_self_intersections(ctx, cur->nv, cur->V, cur->nf, cur->F);
+        tb[r] = bench_now_ms() - a;
+      }
+      if (i == 0) { /* brute force once: O(n^2) */
+        double a = bench_now_ms();
+        kb = lam_metric_self_intersections_brute(ctx, cur->nv, cur->V, cur->nf, cur->F);
+        tf = bench_now_ms() - a;
+        if (kb != k) fprintf(stderr, "BVH count %lld != brute force %lld\n", (long long)k,
+                             (long long)kb);
+      }
+      char label[64], bf[32];
+      snprintf(label, sizeof label, "%s%s", names[i], lvl ? (lvl == 1 ? " x1 subdiv" : " x2 subdiv") : "");
+      if (tf >= 0) snprintf(bf, sizeof bf, "%.1f", tf);
+      else snprintf(bf, sizeof bf, "-");
+      printf("%-24s %9d %10.1f %10s %8lld\n", label, (int)cur->nf, bench_summarize(tb, 3).med,
+             bf, (long long)k);
+    }
+    if (cur != m) lam_mesh_free(cur);
+    lam_mesh_free(m);
+    m = cur = NULL;
+    if (st < 0) return st;
+  }
+  return LAM_OK;
 }
 
 static void fmt_e(char *b, size_t n, int ok, double v) {
@@ -462,7 +514,7 @@ static int write_csv(lam_ctx *ctx, const rows *t, const char *path) {
 
 int main(int argc, char **argv) {
   const char *csv = NULL, *only = NULL, *dir = LAM_CGAL_DATA;
-  int reps = 5, threads = 0, iters = 0, smoother = -1;
+  int reps = 5, threads = 0, iters = 0, smoother = -1, big = 0;
   lam_device dev = LAM_DEVICE_CL;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--csv") && i + 1 < argc) csv = argv[++i];
@@ -480,9 +532,10 @@ int main(int argc, char **argv) {
         return 1;
       }
     } else if (!strcmp(argv[i], "--c")) dev = LAM_DEVICE_C;
+    else if (!strcmp(argv[i], "--big")) big = 1;
     else {
       fprintf(stderr, "usage: %s [--csv FILE] [--only NAME] [--reps N] [--c] [--threads T] "
-                      "[--data DIR] [--smoother NAME] [--iterations N]\n", argv[0]);
+                      "[--data DIR] [--smoother NAME] [--iterations N] [--big]\n", argv[0]);
       return 1;
     }
   }
@@ -553,6 +606,10 @@ int main(int argc, char **argv) {
     rc = 1;
   }
   print_table(&t);
+  if (!only && bvh_scaling(ctx, dir, big) < 0) {
+    fprintf(stderr, "BVH timing: %s\n", lam_errmsg(ctx));
+    rc = 2;
+  }
   printf("\ntotal %.1f s\n", (bench_now_ms() - t0) * 1e-3);
   if (csv && t.n && write_csv(ctx, &t, csv) < 0) {
     fprintf(stderr, "%s\n", lam_errmsg(ctx));

@@ -18,6 +18,9 @@
 /* triangles with |cross| <= this * (longest edge)^2 are degenerate */
 #define LAM__TT_DEGEN 1e-12
 #define LAM__LEAF 4
+/* the tree's top levels are split into 2^d self-tests (and the cross-tests
+ * above them) run in parallel */
+#define LAM__SPLIT_DEPTH 5
 
 static void sub3(double *r, const double *a, const double *b) {
   for (int k = 0; k < 3; k++)
@@ -335,6 +338,23 @@ static void self_node(sx *s, const btree *t, int32_t ia) {
   cross_nodes(s, t, a->left, a->right);
 }
 
+/* Splits the traversal of node ia into items: (node, -1) = its self-test,
+ * (a, b) = the cross-test of two nodes. */
+static void collect(const btree *t, int32_t ia, int depth, int32_t (*item)[2], int *n) {
+  const bnode *a = &t->node[ia];
+  if (depth == 0 || a->left < 0) {
+    item[*n][0] = ia;
+    item[*n][1] = -1;
+    (*n)++;
+    return;
+  }
+  collect(t, a->left, depth - 1, item, n);
+  collect(t, a->right, depth - 1, item, n);
+  item[*n][0] = a->left;
+  item[*n][1] = a->right;
+  (*n)++;
+}
+
 int64_t lam_metric_self_intersections(lam_ctx *ctx, int32_t nv, const double *X, int32_t nf,
                                       const int32_t *F) {
   double *box = NULL, *cent = NULL;
@@ -361,7 +381,21 @@ int64_t lam_metric_self_intersections(lam_ctx *ctx, int32_t nv, const double *X,
   }
   t.cent = cent;
   build(&t, box, 0, nf);
-  self_node(&s, &t, 0);
+  /* independent work items for the threads: the self-tests of the nodes
+   * LAM__SPLIT_DEPTH levels down and the cross-tests of sibling pairs above */
+  int32_t item[2 * (1 << (LAM__SPLIT_DEPTH + 1))][2];
+  int nitem = 0;
+  collect(&t, 0, LAM__SPLIT_DEPTH, item, &nitem);
+  int64_t count = 0;
+#pragma omp parallel for reduction(+ : count) schedule(dynamic, 1) num_threads(ctx->threads)
+  for (int i = 0; i < nitem; i++) {
+    sx local = s;
+    local.count = 0;
+    if (item[i][1] < 0) self_node(&local, &t, item[i][0]);
+    else cross_nodes(&local, &t, item[i][0], item[i][1]);
+    count += local.count;
+  }
+  s.count = count;
 cleanup:
   free(box);
   free(skip);

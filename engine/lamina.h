@@ -880,14 +880,16 @@ int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W,
  * lam_metric_fit_residual(W, X) is the Poisson fit residual of that
  * rebuild, and measures any other result X (a displacement baseline)
  * against the same field. W #F by 9. *ndegenerate (nullable): detail
- * triangles given K = I. LAM_OK, LAM_EINVAL, LAM_ENOMEM, LAM_ECL. */
+ * triangles given K = I. LAM_OK, LAM_EINVAL, LAM_ENONFINITE, LAM_ENOMEM,
+ * LAM_ECL. */
 int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail,
                      const double *P, lam_deform_mode mode, double *W,
                      int32_t *ndegenerate);
 
 /* (3) Normal deviation: the angle in degrees between the unit normals of
  * triangle T in X and in Y (#V by 3, faces F #F by 3), over selected
- * triangles of nonzero area in both: mean weighted by Y's areas, and max. */
+ * triangles of nonzero area in both: mean weighted by Y's areas, and max.
+ * LAM_OK, LAM_EINVAL, LAM_EINDEX. */
 typedef struct lam_metric_normals {
   int32_t n;            /* triangles measured */
   double mean_deg, max_deg;
@@ -900,9 +902,9 @@ int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const
 /* (4) Locally inverted triangles: count of T with n_X(T) . n_B(T) < 0 (the
  * result X against the base B it was rebuilt on, both #V by 3 on F);
  * triangles of zero area in either are not counted. flip (#F, nullable)
- * receives 1 for counted triangles. Never fails. */
-int32_t lam_metric_inverted(int32_t nv, const double *X, const double *B, int32_t nf,
-                            const int32_t *F, uint8_t *flip);
+ * receives 1 for counted triangles. Returns the count, or LAM_EINDEX. */
+int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const double *B,
+                            int32_t nf, const int32_t *F, uint8_t *flip);
 
 /* (5) Self-intersections: the number of unordered pairs of triangles of X
  * (#V by 3 on F) that intersect and share no vertex index (pairs sharing a

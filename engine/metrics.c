@@ -173,14 +173,32 @@ int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W, 
   return LAM_OK;
 }
 
+static int check_finite(lam_ctx *ctx, int32_t nv, const double *X, const char *what) {
+  for (size_t i = 0; i < 3 * (size_t)nv; i++)
+    if (!isfinite(X[i]))
+      return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the %s is not finite", i / 3, what);
+  return LAM_OK;
+}
+
+static int check_faces(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *F, const char *what) {
+  for (size_t i = 0; i < 3 * (size_t)nf; i++)
+    if (F[i] < 0 || F[i] >= nv)
+      return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %zu uses vertex %d of %d", what, i / 3,
+                       (int)F[i], (int)nv);
+  return LAM_OK;
+}
+
 int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail, const double *P,
                      lam_deform_mode mode, double *W, int32_t *ndegenerate) {
   if (!d || !detail || !W) return LAM_ERROR(ctx, LAM_EINVAL, "detail field: NULL argument");
   const lam_mesh *m = d->mesh;
+  int st = check_finite(ctx, m->nv, detail, "detail");
+  if (!st && P) st = check_finite(ctx, m->nv, P, "deformed base");
+  if (st) return st;
   double *K = lam__alloc(ctx, (size_t)m->nf, 9 * sizeof *K, "detail transforms");
   if (!K) return LAM_ENOMEM;
   int32_t ndeg = 0;
-  int st = lam__k_encode(ctx, m->nv, m->V, detail, m->nf, m->F, d->frame, d->opts.degenerate_eps,
+  st = lam__k_encode(ctx, m->nv, m->V, detail, m->nf, m->F, d->frame, d->opts.degenerate_eps,
                          K, NULL, &ndeg);
   if (st >= 0) {
     lam__deform_in in = {m->nv, P ? P : m->V, m->nf, m->F, d->normal, d->frame, d->grad,
@@ -196,8 +214,9 @@ int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail, co
 int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const double *Y,
                                 int32_t nf, const int32_t *F, const uint8_t *fsel,
                                 lam_metric_normals *out) {
-  (void)nv;
   if (!X || !Y || !F || !out) return LAM_ERROR(ctx, LAM_EINVAL, "normal deviation: NULL argument");
+  int st = check_faces(ctx, nv, nf, F, "normal deviation");
+  if (st) return st;
   lam_metric_normals r = {0, 0, 0};
   double asum = 0, wsum = 0;
   for (int32_t f = 0; f < nf; f++) {
@@ -222,9 +241,10 @@ int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const
   return LAM_OK;
 }
 
-int32_t lam_metric_inverted(int32_t nv, const double *X, const double *B, int32_t nf,
-                            const int32_t *F, uint8_t *flip) {
-  (void)nv;
+int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const double *B,
+                            int32_t nf, const int32_t *F, uint8_t *flip) {
+  int st = check_faces(ctx, nv, nf, F, "inverted triangles");
+  if (st) return st;
   int32_t n = 0;
   for (int32_t f = 0; f < nf; f++) {
     double a[3], b[3];

@@ -132,6 +132,9 @@ static void test_fit(void **state) {
     free(Wc);
     lam_ctx_free(cc);
   }
+  P[5] = NAN;
+  assert_int_equal(lam_detail_field(ctx, d, m->V, P, LAM_DEFORM_AREA, W, NULL), LAM_ENONFINITE);
+  assert_non_null(strstr(lam_errmsg(ctx), "deformed base"));
   lam_solver_free(sv);
   free(r);
   free(X);
@@ -203,20 +206,26 @@ static void test_inverted(void **state) {
     X[3 * v + 1] = g->V[3 * v + 1];
     X[3 * v + 2] = 0.1 * g->V[3 * v + 1];
   }
-  assert_int_equal(lam_metric_inverted(g->nv, X, g->V, g->nf, g->F, NULL), g->nf);
-  assert_int_equal(lam_metric_inverted(g->nv, g->V, g->V, g->nf, g->F, NULL), 0);
+  assert_int_equal(lam_metric_inverted(ctx, g->nv, X, g->V, g->nf, g->F, NULL), g->nf);
+  assert_int_equal(lam_metric_inverted(ctx, g->nv, g->V, g->V, g->nf, g->F, NULL), 0);
   /* folded past 90 degrees: the turned half is inverted, nothing else */
   lam_mesh *f = folded_grid(ctx, 9, 0.9 * PI);
   uint8_t *flip = malloc((size_t)g->nf);
   assert_non_null(flip);
-  assert_int_equal(lam_metric_inverted(g->nv, f->V, g->V, g->nf, g->F, flip), g->nf / 2);
+  assert_int_equal(lam_metric_inverted(ctx, g->nv, f->V, g->V, g->nf, g->F, flip), g->nf / 2);
   for (int32_t k = 0; k < g->nf; k++) {
     const int32_t *t = g->F + 3 * k;
     int right = g->V[3 * t[0]] + g->V[3 * t[1]] + g->V[3 * t[2]] > 1.5;
     assert_int_equal(flip[k], right);
   }
   lam_mesh *f2 = folded_grid(ctx, 9, 0.4 * PI);
-  assert_int_equal(lam_metric_inverted(g->nv, f2->V, g->V, g->nf, g->F, NULL), 0);
+  assert_int_equal(lam_metric_inverted(ctx, g->nv, f2->V, g->V, g->nf, g->F, NULL), 0);
+  /* bad input */
+  g->F[4] = g->nv;
+  assert_int_equal(lam_metric_inverted(ctx, g->nv, f2->V, g->V, g->nf, g->F, NULL), LAM_EINDEX);
+  lam_metric_normals nd;
+  assert_int_equal(lam_metric_normal_deviation(ctx, g->nv, f2->V, g->V, g->nf, g->F, NULL, &nd),
+                   LAM_EINDEX);
   free(flip);
   free(X);
   lam_mesh_free(f);
