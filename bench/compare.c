@@ -54,12 +54,12 @@ typedef enum { DEF_WARP, DEF_HANDLE } def_kind;
 typedef struct experiment {
   const char *name;
   const char *mesh;
-  const char *what;           /* one line for the table's header */
-  lam_smooth_opts smooth;     /* the decomposition step (filled in main) */
+  const char *what;       /* one line for the table's header */
+  lam_smooth_opts smooth; /* the decomposition step (filled in main) */
   lam_smoother smoother;
-  double t;                   /* implicit time step (mean-edge^2 units) */
+  double t; /* implicit time step (mean-edge^2 units) */
   def_kind def;
-  lam_warp warp;              /* DEF_WARP */
+  lam_warp warp; /* DEF_WARP */
   /* DEF_HANDLE: slabs along `axis` (fractions of the extent); the handle
    * moves by a rotation of `angle` about world axis `rax` through `pivot`
    * (fraction along `axis`, on the box centre line, moved by `pivot_side`
@@ -228,7 +228,7 @@ typedef struct ctxt {
   const lam_domain *dom;
   const double *P, *W, *Yref, *Ysoup;
   const uint8_t *meas;
-  uint8_t *sel;         /* #V scratch */
+  uint8_t *sel; /* #V scratch */
   int32_t *Fsoup;
   double *Xsoup;
 } ctxt;
@@ -250,8 +250,9 @@ static int measure(ctxt *c, const double *X, row *r) {
     lam_metric_dist *d = &r->dist;
     d->n = q[0].n + q[1].n;
     d->rms = sqrt((q[0].n * q[0].rms * q[0].rms + q[1].n * q[1].rms * q[1].rms) / d->n);
-    d->rms_rigid = sqrt((q[0].n * q[0].rms_rigid * q[0].rms_rigid +
-                         q[1].n * q[1].rms_rigid * q[1].rms_rigid) / d->n);
+    d->rms_rigid =
+        sqrt((q[0].n * q[0].rms_rigid * q[0].rms_rigid + q[1].n * q[1].rms_rigid * q[1].rms_rigid) /
+             d->n);
     d->max = fmax(q[0].max, q[1].max);
     d->max_rigid = fmax(q[0].max_rigid, q[1].max_rigid);
     r->has_dist = 1;
@@ -297,8 +298,8 @@ static int run(lam_ctx *ctx, const experiment *e, const char *dir, int reps, row
   }
   printf("\n%s: %s (%d V, %d F); base = %s step, detail |D-B| rms %.2e max %.2e of the "
          "diagonal (%.0f ms)\n  %s\n",
-         e->name, e->mesh, (int)nv, (int)nf, lam_smoother_name(e->smoother),
-         sqrt(h2 / nv) / diag, hmax / diag, decomp_ms, e->what);
+         e->name, e->mesh, (int)nv, (int)nf, lam_smoother_name(e->smoother), sqrt(h2 / nv) / diag,
+         hmax / diag, decomp_ms, e->what);
 
   P = malloc(sizeof(double) * 3 * (size_t)nv);
   Yref = malloc(sizeof(double) * 3 * (size_t)nv);
@@ -404,7 +405,9 @@ done:
 static int bvh_scaling(lam_ctx *ctx, const char *dir, int big) {
   char path[4096];
   lam_mesh *m = NULL, *cur = NULL;
-  printf("\nself-intersections (metric 5): BVH (%d threads) vs brute force (1), wall ms, BVH median of 3\n", lam_ctx_threads(ctx));
+  printf("\nself-intersections (metric 5): BVH (%d threads) vs brute force (1), wall ms, BVH "
+         "median of 3\n",
+         lam_ctx_threads(ctx));
   printf("%-24s %9s %10s %10s %8s\n", "mesh", "faces", "bvh_ms", "brute_ms", "pairs");
   static const char *const names[] = {"fandisk.off", "bunny00.off"};
   for (int i = 0; i < 2; i++) {
@@ -431,15 +434,18 @@ static int bvh_scaling(lam_ctx *ctx, const char *dir, int big) {
         double a = bench_now_ms();
         kb = lam_metric_self_intersections_brute(ctx, cur->nv, cur->V, cur->nf, cur->F);
         tf = bench_now_ms() - a;
-        if (kb != k) fprintf(stderr, "BVH count %lld != brute force %lld\n", (long long)k,
-                             (long long)kb);
+        if (kb != k)
+          fprintf(stderr, "BVH count %lld != brute force %lld\n", (long long)k, (long long)kb);
       }
       char label[64], bf[32];
-      snprintf(label, sizeof label, "%s%s", names[i], lvl ? (lvl == 1 ? " x1 subdiv" : " x2 subdiv") : "");
-      if (tf >= 0) snprintf(bf, sizeof bf, "%.1f", tf);
-      else snprintf(bf, sizeof bf, "-");
-      printf("%-24s %9d %10.1f %10s %8lld\n", label, (int)cur->nf, bench_summarize(tb, 3).med,
-             bf, (long long)k);
+      snprintf(label, sizeof label, "%s%s", names[i],
+               lvl ? (lvl == 1 ? " x1 subdiv" : " x2 subdiv") : "");
+      if (tf >= 0)
+        snprintf(bf, sizeof bf, "%.1f", tf);
+      else
+        snprintf(bf, sizeof bf, "-");
+      printf("%-24s %9d %10.1f %10s %8lld\n", label, (int)cur->nf, bench_summarize(tb, 3).med, bf,
+             (long long)k);
     }
     if (cur != m) lam_mesh_free(cur);
     lam_mesh_free(m);
@@ -450,14 +456,16 @@ static int bvh_scaling(lam_ctx *ctx, const char *dir, int big) {
 }
 
 static void fmt_e(char *b, size_t n, int ok, double v) {
-  if (ok) snprintf(b, n, "%.2e", v);
-  else snprintf(b, n, "-");
+  if (ok)
+    snprintf(b, n, "%.2e", v);
+  else
+    snprintf(b, n, "-");
 }
 
 static void print_table(const rows *t) {
   printf("\n%-18s %-13s %9s %9s %9s %9s %9s %9s %8s %8s %7s %7s %8s\n", "experiment", "method",
-         "d_rms", "d_max", "d_rms_rig", "d_max_rig", "fit_mean", "fit_max", "ndev_avg",
-         "ndev_max", "inv", "selfx", "ms");
+         "d_rms", "d_max", "d_rms_rig", "d_max_rig", "fit_mean", "fit_max", "ndev_avg", "ndev_max",
+         "inv", "selfx", "ms");
   for (int i = 0; i < t->n; i++) {
     const row *r = &t->r[i];
     char c[8][32];
@@ -475,8 +483,10 @@ static void print_table(const rows *t) {
       snprintf(c[7], 32, "-");
     }
     char ms[32];
-    if (r->ms >= 0) snprintf(ms, sizeof ms, "%.1f", r->ms);
-    else snprintf(ms, sizeof ms, "-");
+    if (r->ms >= 0)
+      snprintf(ms, sizeof ms, "%.1f", r->ms);
+    else
+      snprintf(ms, sizeof ms, "-");
     printf("%-18s %-13s %9s %9s %9s %9s %9s %9s %8s %8s %7d %7lld %8s\n", r->exp, r->method, c[0],
            c[1], c[2], c[3], c[4], c[5], c[6], c[7], (int)r->inv, (long long)r->selfx, ms);
   }
@@ -496,13 +506,19 @@ static int write_csv(lam_ctx *ctx, const rows *t, const char *path) {
               r->dist.max_rigid, (int)r->dist.n);
     else
       fprintf(a.fp, ",,,,,");
-    if (r->has_fit) fprintf(a.fp, "%.9g,%.9g,", r->fit.mean, r->fit.max);
-    else fprintf(a.fp, ",,");
-    if (r->ndev.n >= 0) fprintf(a.fp, "%.9g,%.9g,", r->ndev.mean_deg, r->ndev.max_deg);
-    else fprintf(a.fp, ",,");
+    if (r->has_fit)
+      fprintf(a.fp, "%.9g,%.9g,", r->fit.mean, r->fit.max);
+    else
+      fprintf(a.fp, ",,");
+    if (r->ndev.n >= 0)
+      fprintf(a.fp, "%.9g,%.9g,", r->ndev.mean_deg, r->ndev.max_deg);
+    else
+      fprintf(a.fp, ",,");
     fprintf(a.fp, "%d,%lld,", (int)r->inv, (long long)r->selfx);
-    if (r->ms >= 0) fprintf(a.fp, "%.3f\n", r->ms);
-    else fprintf(a.fp, "\n");
+    if (r->ms >= 0)
+      fprintf(a.fp, "%.3f\n", r->ms);
+    else
+      fprintf(a.fp, "\n");
   }
   if (ferror(a.fp)) {
     lam__atomic_abort(&a);
@@ -517,12 +533,18 @@ int main(int argc, char **argv) {
   int reps = 5, threads = 0, iters = 0, smoother = -1, big = 0;
   lam_device dev = LAM_DEVICE_CL;
   for (int i = 1; i < argc; i++) {
-    if (!strcmp(argv[i], "--csv") && i + 1 < argc) csv = argv[++i];
-    else if (!strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
-    else if (!strcmp(argv[i], "--data") && i + 1 < argc) dir = argv[++i];
-    else if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
-    else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
-    else if (!strcmp(argv[i], "--iterations") && i + 1 < argc) iters = atoi(argv[++i]);
+    if (!strcmp(argv[i], "--csv") && i + 1 < argc)
+      csv = argv[++i];
+    else if (!strcmp(argv[i], "--only") && i + 1 < argc)
+      only = argv[++i];
+    else if (!strcmp(argv[i], "--data") && i + 1 < argc)
+      dir = argv[++i];
+    else if (!strcmp(argv[i], "--reps") && i + 1 < argc)
+      reps = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
+      threads = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--iterations") && i + 1 < argc)
+      iters = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--smoother") && i + 1 < argc) {
       const char *n = argv[++i];
       for (int k = LAM_SMOOTH_IMPLICIT; k <= LAM_SMOOTH_BILATERAL; k++)
@@ -531,11 +553,15 @@ int main(int argc, char **argv) {
         fprintf(stderr, "--smoother %s: not one of implicit, poisson, taubin, bilateral\n", n);
         return 1;
       }
-    } else if (!strcmp(argv[i], "--c")) dev = LAM_DEVICE_C;
-    else if (!strcmp(argv[i], "--big")) big = 1;
+    } else if (!strcmp(argv[i], "--c"))
+      dev = LAM_DEVICE_C;
+    else if (!strcmp(argv[i], "--big"))
+      big = 1;
     else {
-      fprintf(stderr, "usage: %s [--csv FILE] [--only NAME] [--reps N] [--c] [--threads T] "
-                      "[--data DIR] [--smoother NAME] [--iterations N] [--big]\n", argv[0]);
+      fprintf(stderr,
+              "usage: %s [--csv FILE] [--only NAME] [--reps N] [--c] [--threads T] "
+              "[--data DIR] [--smoother NAME] [--iterations N] [--big]\n",
+              argv[0]);
       return 1;
     }
   }
@@ -546,25 +572,64 @@ int main(int argc, char **argv) {
   setvbuf(stdout, NULL, _IOLBF, 0);
 
   experiment ex[] = {
-      {.name = "fig10-bend-handle", .mesh = "fandisk.off", .smoother = LAM_SMOOTH_IMPLICIT,
-       .t = 20, .def = DEF_HANDLE, .axis = 2, .fixed_frac = 0.2, .handle_frac = 0.2, .rax = 1,
-       .angle = 50 * PI / 180, .pivot = 0.2, .pivot_side = 0.69, .hscale = 1, .gscale = 1,
-       .what = "bend: z < 20% fixed, z > 80% rotated 50 deg about y through the fixed slab's "
-               "edge, bi-harmonic"},
-      {.name = "fig10-bend-warp", .mesh = "fandisk.off", .smoother = LAM_SMOOTH_IMPLICIT, .t = 20,
-       .def = DEF_WARP, .warp = {LAM_WARP_BEND, 2, 1.2, 0},
+      {.name = "fig10-bend-handle",
+       .mesh = "fandisk.off",
+       .smoother = LAM_SMOOTH_IMPLICIT,
+       .t = 20,
+       .def = DEF_HANDLE,
+       .axis = 2,
+       .fixed_frac = 0.2,
+       .handle_frac = 0.2,
+       .rax = 1,
+       .angle = 50 * PI / 180,
+       .pivot = 0.2,
+       .pivot_side = 0.69,
+       .hscale = 1,
+       .gscale = 1,
+       .what = "bend: z < 20% fixed, z > 80% rotated 50 deg about a y-parallel axis at the "
+               "fixed slab's edge, 0.69 L to the side (an arc), bi-harmonic"},
+      {.name = "fig10-bend-warp",
+       .mesh = "fandisk.off",
+       .smoother = LAM_SMOOTH_IMPLICIT,
+       .t = 20,
+       .def = DEF_WARP,
+       .warp = {LAM_WARP_BEND, 2, 1.2, 0},
        .what = "bend warp: axis z bent into an arc of 1.2 rad towards x"},
-      {.name = "fig11-handle", .mesh = "bunny00.off", .smoother = LAM_SMOOTH_IMPLICIT, .t = 100,
-       .def = DEF_HANDLE, .axis = 1, .fixed_frac = 0.3, .handle_frac = 0.3, .rax = 0,
-       .angle = 35 * PI / 180, .pivot = 0.55, .hscale = 1, .gscale = 1,
-       .what = "large details; y < 30% fixed, upper 30% (head, ears) rotated 35 deg about x, "
-               "bi-harmonic"},
-      {.name = "fig12-taper", .mesh = "armadillo.off", .smoother = LAM_SMOOTH_IMPLICIT, .t = 50,
-       .def = DEF_WARP, .warp = {LAM_WARP_TAPER, 1, 0.5, 1.6},
+      {.name = "fig11-handle",
+       .mesh = "bunny00.off",
+       .smoother = LAM_SMOOTH_IMPLICIT,
+       .t = 100,
+       .def = DEF_HANDLE,
+       .axis = 1,
+       .fixed_frac = 0.3,
+       .handle_frac = 0.3,
+       .rax = 0,
+       .angle = 35 * PI / 180,
+       .pivot = 0.55,
+       .hscale = 1,
+       .gscale = 1,
+       .what = "large details (implicit t = 100); y < 30% fixed, y > 70% rotated 35 deg about "
+               "x through 55% height, bi-harmonic"},
+      {.name = "fig12-taper",
+       .mesh = "armadillo.off",
+       .smoother = LAM_SMOOTH_IMPLICIT,
+       .t = 50,
+       .def = DEF_WARP,
+       .warp = {LAM_WARP_TAPER, 1, 0.5, 1.6},
        .what = "taper warp along y: cross-sections scaled from 0.5 (bottom) to 1.6 (top)"},
-      {.name = "fig12-ends", .mesh = "armadillo.off", .smoother = LAM_SMOOTH_IMPLICIT, .t = 50,
-       .def = DEF_HANDLE, .axis = 1, .fixed_frac = 0.2, .handle_frac = 0.2, .rax = 1, .angle = 0,
-       .pivot = 0.5, .hscale = 1.6, .gscale = 0.5,
+      {.name = "fig12-ends",
+       .mesh = "armadillo.off",
+       .smoother = LAM_SMOOTH_IMPLICIT,
+       .t = 50,
+       .def = DEF_HANDLE,
+       .axis = 1,
+       .fixed_frac = 0.2,
+       .handle_frac = 0.2,
+       .rax = 1,
+       .angle = 0,
+       .pivot = 0.5,
+       .hscale = 1.6,
+       .gscale = 0.5,
        .what = "shrink/enlarge the ends: bottom 20% scaled 0.5, top 20% scaled 1.6 (about their "
                "centroids), bi-harmonic in between"},
   };

@@ -13,9 +13,7 @@
  * The work is per vertex over a vertex->corner incidence list (corners in
  * increasing face order): a gather, deterministic for any thread count.
  */
-#include "internal.h"
-
-#include <math.h>
+#include "metrics_priv.h"
 
 /* a cross product keeps at least this fraction of the sum of the incident
  * ones (else the fan cancels: no normal) */
@@ -30,10 +28,10 @@
 struct lam_displacement {
   lam_disp_kind kind;
   int32_t nv, nf;
-  int32_t *F;           /* #F by 3 (copy) */
-  int32_t *off, *vc;    /* vertex -> corner CSR: vc[off[v]..off[v+1]) = 3f+c */
-  int32_t *ref;         /* #V reference neighbours (-1: world frame) */
-  double *c;            /* #V by 3 (FULL) or #V (NORMAL) */
+  int32_t *F;        /* #F by 3 (copy) */
+  int32_t *off, *vc; /* vertex -> corner CSR: vc[off[v]..off[v+1]) = 3f+c */
+  int32_t *ref;      /* #V reference neighbours (-1: world frame) */
+  double *c;         /* #V by 3 (FULL) or #V (NORMAL) */
 };
 
 /* Vertex->corner incidence by counting sort over faces (corners of one
@@ -58,29 +56,16 @@ static int build_csr(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *F, int
   return LAM_OK;
 }
 
-static void sub3(double *r, const double *a, const double *b) {
-  for (int k = 0; k < 3; k++)
-    r[k] = a[k] - b[k];
-}
-static double dot3(const double *a, const double *b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-static void cross3(double *r, const double *a, const double *b) {
-  r[0] = a[1] * b[2] - a[2] * b[1];
-  r[1] = a[2] * b[0] - a[0] * b[2];
-  r[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 /* Projection of the edge v->u onto the plane of n; returns |proj| / |e|
  * (0 for a zero edge). */
 static double project_edge(const double *V, int32_t v, int32_t u, const double *n, double *t) {
   double e[3];
-  sub3(e, V + 3 * (size_t)u, V + 3 * (size_t)v);
-  double el = sqrt(dot3(e, e));
-  double en = dot3(e, n);
+  lam__sub3(e, V + 3 * (size_t)u, V + 3 * (size_t)v);
+  double el = sqrt(lam__dot3(e, e));
+  double en = lam__dot3(e, n);
   for (int k = 0; k < 3; k++)
     t[k] = e[k] - en * n[k];
-  double tl = sqrt(dot3(t, t));
+  double tl = sqrt(lam__dot3(t, t));
   if (!(el > 0) || !(tl > 0)) return 0;
   for (int k = 0; k < 3; k++)
     t[k] /= tl;
@@ -97,14 +82,14 @@ static int vertex_frame(const double *V, const int32_t *F, const int32_t *off, c
   for (int32_t i = off[v]; i < off[v + 1]; i++) {
     int32_t f = vc[i] / 3, c = vc[i] % 3;
     double e1[3], e2[3], x[3];
-    sub3(e1, V + 3 * (size_t)F[3 * f + (c + 1) % 3], p);
-    sub3(e2, V + 3 * (size_t)F[3 * f + (c + 2) % 3], p);
-    cross3(x, e1, e2);
+    lam__sub3(e1, V + 3 * (size_t)F[3 * f + (c + 1) % 3], p);
+    lam__sub3(e2, V + 3 * (size_t)F[3 * f + (c + 2) % 3], p);
+    lam__cross3(x, e1, e2);
     for (int k = 0; k < 3; k++)
       N[k] += x[k];
-    mag += sqrt(dot3(x, x));
+    mag += sqrt(lam__dot3(x, x));
   }
-  double nl = sqrt(dot3(N, N));
+  double nl = sqrt(lam__dot3(N, N));
   double n[3], t[3];
   int fallback = 0;
   if (!(mag > 0) || !(nl > LAM__NORMAL_CANCEL * mag)) {
@@ -134,16 +119,16 @@ static int vertex_frame(const double *V, const int32_t *F, const int32_t *off, c
       if (fabs(n[k]) < fabs(n[a])) a = k;
     double e[3] = {0, 0, 0};
     e[a] = 1;
-    double en = dot3(e, n), tl;
+    double en = lam__dot3(e, n), tl;
     for (int k = 0; k < 3; k++)
       t[k] = e[k] - en * n[k];
-    tl = sqrt(dot3(t, t));
+    tl = sqrt(lam__dot3(t, t));
     for (int k = 0; k < 3; k++)
       t[k] /= tl;
     fallback = 1;
   }
   double b[3];
-  cross3(b, n, t);
+  lam__cross3(b, n, t);
   for (int r = 0; r < 3; r++) {
     fr[3 * r + 0] = t[r];
     fr[3 * r + 1] = b[r];
@@ -168,21 +153,21 @@ static int32_t frames_all(int32_t nv, const double *V, const int32_t *F, const i
   return nfb;
 }
 
-static int check_faces(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *F, const char *what) {
-  if (nv <= 0 || nf <= 0)
-    return LAM_ERROR(ctx, LAM_EEMPTY, "%s has no faces (%d vertices, %d faces)", what, (int)nv,
-                     (int)nf);
+int lam__check_faces(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *F, const char *what) {
   for (size_t i = 0; i < 3 * (size_t)nf; i++)
     if (F[i] < 0 || F[i] >= nv)
-      return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %zu uses vertex %d of %d", what, i / 3,
-                       (int)F[i], (int)nv);
+      return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %zu uses vertex %d of %d", what, i / 3, (int)F[i],
+                       (int)nv);
   return LAM_OK;
 }
 
 int lam_vertex_frames(lam_ctx *ctx, int32_t nv, const double *V, int32_t nf, const int32_t *F,
                       double *frames, int32_t *nfallback) {
   int32_t *off = NULL, *vc = NULL;
-  int st = check_faces(ctx, nv, nf, F, "mesh");
+  if (nv <= 0 || nf <= 0)
+    return LAM_ERROR(ctx, LAM_EEMPTY, "mesh has no faces (%d vertices, %d faces)", (int)nv,
+                     (int)nf);
+  int st = lam__check_faces(ctx, nv, nf, F, "mesh");
   if (st) return st;
   if ((st = build_csr(ctx, nv, nf, F, &off, &vc)) == LAM_OK) {
     int32_t nfb = frames_all(nv, V, F, off, vc, NULL, NULL, frames, ctx->threads);
@@ -193,7 +178,7 @@ int lam_vertex_frames(lam_ctx *ctx, int32_t nv, const double *V, int32_t nf, con
   return st;
 }
 
-static int check_finite(lam_ctx *ctx, int32_t nv, const double *X, const char *what) {
+int lam__check_finite(lam_ctx *ctx, int32_t nv, const double *X, const char *what) {
   for (size_t i = 0; i < 3 * (size_t)nv; i++)
     if (!isfinite(X[i]))
       return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the %s is not finite", i / 3, what);
@@ -221,8 +206,12 @@ int lam_displacement_encode(lam_ctx *ctx, lam_displacement **out, const lam_mesh
   if (kind != LAM_DISP_FULL && kind != LAM_DISP_NORMAL)
     return LAM_ERROR(ctx, LAM_EINVAL, "unknown displacement kind %d", (int)kind);
   int32_t nv = base->nv, nf = base->nf;
-  if ((st = check_faces(ctx, nv, nf, base->F, "base"))) return st;
-  if ((st = check_finite(ctx, nv, base->V, "base")) || (st = check_finite(ctx, nv, detail, "detail")))
+  if (nv <= 0 || nf <= 0)
+    return LAM_ERROR(ctx, LAM_EEMPTY, "base has no faces (%d vertices, %d faces)", (int)nv,
+                     (int)nf);
+  if ((st = lam__check_faces(ctx, nv, nf, base->F, "base"))) return st;
+  if ((st = lam__check_finite(ctx, nv, base->V, "base")) ||
+      (st = lam__check_finite(ctx, nv, detail, "detail")))
     return st;
 
   d = lam__calloc(ctx, 1, sizeof *d, "displacement");
@@ -247,7 +236,7 @@ int lam_displacement_encode(lam_ctx *ctx, lam_displacement **out, const lam_mesh
   for (int32_t v = 0; v < nv; v++) {
     const double *q = fr + 9 * (size_t)v;
     double e[3];
-    sub3(e, detail + 3 * (size_t)v, base->V + 3 * (size_t)v);
+    lam__sub3(e, detail + 3 * (size_t)v, base->V + 3 * (size_t)v);
     if (kind == LAM_DISP_FULL)
       for (int k = 0; k < 3; k++) /* F^T e: column k of the frame */
         d->c[3 * (size_t)v + k] = q[k] * e[0] + q[3 + k] * e[1] + q[6 + k] * e[2];
@@ -265,14 +254,14 @@ cleanup:
 int lam_displacement_apply(lam_ctx *ctx, const lam_displacement *d, const double *P, double *X,
                            int32_t *nfallback) {
   if (!d || !P || !X) return LAM_ERROR(ctx, LAM_EINVAL, "displacement, base or output is NULL");
-  int st = check_finite(ctx, d->nv, P, "deformed base");
+  int st = lam__check_finite(ctx, d->nv, P, "deformed base");
   if (st) return st;
   int32_t nv = d->nv;
   double *fr = lam__alloc(ctx, (size_t)nv, 9 * sizeof *fr, "vertex frames");
   if (!fr) return LAM_ENOMEM;
   int32_t nfb = frames_all(nv, P, d->F, d->off, d->vc, d->ref, NULL, fr, ctx->threads);
   if (nfallback) *nfallback = nfb;
-  /* X may alias P: each vertex reads only its own P after the frames */
+    /* X may alias P: each vertex reads only its own P after the frames */
 #pragma omp parallel for if (nv > 20000) num_threads(ctx->threads)
   for (int32_t v = 0; v < nv; v++) {
     const double *q = fr + 9 * (size_t)v;
@@ -282,8 +271,8 @@ int lam_displacement_apply(lam_ctx *ctx, const lam_displacement *d, const double
     else
       c[2] = d->c[v];
     for (int r = 0; r < 3; r++)
-      X[3 * (size_t)v + r] = P[3 * (size_t)v + r] + q[3 * r] * c[0] + q[3 * r + 1] * c[1] +
-                             q[3 * r + 2] * c[2];
+      X[3 * (size_t)v + r] =
+          P[3 * (size_t)v + r] + q[3 * r] * c[0] + q[3 * r + 1] * c[1] + q[3 * r + 2] * c[2];
   }
   free(fr);
   return LAM_OK;

@@ -9,9 +9,7 @@
  * The pair test (skip rules, exact box rejection, predicate) is one function
  * used by both the tree and the brute-force count, so they agree exactly.
  */
-#include "internal.h"
-
-#include <math.h>
+#include "metrics_priv.h"
 
 /* signed distances below this fraction of |n| * (pair size) are zero */
 #define LAM__TT_EPS 1e-12
@@ -22,27 +20,14 @@
  * above them) run in parallel */
 #define LAM__SPLIT_DEPTH 5
 
-static void sub3(double *r, const double *a, const double *b) {
-  for (int k = 0; k < 3; k++)
-    r[k] = a[k] - b[k];
-}
-static double dot3(const double *a, const double *b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-static void cross3(double *r, const double *a, const double *b) {
-  r[0] = a[1] * b[2] - a[2] * b[1];
-  r[1] = a[2] * b[0] - a[0] * b[2];
-  r[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 static int degenerate(const double *a, const double *b, const double *c, double *n) {
   double u[3], v[3], w[3];
-  sub3(u, b, a);
-  sub3(v, c, a);
-  sub3(w, c, b);
-  cross3(n, u, v);
-  double l = fmax(dot3(u, u), fmax(dot3(v, v), dot3(w, w)));
-  return !(sqrt(dot3(n, n)) > LAM__TT_DEGEN * l);
+  lam__sub3(u, b, a);
+  lam__sub3(v, c, a);
+  lam__sub3(w, c, b);
+  lam__cross3(n, u, v);
+  double l = fmax(lam__dot3(u, u), fmax(lam__dot3(v, v), lam__dot3(w, w)));
+  return !(sqrt(lam__dot3(n, n)) > LAM__TT_DEGEN * l);
 }
 
 /* ---- 2D tests for coplanar pairs (projection on the plane of axes i, j) -- */
@@ -61,8 +46,8 @@ static int sign_eps(double x, double eps) {
 }
 
 /* closed segments ab and cd */
-static int seg_seg(const double *a, const double *b, const double *c, const double *d, int i,
-                   int j, double eps) {
+static int seg_seg(const double *a, const double *b, const double *c, const double *d, int i, int j,
+                   double eps) {
   int o1 = sign_eps(orient2(a, b, c, i, j), eps), o2 = sign_eps(orient2(a, b, d, i, j), eps);
   int o3 = sign_eps(orient2(c, d, a, i, j), eps), o4 = sign_eps(orient2(c, d, b, i, j), eps);
   if (o1 * o2 < 0 && o3 * o4 < 0) return 1;
@@ -104,12 +89,18 @@ static int coplanar(const double *n, const double *const V[3], const double *con
  * zero (coplanar). */
 static int interval(const double p[3], const double d[3], double out[2]) {
   int a; /* the corner alone on its side */
-  if (d[0] * d[1] > 0) a = 2;
-  else if (d[0] * d[2] > 0) a = 1;
-  else if (d[1] * d[2] > 0 || d[0] != 0) a = 0;
-  else if (d[1] != 0) a = 1;
-  else if (d[2] != 0) a = 2;
-  else return 0;
+  if (d[0] * d[1] > 0)
+    a = 2;
+  else if (d[0] * d[2] > 0)
+    a = 1;
+  else if (d[1] * d[2] > 0 || d[0] != 0)
+    a = 0;
+  else if (d[1] != 0)
+    a = 1;
+  else if (d[2] != 0)
+    a = 2;
+  else
+    return 0;
   int b = (a + 1) % 3, c = (a + 2) % 3;
   double t0 = p[a] + (p[b] - p[a]) * d[a] / (d[a] - d[b]);
   double t1 = p[a] + (p[c] - p[a]) * d[a] / (d[a] - d[c]);
@@ -131,23 +122,24 @@ int lam_tri_tri_intersect(const double a0[3], const double a1[3], const double a
   double size = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                      (hi[2] - lo[2]) * (hi[2] - lo[2]));
   double du[3], dv[3], e[3];
-  double eu = LAM__TT_EPS * sqrt(dot3(n1, n1)) * size, ev = LAM__TT_EPS * sqrt(dot3(n2, n2)) * size;
+  double eu = LAM__TT_EPS * sqrt(lam__dot3(n1, n1)) * size,
+         ev = LAM__TT_EPS * sqrt(lam__dot3(n2, n2)) * size;
   for (int k = 0; k < 3; k++) {
-    sub3(e, U[k], a0);
-    du[k] = dot3(n1, e);
+    lam__sub3(e, U[k], a0);
+    du[k] = lam__dot3(n1, e);
     if (fabs(du[k]) < eu) du[k] = 0;
   }
   if ((du[0] > 0 && du[1] > 0 && du[2] > 0) || (du[0] < 0 && du[1] < 0 && du[2] < 0)) return 0;
   if (du[0] == 0 && du[1] == 0 && du[2] == 0) return coplanar(n1, V, U, size);
   for (int k = 0; k < 3; k++) {
-    sub3(e, V[k], b0);
-    dv[k] = dot3(n2, e);
+    lam__sub3(e, V[k], b0);
+    dv[k] = lam__dot3(n2, e);
     if (fabs(dv[k]) < ev) dv[k] = 0;
   }
   if ((dv[0] > 0 && dv[1] > 0 && dv[2] > 0) || (dv[0] < 0 && dv[1] < 0 && dv[2] < 0)) return 0;
   if (dv[0] == 0 && dv[1] == 0 && dv[2] == 0) return coplanar(n2, V, U, size);
   double D[3];
-  cross3(D, n1, n2);
+  lam__cross3(D, n1, n2);
   int ax = 0;
   for (int k = 1; k < 3; k++)
     if (fabs(D[k]) > fabs(D[ax])) ax = k;
@@ -162,8 +154,8 @@ int lam_tri_tri_intersect(const double a0[3], const double a1[3], const double a
 typedef struct sx {
   const double *X;
   const int32_t *F;
-  const double *box;    /* #F by 6: lo, hi */
-  const uint8_t *skip;  /* #F: repeated index */
+  const double *box;   /* #F by 6: lo, hi */
+  const uint8_t *skip; /* #F: repeated index */
   int64_t count;
 } sx;
 
@@ -180,9 +172,9 @@ static void test_pair(sx *s, int32_t f, int32_t g) {
       if (a[i] == b[j]) return;
   if (!boxes_overlap(s->box + 6 * (size_t)f, s->box + 6 * (size_t)g)) return;
   const double *X = s->X;
-  s->count += lam_tri_tri_intersect(X + 3 * (size_t)a[0], X + 3 * (size_t)a[1],
-                                    X + 3 * (size_t)a[2], X + 3 * (size_t)b[0],
-                                    X + 3 * (size_t)b[1], X + 3 * (size_t)b[2]);
+  s->count +=
+      lam_tri_tri_intersect(X + 3 * (size_t)a[0], X + 3 * (size_t)a[1], X + 3 * (size_t)a[2],
+                            X + 3 * (size_t)b[0], X + 3 * (size_t)b[1], X + 3 * (size_t)b[2]);
 }
 
 static int prepare(lam_ctx *ctx, sx *s, int32_t nv, const double *X, int32_t nf, const int32_t *F,
@@ -190,17 +182,11 @@ static int prepare(lam_ctx *ctx, sx *s, int32_t nv, const double *X, int32_t nf,
   *box = lam__alloc(ctx, (size_t)nf + 1, 6 * sizeof **box, "triangle boxes");
   *skip = lam__alloc(ctx, (size_t)nf + 1, 1, "triangle skip flags");
   if (!*box || !*skip) return LAM_ENOMEM;
+  int st = lam__check_faces(ctx, nv, nf, F, "self-intersections");
+  if (!st) st = lam__check_finite(ctx, nv, X, "surface");
+  if (st) return st;
   for (int32_t f = 0; f < nf; f++) {
     const int32_t *t = F + 3 * (size_t)f;
-    for (int c = 0; c < 3; c++)
-      if (t[c] < 0 || t[c] >= nv)
-        return LAM_ERROR(ctx, LAM_EINDEX, "self-intersections: face %d uses vertex %d of %d",
-                         (int)f, (int)t[c], (int)nv);
-    for (int c = 0; c < 3; c++)
-      for (int k = 0; k < 3; k++)
-        if (!isfinite(X[3 * (size_t)t[c] + k]))
-          return LAM_ERROR(ctx, LAM_ENONFINITE, "self-intersections: vertex %d is not finite",
-                           (int)t[c]);
     (*skip)[f] = t[0] == t[1] || t[1] == t[2] || t[0] == t[2];
     double *b = *box + 6 * (size_t)f;
     for (int k = 0; k < 3; k++) {
@@ -232,15 +218,15 @@ int64_t lam_metric_self_intersections_brute(lam_ctx *ctx, int32_t nv, const doub
 
 typedef struct bnode {
   double box[6];
-  int32_t left, right;  /* children, -1 for a leaf */
-  int32_t begin, end;   /* leaf: ids[begin..end) */
+  int32_t left, right; /* children, -1 for a leaf */
+  int32_t begin, end;  /* leaf: ids[begin..end) */
 } bnode;
 
 typedef struct btree {
   bnode *node;
   int32_t nnode;
   int32_t *ids;
-  const double *cent;   /* #F by 3 centroids (x3, no division) */
+  const double *cent; /* #F by 3 centroids (x3, no division) */
 } btree;
 
 /* Quickselect ids[lo..hi) so ids[k] is the k-th by centroid on axis ax. */
@@ -265,9 +251,12 @@ static void select_k(int32_t *ids, int32_t lo, int32_t hi, int32_t k, const doub
         j--;
       }
     }
-    if (k <= j) hi = j + 1;
-    else if (k >= i) lo = i;
-    else return;
+    if (k <= j)
+      hi = j + 1;
+    else if (k >= i)
+      lo = i;
+    else
+      return;
   }
 }
 
@@ -391,8 +380,10 @@ int64_t lam_metric_self_intersections(lam_ctx *ctx, int32_t nv, const double *X,
   for (int i = 0; i < nitem; i++) {
     sx local = s;
     local.count = 0;
-    if (item[i][1] < 0) self_node(&local, &t, item[i][0]);
-    else cross_nodes(&local, &t, item[i][0], item[i][1]);
+    if (item[i][1] < 0)
+      self_node(&local, &t, item[i][0]);
+    else
+      cross_nodes(&local, &t, item[i][0], item[i][1]);
     count += local.count;
   }
   s.count = count;

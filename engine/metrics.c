@@ -8,23 +8,21 @@
  * engine/bvh.c.
  */
 #include "domain_priv.h"
+#include "metrics_priv.h"
 #include "kernels/levels.h"
-
-#include <math.h>
 
 static const double lam__pi = 3.14159265358979323846;
 
 static void tri_cross(const double *X, const int32_t *t, double *n) {
   const double *a = X + 3 * (size_t)t[0], *b = X + 3 * (size_t)t[1], *c = X + 3 * (size_t)t[2];
-  double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-  double v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-  n[0] = u[1] * v[2] - u[2] * v[1];
-  n[1] = u[2] * v[0] - u[0] * v[2];
-  n[2] = u[0] * v[1] - u[1] * v[0];
+  double u[3], v[3];
+  lam__sub3(u, b, a);
+  lam__sub3(v, c, a);
+  lam__cross3(n, u, v);
 }
 
 static double norm3(const double *a) {
-  return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+  return sqrt(lam__dot3(a, a));
 }
 
 /* Eigenvector of the largest eigenvalue of a symmetric 4x4 matrix (cyclic
@@ -173,36 +171,21 @@ int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W, 
   return LAM_OK;
 }
 
-static int check_finite(lam_ctx *ctx, int32_t nv, const double *X, const char *what) {
-  for (size_t i = 0; i < 3 * (size_t)nv; i++)
-    if (!isfinite(X[i]))
-      return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the %s is not finite", i / 3, what);
-  return LAM_OK;
-}
-
-static int check_faces(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *F, const char *what) {
-  for (size_t i = 0; i < 3 * (size_t)nf; i++)
-    if (F[i] < 0 || F[i] >= nv)
-      return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %zu uses vertex %d of %d", what, i / 3,
-                       (int)F[i], (int)nv);
-  return LAM_OK;
-}
-
 int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail, const double *P,
                      lam_deform_mode mode, double *W, int32_t *ndegenerate) {
   if (!d || !detail || !W) return LAM_ERROR(ctx, LAM_EINVAL, "detail field: NULL argument");
   const lam_mesh *m = d->mesh;
-  int st = check_finite(ctx, m->nv, detail, "detail");
-  if (!st && P) st = check_finite(ctx, m->nv, P, "deformed base");
+  int st = lam__check_finite(ctx, m->nv, detail, "detail");
+  if (!st && P) st = lam__check_finite(ctx, m->nv, P, "deformed base");
   if (st) return st;
   double *K = lam__alloc(ctx, (size_t)m->nf, 9 * sizeof *K, "detail transforms");
   if (!K) return LAM_ENOMEM;
   int32_t ndeg = 0;
-  st = lam__k_encode(ctx, m->nv, m->V, detail, m->nf, m->F, d->frame, d->opts.degenerate_eps,
-                         K, NULL, &ndeg);
+  st = lam__k_encode(ctx, m->nv, m->V, detail, m->nf, m->F, d->frame, d->opts.degenerate_eps, K,
+                     NULL, &ndeg);
   if (st >= 0) {
-    lam__deform_in in = {m->nv, P ? P : m->V, m->nf, m->F, d->normal, d->frame, d->grad,
-                         K, (int)mode};
+    lam__deform_in in = {m->nv,    P ? P : m->V, m->nf, m->F,     d->normal,
+                         d->frame, d->grad,      K,     (int)mode};
     lam__deform_out o = {W, NULL, NULL, NULL};
     st = lam__k_deform(ctx, &in, &o, NULL);
   }
@@ -215,7 +198,7 @@ int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const
                                 int32_t nf, const int32_t *F, const uint8_t *fsel,
                                 lam_metric_normals *out) {
   if (!X || !Y || !F || !out) return LAM_ERROR(ctx, LAM_EINVAL, "normal deviation: NULL argument");
-  int st = check_faces(ctx, nv, nf, F, "normal deviation");
+  int st = lam__check_faces(ctx, nv, nf, F, "normal deviation");
   if (st) return st;
   lam_metric_normals r = {0, 0, 0};
   double asum = 0, wsum = 0;
@@ -227,10 +210,8 @@ int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const
     double la = norm3(a), lb = norm3(b);
     if (!(la > 0) || !(lb > 0)) continue;
     /* atan2(|a x b|, a . b): accurate at small and near-pi angles */
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-    double ang = atan2(norm3(c), a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * 180 / lam__pi;
+    lam__cross3(c, a, b);
+    double ang = atan2(norm3(c), lam__dot3(a, b)) * 180 / lam__pi;
     asum += lb * ang;
     wsum += lb;
     if (!(ang <= r.max_deg)) r.max_deg = ang;
@@ -241,16 +222,16 @@ int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const
   return LAM_OK;
 }
 
-int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const double *B,
-                            int32_t nf, const int32_t *F, uint8_t *flip) {
-  int st = check_faces(ctx, nv, nf, F, "inverted triangles");
+int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const double *B, int32_t nf,
+                            const int32_t *F, uint8_t *flip) {
+  int st = lam__check_faces(ctx, nv, nf, F, "inverted triangles");
   if (st) return st;
   int32_t n = 0;
   for (int32_t f = 0; f < nf; f++) {
     double a[3], b[3];
     tri_cross(X, F + 3 * (size_t)f, a);
     tri_cross(B, F + 3 * (size_t)f, b);
-    int inv = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] < 0;
+    int inv = lam__dot3(a, b) < 0;
     n += inv;
     if (flip) flip[f] = (uint8_t)inv;
   }

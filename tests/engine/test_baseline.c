@@ -84,7 +84,8 @@ static void test_rigid(void **state) {
   lam_mesh *b, *dt;
   sphere_pair(ctx, &b, &dt);
   /* the base deformed first (a non-rigid warp), then moved rigidly */
-  double *P = malloc(sizeof(double) * 3 * (size_t)b->nv), *Q = malloc(sizeof(double) * 3 * (size_t)b->nv);
+  double *P = malloc(sizeof(double) * 3 * (size_t)b->nv),
+         *Q = malloc(sizeof(double) * 3 * (size_t)b->nv);
   assert_non_null(P);
   assert_non_null(Q);
   for (int32_t v = 0; v < b->nv; v++) {
@@ -99,15 +100,16 @@ static void test_rigid(void **state) {
   const double t[3] = {3, -2, 5};
   for (int32_t v = 0; v < b->nv; v++)
     for (int r = 0; r < 3; r++)
-      Q[3 * v + r] = R[3 * r] * P[3 * v] + R[3 * r + 1] * P[3 * v + 1] +
-                     R[3 * r + 2] * P[3 * v + 2] + t[r];
+      Q[3 * v + r] =
+          R[3 * r] * P[3 * v] + R[3 * r + 1] * P[3 * v + 1] + R[3 * r + 2] * P[3 * v + 2] + t[r];
   for (int k = 0; k < 2; k++) {
     lam_displacement *d = encode(ctx, b, dt->V, k ? LAM_DISP_NORMAL : LAM_DISP_FULL);
     double *X = apply(ctx, d, P), *Y = apply(ctx, d, Q);
     double e = 0;
     for (int32_t v = 0; v < b->nv; v++)
       for (int r = 0; r < 3; r++) {
-        double m = R[3 * r] * X[3 * v] + R[3 * r + 1] * X[3 * v + 1] + R[3 * r + 2] * X[3 * v + 2] + t[r];
+        double m =
+            R[3 * r] * X[3 * v] + R[3 * r + 1] * X[3 * v + 1] + R[3 * r + 2] * X[3 * v + 2] + t[r];
         e = fmax(e, fabs(m - Y[3 * v + r]));
       }
     print_message("%s: rigid motion of the deformed base, result off by %.2e\n",
@@ -134,7 +136,8 @@ static void test_normal_only(void **state) {
   lam_mesh *b, *dt;
   sphere_pair(ctx, &b, &dt);
   int32_t nv = b->nv;
-  double *fr = malloc(sizeof(double) * 9 * (size_t)nv), *D = malloc(sizeof(double) * 3 * (size_t)nv);
+  double *fr = malloc(sizeof(double) * 9 * (size_t)nv),
+         *D = malloc(sizeof(double) * 3 * (size_t)nv);
   assert_non_null(fr);
   assert_non_null(D);
   /* a non-rigid base so that vertex normals are not the radial directions */
@@ -174,7 +177,8 @@ static void test_normal_only(void **state) {
   for (int32_t v = 0; v < nv; v++) {
     const double *q = fr + 9 * v;
     for (int a = 0; a < 2; a++) /* tangential components of X - base */
-      off = fmax(off, fabs(q[a] * (X[3 * v] - b->V[3 * v]) + q[3 + a] * (X[3 * v + 1] - b->V[3 * v + 1]) +
+      off = fmax(off, fabs(q[a] * (X[3 * v] - b->V[3 * v]) +
+                           q[3 + a] * (X[3 * v + 1] - b->V[3 * v + 1]) +
                            q[6 + a] * (X[3 * v + 2] - b->V[3 * v + 2])));
   }
   assert_true(fabs(lost - 0.02) <= 1e-12);
@@ -277,9 +281,9 @@ static void test_errors(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_reproduce), cmocka_unit_test(test_rigid),
+      cmocka_unit_test(test_reproduce),   cmocka_unit_test(test_rigid),
       cmocka_unit_test(test_normal_only), cmocka_unit_test(test_scale),
-      cmocka_unit_test(test_fallback), cmocka_unit_test(test_errors),
+      cmocka_unit_test(test_fallback),    cmocka_unit_test(test_errors),
   };
   if (getenv("LAM_TEST_FILTER")) cmocka_set_test_filter(getenv("LAM_TEST_FILTER"));
   return cmocka_run_group_tests(tests, NULL, NULL);

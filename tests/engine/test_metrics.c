@@ -116,7 +116,8 @@ static void test_fit(void **state) {
     su_ok(ctx, lam_metric_fit_residual(ctx, d, W, Xc, NULL, &fc, NULL));
     su_ok(ctx, lam_metric_fit_residual(ctx, d, W, Xp, NULL, &fp, NULL));
     print_message("mode %d: compose vs Poisson of the detail field: %.2e beyond a translation; "
-                  "fit residual mean %.4f max %.4f\n", mode, e / su_diag(m), fc.mean, fc.max);
+                  "fit residual mean %.4f max %.4f\n",
+                  mode, e / su_diag(m), fc.mean, fc.max);
     assert_true(e <= 1e-9 * su_diag(m));
     assert_true(fabs(fc.mean - fp.mean) <= 1e-9 && fc.mean > 1e-3); /* a real residual */
     free(Xc);
@@ -250,14 +251,14 @@ static int tt(const double *a, const double *b) {
 static void test_tri_tri(void **state) {
   (void)state;
   const double A[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  const double cross[9] = {0.2, 0.2, -1, 0.3, 0.2, 1, 0.2, 0.3, 1};    /* pierces A */
-  const double above[9] = {0.2, 0.2, 0.1, 0.3, 0.2, 1, 0.2, 0.3, 1};   /* misses */
-  const double touch[9] = {0.2, 0.2, 0, 0.3, 0.2, 1, 0.2, 0.3, 1};     /* a corner on A */
-  const double edge[9] = {-1, 0.5, 0.5, 2, 0.5, 0.5, 0.5, 0.5, -0.5};  /* edge through A */
-  const double cop_in[9] = {0.1, 0.1, 0, 0.2, 0.1, 0, 0.1, 0.2, 0};    /* coplanar, inside */
-  const double cop_x[9] = {0.6, -0.2, 0, 0.6, 0.9, 0, -0.3, 0.4, 0};   /* coplanar, crossing */
-  const double cop_out[9] = {0.6, 0.6, 0, 1.6, 0.6, 0, 0.6, 1.6, 0};   /* coplanar, apart */
-  const double plane_x[9] = {2, 0, -1, 2, 0, 1, 2, 1, 0};              /* plane hit outside */
+  const double cross[9] = {0.2, 0.2, -1, 0.3, 0.2, 1, 0.2, 0.3, 1};   /* pierces A */
+  const double above[9] = {0.2, 0.2, 0.1, 0.3, 0.2, 1, 0.2, 0.3, 1};  /* misses */
+  const double touch[9] = {0.2, 0.2, 0, 0.3, 0.2, 1, 0.2, 0.3, 1};    /* a corner on A */
+  const double edge[9] = {-1, 0.5, 0.5, 2, 0.5, 0.5, 0.5, 0.5, -0.5}; /* edge through A */
+  const double cop_in[9] = {0.1, 0.1, 0, 0.2, 0.1, 0, 0.1, 0.2, 0};   /* coplanar, inside */
+  const double cop_x[9] = {0.6, -0.2, 0, 0.6, 0.9, 0, -0.3, 0.4, 0};  /* coplanar, crossing */
+  const double cop_out[9] = {0.6, 0.6, 0, 1.6, 0.6, 0, 0.6, 1.6, 0};  /* coplanar, apart */
+  const double plane_x[9] = {2, 0, -1, 2, 0, 1, 2, 1, 0};             /* plane hit outside */
   assert_true(tt(A, cross) && tt(cross, A));
   assert_false(tt(A, above) || tt(above, A));
   assert_true(tt(A, touch) && tt(touch, A));
@@ -313,7 +314,8 @@ static void test_self_known(void **state) {
   assert_int_equal(lam_metric_self_intersections(ctx, to->nv, to->V, to->nf, to->F), 0);
   /* bad input */
   sp->V[7] = NAN;
-  assert_int_equal(lam_metric_self_intersections(ctx, sp->nv, sp->V, sp->nf, sp->F), LAM_ENONFINITE);
+  assert_int_equal(lam_metric_self_intersections(ctx, sp->nv, sp->V, sp->nf, sp->F),
+                   LAM_ENONFINITE);
   sp->V[7] = 0;
   sp->F[10] = -1;
   assert_int_equal(lam_metric_self_intersections(ctx, sp->nv, sp->V, sp->nf, sp->F), LAM_EINDEX);
@@ -337,7 +339,8 @@ static void test_self_brute(void **state) {
     for (int32_t i = 0; i < 3 * m->nv; i++)
       m->V[i] += amp * fx_urand(&seed);
     int64_t k = count_both(ctx, m);
-    print_message("perturbed sphere (%d faces, noise %.2f): %lld pairs\n", m->nf, amp, (long long)k);
+    print_message("perturbed sphere (%d faces, noise %.2f): %lld pairs\n", m->nf, amp,
+                  (long long)k);
     if (trial >= 2) assert_true(k > 0);
     lam_mesh_free(m);
   }
@@ -370,9 +373,9 @@ static void test_self_brute(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_distance), SU_BOTH(test_fit),
-      cmocka_unit_test(test_normals),  cmocka_unit_test(test_inverted),
-      cmocka_unit_test(test_tri_tri),  cmocka_unit_test(test_self_known),
+      cmocka_unit_test(test_distance),   SU_BOTH(test_fit),
+      cmocka_unit_test(test_normals),    cmocka_unit_test(test_inverted),
+      cmocka_unit_test(test_tri_tri),    cmocka_unit_test(test_self_known),
       cmocka_unit_test(test_self_brute),
   };
   if (getenv("LAM_TEST_FILTER")) cmocka_set_test_filter(getenv("LAM_TEST_FILTER"));
