@@ -914,7 +914,9 @@ int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const dou
  * interval overlap with 2D edge/containment tests for coplanar pairs, after
  * an exact bounding-box rejection; signed distances below 1e-12 of the
  * pair's scale count as zero. Candidate pairs come from a median-split AABB
- * tree over the triangles traversed against itself: O(n log n + k).
+ * tree over the triangles traversed against itself, its top levels split
+ * over the context's threads (the count does not depend on them): typically
+ * O(n log n + k) (bench_compare prints the growth).
  * lam_metric_self_intersections_brute tests all n(n-1)/2 pairs with the
  * same predicate (for tests: the counts must agree). Returns the count
  * (>= 0) or LAM_ENOMEM / LAM_EINDEX / LAM_ENONFINITE. Zero-area
