@@ -617,8 +617,12 @@ typedef enum lam_smoother {
                                current surface */
   LAM_SMOOTH_TAUBIN,        /* lambda|mu umbrella steps (Taubin 1995), no
                                shrinkage */
-  LAM_SMOOTH_BILATERAL,     /* feature-preserving vertex filter along the
-                               vertex normal (Fleishman et al. 2003) */
+  LAM_SMOOTH_BILATERAL,     /* feature-preserving: face normals filtered
+                               bilaterally (spatial sigma, normal-space
+                               sigma_n), then 10 vertex updates per
+                               iteration fitting each vertex to its
+                               triangles' filtered planes (Zheng et al.
+                               2011, Sun et al. 2007); for CAD parts */
   LAM_SMOOTH_MEMBRANE,      /* harmonic surface L X = 0, fixed vertices as
                                boundary values (one solve) */
   LAM_SMOOTH_THINPLATE      /* bi-Laplacian L M^-1 L X = 0 (M: mixed Voronoi
@@ -632,18 +636,18 @@ typedef struct lam_smooth_opts {
   int iterations;       /* passes (implicit 1, poisson 1, taubin 10,
                            bilateral 3; membrane / thinplate: 1 only) */
   double t;             /* implicit: time step, mean-edge^2 units (1.0) */
-  double sigma;         /* poisson: sigma_f of the normal filter (1.0; the
-                           paper's Table 1 uses 1, 3, 6); bilateral: sigma_c,
-                           the spatial radius (1.0); mean-edge units */
-  double sigma_n;       /* poisson: normal-space sigma, |n_S - n_T| units
-                           (0 = off, plain Gaussian); bilateral: sigma_s, the
-                           height scale in mean-edge units (0: Fleishman's
-                           rule, the std deviation of the neighbourhood's
-                           heights) */
-  double lambda, mu;    /* taubin: 0.5 and -0.53 (mu < -lambda < 0) */
+  double sigma;         /* poisson, bilateral: spatial sigma of the normal
+                           filter, mean-edge units (1.0; the paper's Table 1
+                           uses 1, 3, 6); the support is 2 sigma */
+  double sigma_n;       /* poisson, bilateral: normal-space sigma, |n_S -
+                           n_T| units (poisson 0 = off, a plain Gaussian;
+                           bilateral 0.35) */
+  double lambda, mu;    /* taubin: 0.5 and -0.51 (mu < -lambda < 0; pass band
+                           k < 1/lambda + 1/mu = 0.04: a sphere grows by
+                           less than 0.1% in radius over 10 steps) */
   int bdy;              /* 0: boundary vertices fixed (default); 1: smoothed
                            along the boundary curve (1D lambda|mu steps
-                           0.5|-0.53 per iteration; vertices where curves
+                           0.5|-0.51 per iteration; vertices where curves
                            meet stay fixed) */
   const lam_region *region; /* NULL = the whole mesh (lent) */
 } lam_smooth_opts;

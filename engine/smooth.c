@@ -27,10 +27,16 @@
  *    domain's gauge vertex and then translated back so its vertex mean
  *    stays (otherwise the gauge vertex, a noisy point, would stay put).
  *  - taubin (Taubin 1995): umbrella steps Y += lambda U(Y), Y += mu U(Y).
- *  - bilateral (Fleishman, Drori, Cohen-Or 2003): each FREE vertex moves
- *    along its normal n by sum w_c w_s h / sum w_c w_s over the vertices q
- *    within 2 sigma_c (graph-connected), t = |q - v|, h = n.(q - v), w_c =
- *    exp(-t^2 / 2 sigma_c^2), w_s = exp(-h^2 / 2 sigma_s^2).
+ *  - bilateral: bilateral filtering of the face normals (the poisson
+ *    smoother's kernel with a normal-space Gaussian sigma_n, Zheng et al.
+ *    2011), then vertex updates fitting each vertex to the planes of its
+ *    triangles (Sun et al. 2007). A first version after Fleishman et al.
+ *    2003 (vertices moved along their normal by a bilateral mean of the
+ *    neighbours' heights) rounded Fandisk's feature edges by 55 deg on
+ *    average (implicit: 45 deg): on a clean CAD part its height scale is
+ *    set by the features themselves. Filtering normals keeps the two
+ *    planes of a sharp edge apart (their normals differ by far more than
+ *    sigma_n) and the plane fit then keeps the edge.
  *  - membrane: L Y = 0 on FREE vertices, the others fixed: one solve.
  *  - thinplate: L M^-1 L Y = 0 with M the mixed Voronoi mass (Meyer et al.
  *    2003: exact Voronoi cells on non-obtuse triangles, so a regular grid
@@ -272,32 +278,24 @@ cleanup:
   return st;
 }
 
-/* ---- poisson (two-step) --------------------------------------------------- */
+/* ---- normal filtering (poisson, bilateral) ---------------------------------- */
 
-static int poisson_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
-                        const lam_smooth_opts *o, const uint8_t *inside, double *Y, double *Z) {
+/* Filtered normals out (#F by 3) of the kept triangles of domain d (surface
+ * Y), sigma_c = sigma h_c per component, normal-space sigma_n (0 = off);
+ * triangles outside the region (inside[f] == 0) keep their normal. */
+static int filter_normals(lam_ctx *ctx, const sm_setup *s, const lam_domain *d, double sigma,
+                          double sigma_n, const uint8_t *inside, const double *Y, double *out) {
   int st = LAM_OK;
-  int32_t nv = s->nv, nf = s->nf;
+  int32_t nf = s->nf;
   const lam_topology *t = lam_domain_topology(d);
   const uint8_t *kept = lam_domain_kept(d);
   const double *nrm = lam_domain_normals(d);
-  int32_t nc = t->ncomp;
-  lam_solver *sv = NULL;
   lam__phash ph = {0, NULL, NULL, 0, {0, 0, 0}};
-  double *h = lam__alloc(ctx, (size_t)nc + 1, sizeof *h, "component edge lengths");
+  double *h = lam__alloc(ctx, (size_t)t->ncomp + 1, sizeof *h, "component edge lengths");
   double *cen = lam__alloc(ctx, (size_t)nf + 1, 3 * sizeof *cen, "centroids");
   double *sig = lam__alloc(ctx, (size_t)nf + 1, sizeof *sig, "filter sigmas");
   int32_t *comp = lam__alloc(ctx, (size_t)nf + 1, sizeof *comp, "triangle components");
-  double *nf3 = lam__alloc(ctx, (size_t)nf + 1, 3 * sizeof *nf3, "filtered normals");
-  double *W = lam__alloc(ctx, (size_t)nf + 1, 9 * sizeof *W, "rotated gradients");
-  double *b = lam__alloc(ctx, (size_t)nv, 3 * sizeof *b, "divergence");
-  int32_t *pins = lam__alloc(ctx, (size_t)nv, sizeof *pins, "fixed vertices");
-  double *pin_pos = lam__alloc(ctx, (size_t)nv, 3 * sizeof *pin_pos, "fixed positions");
-  uint8_t *nofix = lam__alloc(ctx, (size_t)nc + 1, 1, "components without fixed vertices");
-  double *mean = lam__calloc(ctx, (size_t)nc + 1, 6 * sizeof *mean, "component means");
-  int32_t *cnt = lam__calloc(ctx, (size_t)nc + 1, sizeof *cnt, "component counts");
-  if (!h || !cen || !sig || !comp || !nf3 || !W || !b || !pins || !pin_pos || !nofix || !mean ||
-      !cnt) {
+  if (!h || !cen || !sig || !comp) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
@@ -309,22 +307,52 @@ static int poisson_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
       cen[3 * (size_t)f + k] =
           (Y[3 * (size_t)tri[0] + k] + Y[3 * (size_t)tri[1] + k] + Y[3 * (size_t)tri[2] + k]) / 3;
     int32_t c = kept[f] ? t->comp[tri[0]] : -1;
-    comp[f] = c;
-    sig[f] = c >= 0 && h[c] > 0 ? o->sigma * h[c] : 1;
-    if (c >= 0) smax = fmax(smax, sig[f]);
-    if (!(sig[f] > 0)) comp[f] = -1;
+    comp[f] = c >= 0 && h[c] > 0 ? c : -1;
+    sig[f] = comp[f] >= 0 ? sigma * h[c] : 1;
+    if (comp[f] >= 0) smax = fmax(smax, sig[f]);
   }
   if (!(smax > 0)) smax = 1;
   LAM_TRY(st = lam__phash_build(ctx, &ph, nf, cen, SM_SUPPORT * smax));
-  lam__nfilter_in fi = {nf,           cen,    nrm,  lam_domain_areas(d),
-                        comp,         sig,    o->sigma_n, SM_SUPPORT,
-                        ph.nbuckets,  ph.off, ph.ids, ph.cell,
+  lam__nfilter_in fi = {nf,          cen,    nrm,    lam_domain_areas(d),
+                        comp,        sig,    sigma_n, SM_SUPPORT,
+                        ph.nbuckets, ph.off, ph.ids, ph.cell,
                         {ph.lo[0], ph.lo[1], ph.lo[2]}};
-  LAM_TRY(st = lam__k_nfilter(ctx, &fi, nf3));
+  LAM_TRY(st = lam__k_nfilter(ctx, &fi, out));
   if (inside)
     for (int32_t f = 0; f < nf; f++)
-      if (!inside[f]) memcpy(nf3 + 3 * (size_t)f, nrm + 3 * (size_t)f, 3 * sizeof(double));
-  LAM_TRY(st = lam__k_rotate(ctx, nf, nrm, nf3, W));
+      if (!inside[f]) memcpy(out + 3 * (size_t)f, nrm + 3 * (size_t)f, 3 * sizeof(double));
+cleanup:
+  lam__phash_free(&ph);
+  free(h);
+  free(cen);
+  free(sig);
+  free(comp);
+  return st;
+}
+
+/* ---- poisson (two-step) --------------------------------------------------- */
+
+static int poisson_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
+                        const lam_smooth_opts *o, const uint8_t *inside, double *Y, double *Z) {
+  int st = LAM_OK;
+  int32_t nv = s->nv, nf = s->nf;
+  const lam_topology *t = lam_domain_topology(d);
+  int32_t nc = t->ncomp;
+  lam_solver *sv = NULL;
+  double *nf3 = lam__alloc(ctx, (size_t)nf + 1, 3 * sizeof *nf3, "filtered normals");
+  double *W = lam__alloc(ctx, (size_t)nf + 1, 9 * sizeof *W, "rotated gradients");
+  double *b = lam__alloc(ctx, (size_t)nv, 3 * sizeof *b, "divergence");
+  int32_t *pins = lam__alloc(ctx, (size_t)nv, sizeof *pins, "fixed vertices");
+  double *pin_pos = lam__alloc(ctx, (size_t)nv, 3 * sizeof *pin_pos, "fixed positions");
+  uint8_t *nofix = lam__alloc(ctx, (size_t)nc + 1, 1, "components without fixed vertices");
+  double *mean = lam__calloc(ctx, (size_t)nc + 1, 6 * sizeof *mean, "component means");
+  int32_t *cnt = lam__calloc(ctx, (size_t)nc + 1, sizeof *cnt, "component counts");
+  if (!nf3 || !W || !b || !pins || !pin_pos || !nofix || !mean || !cnt) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  LAM_TRY(st = filter_normals(ctx, s, d, o->sigma, o->sigma_n, inside, Y, nf3));
+  LAM_TRY(st = lam__k_rotate(ctx, nf, lam_domain_normals(d), nf3, W));
   LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
   int32_t np = solve_pins(s, d, NULL, Y, pins, pin_pos, nofix);
   lam_solver_opts so;
@@ -353,11 +381,6 @@ static int poisson_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
   st = LAM_OK;
 cleanup:
   lam_solver_free(sv);
-  lam__phash_free(&ph);
-  free(h);
-  free(cen);
-  free(sig);
-  free(comp);
   free(nf3);
   free(W);
   free(b);
@@ -392,87 +415,43 @@ static void umbrella_step(const sm_setup *s, double *Y, double *Z, double lam) {
 
 /* ---- bilateral ------------------------------------------------------------- */
 
-static int bilateral_pass(lam_ctx *ctx, const sm_setup *s, const lam_smooth_opts *o, double *Y,
-                          double *Z) {
-  int32_t nv = s->nv, nf = s->nf;
-  const lam_topology *t = s->topo;
-  int st = LAM_OK;
-  double *vn = lam__calloc(ctx, (size_t)nv, 3 * sizeof *vn, "vertex normals");
-  double *h = lam__alloc(ctx, (size_t)t->ncomp + 1, sizeof *h, "component edge lengths");
-  int32_t *stamp = lam__alloc(ctx, (size_t)nv, sizeof *stamp, "neighbourhood marks");
-  int32_t *queue = lam__alloc(ctx, (size_t)nv, sizeof *queue, "neighbourhood queue");
-  if (!vn || !h || !stamp || !queue) {
-    st = LAM_ENOMEM;
-    goto cleanup;
-  }
-  LAM_TRY(st = comp_mean_edge(ctx, t, s->F, nf, NULL, Y, h));
-  for (int32_t f = 0; f < nf; f++) {
-    const int32_t *tri = s->F + 3 * (size_t)f;
-    const double *p = Y + 3 * (size_t)tri[0], *q = Y + 3 * (size_t)tri[1],
-                 *r = Y + 3 * (size_t)tri[2];
-    double a[3] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]};
-    double c[3] = {r[0] - p[0], r[1] - p[1], r[2] - p[2]};
-    double N[3] = {a[1] * c[2] - a[2] * c[1], a[2] * c[0] - a[0] * c[2], a[0] * c[1] - a[1] * c[0]};
-    for (int k = 0; k < 3; k++)
-      for (int j = 0; j < 3; j++) vn[3 * (size_t)tri[k] + j] += N[j]; /* area weighted */
-  }
-  for (int32_t v = 0; v < nv; v++) {
-    stamp[v] = -1;
-    double *n = vn + 3 * (size_t)v, l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    for (int k = 0; k < 3; k++) n[k] = l > 0 ? n[k] / l : 0;
-  }
-  memcpy(Z, Y, 3 * sizeof(double) * (size_t)nv);
-  for (int32_t v = 0; v < nv; v++) {
-    int32_t c = t->comp[v];
-    if (s->mode[v] != SM_FREE || c < 0 || !(h[c] > 0)) continue;
-    const double *y = Y + 3 * (size_t)v, *n = vn + 3 * (size_t)v;
-    double sc = o->sigma * h[c], rho2 = (SM_SUPPORT * sc) * (SM_SUPPORT * sc);
-    /* the neighbourhood: vertices within 2 sigma_c reached through vertices
-     * within it (breadth first) */
-    int32_t qn = 0, qh = 0;
-    queue[qn++] = v;
-    stamp[v] = v;
-    double sh = 0, shh = 0;
-    while (qh < qn) {
-      int32_t u = queue[qh++];
-      for (int32_t i = s->aoff[u]; i < s->aoff[u + 1]; i++) {
-        int32_t q = s->adj[i];
-        if (stamp[q] == v) continue;
-        stamp[q] = v;
-        const double *p = Y + 3 * (size_t)q;
-        double d[3] = {p[0] - y[0], p[1] - y[1], p[2] - y[2]};
-        if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < rho2) queue[qn++] = q;
+#define SM_VERTEX_STEPS 10 /* vertex updates per filtered normal field */
+
+/* Bilateral normal filtering, then SM_VERTEX_STEPS vertex updates that fit
+ * each FREE vertex to the planes of its triangles (filtered normal through
+ * the current centroid): x += sum_f n'_f (n'_f . (c_f - x)) / #f. */
+static int bilateral_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
+                          const lam_smooth_opts *o, const uint8_t *inside, double *Y, double *Z) {
+  int32_t nv = s->nv;
+  const lam_topology *t = lam_domain_topology(d);
+  const uint8_t *kept = lam_domain_kept(d);
+  double *nf3 = lam__alloc(ctx, (size_t)s->nf + 1, 3 * sizeof *nf3, "filtered normals");
+  if (!nf3) return LAM_ENOMEM;
+  int st = filter_normals(ctx, s, d, o->sigma, o->sigma_n, inside, Y, nf3);
+  for (int step = 0; st == LAM_OK && step < SM_VERTEX_STEPS; step++) {
+#pragma omp parallel for schedule(static)
+    for (int64_t v = 0; v < nv; v++) {
+      double *z = Z + 3 * v;
+      const double *y = Y + 3 * v;
+      double acc[3] = {0, 0, 0};
+      int cnt = 0;
+      for (int32_t i = t->vt_off[v]; s->mode[v] == SM_FREE && i < t->vt_off[v + 1]; i++) {
+        int32_t f = t->vt[i] / 3;
+        if (!kept[f]) continue;
+        const int32_t *tri = s->F + 3 * (size_t)f;
+        const double *n = nf3 + 3 * (size_t)f;
+        double dd = 0;
+        for (int k = 0; k < 3; k++)
+          dd += n[k] * ((Y[3 * (size_t)tri[0] + k] + Y[3 * (size_t)tri[1] + k] +
+                         Y[3 * (size_t)tri[2] + k]) / 3 - y[k]);
+        for (int k = 0; k < 3; k++) acc[k] += n[k] * dd;
+        cnt++;
       }
+      for (int k = 0; k < 3; k++) z[k] = y[k] + (cnt ? acc[k] / cnt : 0);
     }
-    for (int32_t i = 1; i < qn; i++) {
-      const double *p = Y + 3 * (size_t)queue[i];
-      double hh = n[0] * (p[0] - y[0]) + n[1] * (p[1] - y[1]) + n[2] * (p[2] - y[2]);
-      sh += hh;
-      shh += hh * hh;
-    }
-    if (qn < 2) continue;
-    double ss = o->sigma_n > 0 ? o->sigma_n * h[c]
-                               : sqrt(fmax(shh / (qn - 1) - (sh / (qn - 1)) * (sh / (qn - 1)), 0));
-    if (!(ss > 1e-12 * h[c])) continue; /* flat neighbourhood: nothing to do */
-    double sw = 0, swh = 0;
-    for (int32_t i = 1; i < qn; i++) {
-      const double *p = Y + 3 * (size_t)queue[i];
-      double d[3] = {p[0] - y[0], p[1] - y[1], p[2] - y[2]};
-      double t2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-      double hh = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
-      double w = exp(-t2 / (2 * sc * sc) - hh * hh / (2 * ss * ss));
-      sw += w;
-      swh += w * hh;
-    }
-    if (sw > 0)
-      for (int k = 0; k < 3; k++) Z[3 * (size_t)v + k] = y[k] + n[k] * (swh / sw);
+    memcpy(Y, Z, 3 * sizeof(double) * (size_t)nv);
   }
-  memcpy(Y, Z, 3 * sizeof(double) * (size_t)nv);
-cleanup:
-  free(vn);
-  free(h);
-  free(stamp);
-  free(queue);
+  free(nf3);
   return st;
 }
 
@@ -792,9 +771,9 @@ void lam_smooth_opts_default(lam_smooth_opts *o, lam_smoother kind) {
   o->iterations = kind == LAM_SMOOTH_TAUBIN ? 10 : kind == LAM_SMOOTH_BILATERAL ? 3 : 1;
   o->t = 1.0;
   o->sigma = 1.0;
-  o->sigma_n = 0.0;
+  o->sigma_n = kind == LAM_SMOOTH_BILATERAL ? 0.35 : 0.0;
   o->lambda = 0.5;
-  o->mu = -0.53;
+  o->mu = -0.51;
   o->bdy = 0;
   o->region = NULL;
 }
@@ -831,6 +810,10 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
                 double *Y, uint8_t *moved) {
   int st = check_opts(ctx, o);
   if (st) return st;
+  for (size_t k = 0; k < 3 * (size_t)m->nv; k++)
+    if (!isfinite(Y[k]))
+      return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu has a coordinate that is not finite",
+                       k / 3);
   sm_setup s;
   LAM_TRY(st = setup_new(ctx, &s, m, inside, o->bdy));
   int32_t nv = m->nv, dropped_max = 0;
@@ -844,15 +827,11 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
   for (int it = 0; it < o->iterations; it++) {
     if (o->bdy) {
       curve_step(&s, Y, Z, 0.5);
-      curve_step(&s, Y, Z, -0.53);
+      curve_step(&s, Y, Z, -0.51);
     }
     if (o->kind == LAM_SMOOTH_TAUBIN) {
       umbrella_step(&s, Y, Z, o->lambda);
       umbrella_step(&s, Y, Z, o->mu);
-      continue;
-    }
-    if (o->kind == LAM_SMOOTH_BILATERAL) {
-      if ((st = bilateral_pass(ctx, &s, o, Y, Z)) < 0) goto done;
       continue;
     }
     lam_mesh cur = {nv, m->nf, Y, m->F};
@@ -863,6 +842,7 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
     switch (o->kind) {
     case LAM_SMOOTH_IMPLICIT: st = implicit_pass(ctx, &s, d, o->t, Y, Z); break;
     case LAM_SMOOTH_POISSON: st = poisson_pass(ctx, &s, d, o, inside, Y, Z); break;
+    case LAM_SMOOTH_BILATERAL: st = bilateral_pass(ctx, &s, d, o, inside, Y, Z); break;
     case LAM_SMOOTH_MEMBRANE: st = membrane_solve(ctx, &s, d, o, Y, Z); break;
     default: st = thinplate_solve(ctx, &s, d, o, Y); break;
     }
