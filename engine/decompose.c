@@ -13,7 +13,8 @@
  * inside, 0 outside, its falloff band), raised to 1 on every triangle that
  * touches a vertex the step may move (with bdy = 1 the region's boundary
  * moves, and so do the triangles just outside it): outside them the level
- * is the identity, so the weights leave the round trip exact. Triangles
+ * is the identity, so the weights leave the round trip exact, and the level
+ * is stored sparse (only triangles with max|K - I| > 1e-13). Triangles
  * degenerate on an intermediate surface get K = I (counted,
  * LAM_WDEGENERATE): the round trip is exact up to them.
  */
@@ -24,6 +25,7 @@
 #include <stdio.h>
 
 #define LAM__MAX_STEPS 64
+#define LAM__IDENTITY_NOISE 1e-13
 
 static int check_base(lam_ctx *ctx, const lam_mesh *m, const lam_mesh *b, int p) {
   if (b->nv != m->nv || b->nf != m->nf)
@@ -124,8 +126,13 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
     LAM_TRY(st = lam__stack_insert_encoded_count(ctx, s, i, name, Y + (size_t)p * n3,
                                                  Y + (size_t)(p - 1) * n3, &ndeg));
     ndeg_total += ndeg;
-    if (!sp->base && sp->smooth.region && sp->smooth.region->kind != LAM_REGION_ALL)
+    if (!sp->base && sp->smooth.region && sp->smooth.region->kind != LAM_REGION_ALL) {
       LAM_TRY(st = lam_stack_set_weights(ctx, s, i, lw + (size_t)(p - 1) * ((size_t)nf + 1)));
+      /* the level is the identity away from the region (to rounding: the
+       * encode of two identical triangles gives I + O(1e-16)): store it
+       * sparse, dropping that rounding noise */
+      LAM_TRY(st = lam_stack_set_sparse(ctx, s, i, 1, LAM__IDENTITY_NOISE));
+    }
   }
   *out = s;
   s = NULL;

@@ -5,6 +5,7 @@
  * lam_vtkhdf_write): a failure leaves no file and no partial file, and an
  * edited stack keeps its previous contents until the new ones are complete. */
 #include "cli.h"
+#include "recipe.h"
 
 #include <errno.h>
 #include <math.h>
@@ -42,8 +43,12 @@ static const char lam_write_help[] =
 
 static const char lam_decompose_help[] =
     "usage: lamina decompose MESH -o STACK.h5 [--passes K] [--t T] [options]\n"
+    "       lamina decompose MESH -o STACK.h5 --step SPEC [--step SPEC ...] [options]\n"
+    "       lamina decompose MESH -o STACK.h5 --recipe FILE.json [options]\n"
     "\n"
-    "Unsupervised global decomposition by implicit curvature flow (M + tL) X' = M X:\n"
+    "Decomposition by a list of steps (--step, --recipe; see below), or by default\n"
+    "(--passes) unsupervised global decomposition by implicit curvature flow\n"
+    "(M + tL) X' = M X:\n"
     "K smoothing passes, each on the current surface (cotan L and lumped mass M of that\n"
     "surface), mesh boundary vertices fixed, t = T * (mean edge length of the connected\n"
     "component)^2. The stack's base is the last smoothed surface and level i maps the\n"
@@ -54,54 +59,101 @@ static const char lam_decompose_help[] =
     "options:\n"
     "  -o, --output STACK.h5   the stack file to write (atomically)\n"
     "  --passes K              smoothing passes = detail levels (default 3)\n"
-    "  --t T                   time step in mean-edge^2 units (default 1.0)\n";
+    "  --t T                   time step in mean-edge^2 units (default 1.0)\n"
+    "  --step SPEC             one decomposition step (repeatable; one level each)\n"
+    "  --recipe FILE.json      the steps from a recipe file\n"
+    "\n";
 
 int lam_cmd_decompose(int argc, char **argv) {
   const char *cmd = "decompose", *path = NULL, *out = NULL;
   long passes = 3;
   double t_rel = 1.0;
+  int passes_given = 0, recipe_given = 0;
+  char rerr[1024];
+  lam_recipe *rec = NULL;
+  if (lam_recipe_new(&rec)) {
+    fprintf(stderr, "lamina %s: out of memory\n", cmd);
+    return LAM_EXIT_INTERNAL;
+  }
   lam_stack_write_opts wo = {0, 4};
   lam_cli_common c;
   lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     int r = lam_cli_common_arg(cmd, &c, argc, argv, &i);
-    if (r < 0) return LAM_EXIT_USAGE;
+    if (r < 0) {
+      lam_recipe_free(rec);
+      return LAM_EXIT_USAGE;
+    }
     if (r > 0) continue;
+    int ux = 0; /* usage error already printed */
     if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-      printf("%s%s%s", lam_decompose_help, lam_write_help, lam_cli_common_help);
+      printf("%s%s%s\n%s", lam_decompose_help, lam_write_help, lam_cli_common_help,
+             lam_recipe_help);
+      lam_recipe_free(rec);
       return LAM_EXIT_OK;
+    } else if (!strcmp(a, "--step")) {
+      if (++i >= argc)
+        ux = lam_cli_usage_error(cmd, "--step needs a SPEC (see --help)");
+      else if (lam_recipe_add_spec(rec, argv[i], rerr, sizeof rerr))
+        ux = lam_cli_usage_error(cmd, "%s", rerr);
+    } else if (!strcmp(a, "--recipe")) {
+      if (++i >= argc)
+        ux = lam_cli_usage_error(cmd, "--recipe needs a file name");
+      else if (recipe_given++)
+        ux = lam_cli_usage_error(cmd, "one --recipe only");
+      else if (lam_recipe_load(rec, argv[i], rerr, sizeof rerr))
+        ux = lam_cli_usage_error(cmd, "%s", rerr);
     } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
       if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a file name", a);
       out = argv[i];
     } else if (!strcmp(a, "--passes")) {
+      passes_given = 1;
       if (++i >= argc || lam_cli_parse_long(argv[i], 1, 64, &passes))
-        return lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
+        ux = lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
     } else if (!strcmp(a, "--t")) {
+      passes_given = 1;
       if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) || !(t_rel > 0))
-        return lam_cli_usage_error(cmd, "--t needs a positive number");
+        ux = lam_cli_usage_error(cmd, "--t needs a positive number");
     } else if (!strcmp(a, "--f32")) {
       wo.f32 = 1;
     } else if (a[0] == '-') {
-      return lam_cli_usage_error(cmd, "unknown option '%s'", a);
+      ux = lam_cli_usage_error(cmd, "unknown option '%s'", a);
     } else if (path) {
-      return lam_cli_usage_error(cmd, "one MESH only (got '%s' and '%s')", path, a);
+      ux = lam_cli_usage_error(cmd, "one MESH only (got '%s' and '%s')", path, a);
     } else {
       path = a;
     }
+    if (ux) {
+      lam_recipe_free(rec);
+      return ux;
+    }
   }
-  if (!path) return lam_cli_usage_error(cmd, "missing MESH");
-  if (!out) return lam_cli_usage_error(cmd, "missing -o STACK.h5");
+  int nsteps = lam_recipe_nsteps(rec), ux = 0;
+  if (!path)
+    ux = lam_cli_usage_error(cmd, "missing MESH");
+  else if (!out)
+    ux = lam_cli_usage_error(cmd, "missing -o STACK.h5");
+  else if (nsteps && passes_given)
+    ux = lam_cli_usage_error(cmd, "--passes/--t and --step/--recipe exclude each other");
+  if (ux) {
+    lam_recipe_free(rec);
+    return ux;
+  }
 
   lam_ctx *ctx = NULL;
   lam_mesh *m = NULL;
   lam_stack *s = NULL;
   double *X = NULL;
   int st = lam_cli_make_ctx(cmd, &c, &ctx);
-  if (st) return st;
+  if (st) {
+    lam_recipe_free(rec);
+    return st;
+  }
   double t0 = lam_cli_now_ms();
   if ((st = lam_mesh_read(ctx, &m, path, LAM_FMT_AUTO, NULL)) < 0) goto done;
-  int dst = lam_decompose_implicit(ctx, &s, m, (int)passes, t_rel);
+  int dst = nsteps ? lam_recipe_run(ctx, rec, m, &s)
+                   : lam_decompose_implicit(ctx, &s, m, (int)passes, t_rel);
   if ((st = dst) < 0) {
     st = lam_cli_fail_file(cmd, path, ctx, st);
     goto cleanup;
@@ -127,7 +179,10 @@ int lam_cmd_decompose(int argc, char **argv) {
   if ((st = lam_stack_write(ctx, s, out, &wo)) < 0) goto done;
   printf("mesh: %s\n", path);
   printf("vertices: %d  faces: %d\n", m->nv, m->nf);
-  printf("passes: %ld  t: %g mean-edge^2\n", passes, t_rel);
+  if (nsteps)
+    printf("steps: %d\n", nsteps);
+  else
+    printf("passes: %ld  t: %g mean-edge^2\n", passes, t_rel);
   print_levels(s);
   printf("round trip max error / bbox diagonal: %.3e\n", diag > 0 ? err / diag : err);
   printf("timings (ms): decompose %.2f, compose %.2f (factor %.2f, solve %.2f)\n", t_dec, t_comp,
@@ -136,6 +191,7 @@ int lam_cmd_decompose(int argc, char **argv) {
 done:
   st = st < 0 ? lam_cli_fail(cmd, ctx, st) : LAM_EXIT_OK;
 cleanup:
+  lam_recipe_free(rec);
   free(X);
   lam_stack_free(s);
   lam_mesh_free(m);

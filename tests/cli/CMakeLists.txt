@@ -5,3 +5,7 @@ set_tests_properties(test_cli PROPERTIES
 add_test(NAME test_stack_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_stack_cli.sh $<TARGET_FILE:lamina>)
 set_tests_properties(test_stack_cli PROPERTIES
   ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_stack_cli" TIMEOUT 600)
+add_test(NAME test_recipe_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_recipe_cli.sh $<TARGET_FILE:lamina>
+         ${LAM_CGAL_DIR} ${CMAKE_SOURCE_DIR}/jobs/examples)
+set_tests_properties(test_recipe_cli PROPERTIES
+  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_recipe_cli" TIMEOUT 600)
