@@ -49,7 +49,8 @@ void lam__ref_nfilter(const lam__nfilter_in *in, double *out, int threads);
 
 /* W_T = R_T (I - n n^T) with R_T the minimal rotation taking n_T onto m_T
  * (Rodrigues: c I + [k]x + k k^T / (1 + c), k = n x m, c = n.m; a half turn
- * about an axis orthogonal to n when 1 + c < 1e-12). Dropped triangles
+ * about an axis orthogonal to n when 1 + c < 1e-12; the error of R is about
+ * 1e-16 / (1 + c), so 1e-12 at 179 deg). Dropped triangles
  * (n = 0) get W = 0. n, m: #F by 3; W: #F by 9. */
 int lam__k_rotate(lam_ctx *ctx, int32_t nf, const double *n, const double *m, double *W);
 void lam__ref_rotate(int32_t nf, const double *n, const double *m, double *W, int threads);

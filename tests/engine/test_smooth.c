@@ -528,6 +528,31 @@ static void test_decompose_steps(void **state) {
   lam_mesh_free(m);
 }
 
+/* The poisson and bilateral smoothers give the same surface on the OpenCL
+ * device and on the C twins (the kernels agree to rounding; the solve is
+ * shared). */
+static void test_devices_agree(void **state) {
+  (void)state;
+  lam_ctx *c = fx_ctx(LAM_DEVICE_C), *g = fx_ctx(LAM_DEVICE_CL);
+  lam_mesh *m = noisy_sphere(c, 3, 0.15);
+  lam_smooth_opts o;
+  for (int k = 0; k < 2; k++) {
+    lam_smooth_opts_default(&o, k ? LAM_SMOOTH_BILATERAL : LAM_SMOOTH_POISSON);
+    o.sigma = 2.0;
+    o.sigma_n = 0.4;
+    o.iterations = 2;
+    double *a = smooth(c, m, &o, NULL), *b = smooth(g, m, &o, NULL);
+    double rel = fx_maxrel(b, a, 3 * (size_t)m->nv);
+    print_message("%s: CL vs C %.3g\n", lam_smoother_name(o.kind), rel);
+    assert_true(rel < 1e-10);
+    free(a);
+    free(b);
+  }
+  lam_mesh_free(m);
+  lam_ctx_free(c);
+  lam_ctx_free(g);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       SU_BOTH(test_sphere_smoother),
@@ -536,6 +561,7 @@ int main(void) {
       cmocka_unit_test_prestate(test_membrane_plane, &su_dev_c),
       cmocka_unit_test_prestate(test_thinplate_quadratic, &su_dev_c),
       cmocka_unit_test(test_refusals),
+      cmocka_unit_test(test_devices_agree),
       SU_BOTH(test_bdy),
       cmocka_unit_test_prestate(test_geodesic, &su_dev_c),
       SU_BOTH(test_decompose_steps),

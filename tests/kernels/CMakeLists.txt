@@ -15,3 +15,5 @@ target_link_libraries(test_k_divergence PRIVATE lam_kfix)
 
 # The level kernels' tests (another issue) come in through levels.cmake.
 include(${CMAKE_CURRENT_SOURCE_DIR}/levels.cmake OPTIONAL)
+lam_test(test_k_smooth test_k_smooth.c)
+target_link_libraries(test_k_smooth PRIVATE lam_kfix)
