@@ -29,3 +29,5 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+# Normal filter of the smoothers and a poisson pass vs size (near-linear).
+lam_bench(bench_smooth smooth.c)
