@@ -36,3 +36,5 @@ target_compile_definitions(bench_compare PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}"
 # Handle deformer set-up and apply on CGAL meshes, beside the Poisson factor.
 lam_bench(bench_deform deform.c)
 target_compile_definitions(bench_deform PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
+# Normal filter of the smoothers and a poisson pass vs size (near-linear).
+lam_bench(bench_smooth smooth.c)
