@@ -29,6 +29,12 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+
+# The paper's comparison (Fig. 10-12): local transforms vs displacements.
+lam_bench(bench_compare compare.c)
+target_compile_definitions(bench_compare PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 # Handle deformer set-up and apply on CGAL meshes, beside the Poisson factor.
 lam_bench(bench_deform deform.c)
 target_compile_definitions(bench_deform PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
+# Normal filter of the smoothers and a poisson pass vs size (near-linear).
+lam_bench(bench_smooth smooth.c)

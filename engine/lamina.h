@@ -418,7 +418,11 @@ typedef enum lam_region_kind {
   LAM_REGION_SPHERE,    /* triangles whose centroid is within radius of center */
   LAM_REGION_BOX,       /* centroid in [lo, hi] */
   LAM_REGION_FACES,     /* the listed triangle ids */
-  LAM_REGION_VERTICES   /* triangles with all three corners listed */
+  LAM_REGION_VERTICES,  /* triangles with all three corners listed */
+  LAM_REGION_GEODESIC   /* triangles whose centroid is within radius of vertex
+                           seed, distances by Dijkstra over the edge lengths
+                           (an upper bound of the geodesic distance: at most
+                           ~8% longer on a regular grid) */
 } lam_region_kind;
 
 typedef struct lam_region {
@@ -429,13 +433,14 @@ typedef struct lam_region {
   int32_t nids;
   double falloff;              /* width of a smooth band outside the region
                                   (distance, mesh units; 0 = hard edge) */
+  int32_t seed;                /* GEODESIC: the seed vertex (radius above) */
 } lam_region;
 
 /* Per-triangle weights of a region on the domain's base: 1 inside, 0
  * outside, smoothstep over the falloff band (geodesic-free: distance of the
  * centroid to the region, Euclidean for SPHERE/BOX, through the mesh's
- * vertex graph for FACES/VERTICES). w is #F. LAM_OK / LAM_EINVAL (ids out of
- * range, negative radius, lo > hi). */
+ * vertex graph for FACES/VERTICES/GEODESIC). w is #F. LAM_OK / LAM_EINVAL
+ * (ids or seed out of range, negative radius, lo > hi). */
 int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r,
                        double *w);
 
@@ -593,6 +598,96 @@ int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
 /* Smoothers and decomposition recipes (engine/smooth.c, DESIGN.md §6)       */
 /* ------------------------------------------------------------------------ */
 
+/* Every smoother maps positions X (#V by 3, the mesh's connectivity) to
+ * smoothed positions. Length scales (t, sigma) are in units of the mean edge
+ * length of each connected component on the current surface. A region
+ * limits the work: only vertices whose every triangle is inside the region
+ * (centroid test on the mesh given, falloff ignored) and that are not on the
+ * mesh boundary move; the region's boundary is fixed, or smoothed along its
+ * curve when bdy = 1. Without a region the mesh boundary plays that part. */
+typedef enum lam_smoother {
+  LAM_SMOOTH_IMPLICIT = 0,  /* backward-Euler curvature flow (M + tL) X' = M X,
+                               lumped barycentric mass (Desbrun et al. 1999) */
+  LAM_SMOOTH_POISSON,       /* two-step (Yu et al. 2004): face normals filtered
+                               by a Gaussian of radius sigma (optionally
+                               bilateral in normal space, sigma_n), each
+                               triangle's gradient rotated onto its filtered
+                               normal by the minimal rotation, positions
+                               rebuilt with the Poisson operator of the
+                               current surface */
+  LAM_SMOOTH_TAUBIN,        /* lambda|mu umbrella steps (Taubin 1995), no
+                               shrinkage */
+  LAM_SMOOTH_BILATERAL,     /* feature-preserving: face normals filtered
+                               bilaterally (spatial sigma, normal-space
+                               sigma_n), then 10 vertex updates per
+                               iteration fitting each vertex to its
+                               triangles' filtered planes (Zheng et al.
+                               2011, Sun et al. 2007); for CAD parts */
+  LAM_SMOOTH_MEMBRANE,      /* harmonic surface L X = 0, fixed vertices as
+                               boundary values (one solve) */
+  LAM_SMOOTH_THINPLATE      /* bi-Laplacian L M^-1 L X = 0 (M: mixed Voronoi
+                               mass; reproduces quadratics), fixed vertices
+                               and the first ring inside the mesh boundary
+                               as boundary values (one solve) */
+} lam_smoother;
+
+typedef struct lam_smooth_opts {
+  lam_smoother kind;
+  int iterations;       /* passes (implicit 1, poisson 1, taubin 10,
+                           bilateral 3; membrane / thinplate: 1 only) */
+  double t;             /* implicit: time step, mean-edge^2 units (1.0) */
+  double sigma;         /* poisson, bilateral: spatial sigma of the normal
+                           filter, mean-edge units (1.0; the paper's Table 1
+                           uses 1, 3, 6); the support is 2 sigma */
+  double sigma_n;       /* poisson, bilateral: normal-space sigma, |n_S -
+                           n_T| units (poisson 0 = off, a plain Gaussian;
+                           bilateral 0.35) */
+  double lambda, mu;    /* taubin: 0.5 and -0.51 (mu < -lambda < 0; pass band
+                           k < 1/lambda + 1/mu = 0.04: a sphere grows by
+                           less than 0.1% in radius over 10 steps) */
+  int bdy;              /* 0: boundary vertices fixed (default); 1: smoothed
+                           along the boundary curve (1D lambda|mu steps
+                           0.5|-0.51 per iteration; vertices where curves
+                           meet stay fixed) */
+  const lam_region *region; /* NULL = the whole mesh (lent) */
+} lam_smooth_opts;
+
+/* Fills *o with the defaults of smoother `kind`. */
+void lam_smooth_opts_default(lam_smooth_opts *o, lam_smoother kind);
+/* Static name of a smoother ("poisson"); "?" when unknown. */
+const char *lam_smoother_name(lam_smoother kind);
+
+/* Smooths m's positions into Y (#V by 3; may be m->V). moved (nullable, #V
+ * bytes) receives 1 for the vertices the smoother may move. Membrane and
+ * thinplate refuse (LAM_EINVAL) a connected component without a fixed
+ * vertex (a closed mesh without region): its harmonic surface would
+ * collapse to a point. Returns LAM_OK, LAM_WDEGENERATE (triangles dropped
+ * on an intermediate surface), LAM_EINVAL, LAM_ESOLVER, LAM_ENOMEM,
+ * LAM_ECL, or the domain's errors. */
+int lam_smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, double *Y,
+               uint8_t *moved);
+
+/* One step of a decomposition: a smoother, or (base != NULL) a given
+ * compatible mesh taken as the next surface (base-first decomposition as a
+ * step). */
+typedef struct lam_decompose_step {
+  lam_smooth_opts smooth; /* ignored for a base step */
+  const lam_mesh *base;   /* lent; same connectivity as the input
+                             (else LAM_EMISMATCH) */
+  const char *name;       /* level name (NULL: "<smoother> <step>") */
+} lam_decompose_step;
+
+/* Decomposition by a list of steps (DESIGN §6): Y0 = m, Yp = step_p(Y(p-1)),
+ * base S_0 = Yk, level i maps Y(k-i) -> Y(k-i-1) (level 0 comes from the
+ * last step, level k-1 from the first). Regions are evaluated on the input
+ * m. The level of a region step carries per-triangle weights: the region's
+ * (1 inside, 0 outside, smooth over its falloff band), and 1 on every
+ * triangle a moved vertex touches, so a full composition still gives back
+ * the input exactly. Returns as lam_smooth and lam_stack_new; LAM_EINVAL
+ * for nsteps outside [1, 64]. */
+int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
+                  const lam_decompose_step *steps, int nsteps);
+
 /* ------------------------------------------------------------------------ */
 /* Deforming the base (engine/deform.c, DESIGN.md §5)                        */
 /* ------------------------------------------------------------------------ */
@@ -682,6 +777,162 @@ void lam_handle_deformer_get_info(const lam_handle_deformer *h, lam_handle_defor
 /* Displacement baseline and quality metrics (engine/baseline.c,            */
 /* engine/metrics.c, DESIGN.md §8)                                           */
 /* ------------------------------------------------------------------------ */
+
+/* Displacement baseline (DESIGN §8): the standard multiresolution encoding
+ * the paper compares against. Each detail vertex is stored as its offset
+ * from the base vertex in the base's local VERTEX frame F_v = [t1, t2, n]:
+ *   n  = area-weighted vertex normal (sum of the incident triangles' cross
+ *        products, normalized),
+ *   t1 = the projection onto the plane of n of the edge from v to its
+ *        reference neighbour u(v), normalized; u(v) is chosen once, at
+ *        encoding, as the far end of the first incident edge (corners in
+ *        increasing face order, edge to the next corner, then the previous)
+ *        whose projection keeps at least 1e-3 of its length, and the same
+ *        u(v) serves every apply (so frames follow the deformation
+ *        continuously),
+ *   t2 = n x t1.
+ * Full: c_v = F_v^T (detail_v - base_v); apply: x_v = p'_v + F'_v c_v with
+ * F' recomputed on the deformed base P'. Normal-only: the scalar height
+ * h_v = n . (detail_v - base_v); apply: x_v = p'_v + h_v n'_v.
+ * A vertex whose frame cannot be built (on no triangle of nonzero area, or
+ * every incident edge parallel to n) uses the world axes as its frame on
+ * that surface (not rigid-motion equivariant there); such vertices are
+ * counted. Per-vertex work: plain C with OpenMP (no kernel). */
+typedef enum lam_disp_kind {
+  LAM_DISP_FULL = 0,    /* 3 coordinates per vertex in the vertex frame */
+  LAM_DISP_NORMAL       /* one height per vertex along the vertex normal */
+} lam_disp_kind;
+
+typedef struct lam_displacement lam_displacement;
+
+/* Encodes detail (#V by 3, the connectivity of base) over base (copied:
+ * connectivity and reference neighbours; both may be freed afterwards).
+ * *nfallback (nullable) receives the count of vertices whose base frame
+ * fell back to the world axes. Returns LAM_OK, LAM_EINVAL (bad kind, NULL),
+ * LAM_EEMPTY, LAM_EINDEX, LAM_ENONFINITE (base or detail), LAM_ENOMEM. */
+int lam_displacement_encode(lam_ctx *ctx, lam_displacement **out, const lam_mesh *base,
+                            const double *detail, lam_disp_kind kind,
+                            int32_t *nfallback);
+void lam_displacement_free(lam_displacement *d);
+
+/* X (#V by 3) = the displacements re-applied on the deformed base P' (#V by
+ * 3, the encoded connectivity; P' = the encoded base gives back the detail
+ * to rounding for LAM_DISP_FULL). X may alias P. *nfallback (nullable):
+ * vertices whose frame on P' fell back to the world axes. Returns LAM_OK,
+ * LAM_EINVAL, LAM_ENONFINITE. */
+int lam_displacement_apply(lam_ctx *ctx, const lam_displacement *d, const double *P,
+                           double *X, int32_t *nfallback);
+
+/* Lent views: #V, the kind, and the coefficients (#V by 3 frame
+ * coordinates (t1, t2, n) for FULL; #V heights for NORMAL). */
+int32_t lam_displacement_nv(const lam_displacement *d);
+lam_disp_kind lam_displacement_kind(const lam_displacement *d);
+const double *lam_displacement_coeffs(const lam_displacement *d);
+
+/* Vertex frames of a surface as the baseline builds them at encoding: V #V
+ * by 3 on the faces F (#F by 3); frames #V by 9 row-major with columns t1,
+ * t2, n. *nfallback (nullable): world-axes frames. LAM_OK, LAM_EINDEX,
+ * LAM_ENOMEM. */
+int lam_vertex_frames(lam_ctx *ctx, int32_t nv, const double *V, int32_t nf,
+                      const int32_t *F, double *frames, int32_t *nfallback);
+
+/* Quality metrics (engine/metrics.c). Each compares surfaces of one
+ * connectivity; `sel` arrays are optional #V (vertex) or #F (triangle) flags,
+ * NULL = everything. */
+
+/* (1) Detail preservation: vertex-wise distances |x_v - y_v| between a
+ * result X and a reference Y (e.g. the detailed surface moved by the known
+ * similarity of a handle), over the selected vertices, divided by the
+ * bounding-box diagonal of the whole of Y.
+ *   rms, max:          as they are;
+ *   rms_rigid, max_rigid: after the best rigid motion of the selected part
+ *                      of X onto Y (least squares, Horn's quaternion method)
+ *                      -- separates a drift of the region as a whole (a
+ *                      gauge effect of the Poisson solve) from detail loss. */
+typedef struct lam_metric_dist {
+  int32_t n;            /* vertices measured */
+  double rms, max;
+  double rms_rigid, max_rigid;
+} lam_metric_dist;
+
+/* X, Y #V by 3. LAM_OK, LAM_EINVAL (nothing selected), LAM_ENONFINITE. */
+int lam_metric_distance(lam_ctx *ctx, int32_t nv, const double *X, const double *Y,
+                        const uint8_t *vsel, lam_metric_dist *out);
+
+/* (2) Distortion of the detail relative to the base: per triangle
+ *   r_T = |J_T(X) - W_T|_F / |W_T|_F,
+ * J_T the Jacobian on domain d (the undeformed base), W the target field of
+ * the detail on the (deformed) base. Over kept triangles with W_T != 0 (and
+ * selected): the mean weighted by the base areas A_T, and the max. r (#F,
+ * nullable) receives r_T (0 elsewhere). */
+typedef struct lam_metric_fit {
+  int32_t n;            /* triangles measured */
+  double mean, max;
+} lam_metric_fit;
+
+int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W,
+                            const double *X, const uint8_t *fsel, lam_metric_fit *out,
+                            double *r);
+
+/* The target field of the whole detail on a deformed base (DESIGN §3, §5):
+ * K = Q0^T E_detail E_base^-1 Q0 per triangle (encoded on the domain's
+ * frames; triangles degenerate in the detail get K = I), then W as §5 builds
+ * it from the deformed base P' (#V by 3; NULL = the undeformed base) in
+ * deform mode `mode`. It equals the field lam_stack_compose solves for when
+ * every level of a decomposition of `detail` takes part with weight 1 and
+ * no mask (the product of the levels' K telescopes), so
+ * lam_metric_fit_residual(W, X) is the Poisson fit residual of that
+ * rebuild, and measures any other result X (a displacement baseline)
+ * against the same field. W #F by 9. *ndegenerate (nullable): detail
+ * triangles given K = I. LAM_OK, LAM_EINVAL, LAM_ENONFINITE, LAM_ENOMEM,
+ * LAM_ECL. */
+int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail,
+                     const double *P, lam_deform_mode mode, double *W,
+                     int32_t *ndegenerate);
+
+/* (3) Normal deviation: the angle in degrees between the unit normals of
+ * triangle T in X and in Y (#V by 3, faces F #F by 3), over selected
+ * triangles of nonzero area in both: mean weighted by Y's areas, and max.
+ * LAM_OK, LAM_EINVAL, LAM_EINDEX. */
+typedef struct lam_metric_normals {
+  int32_t n;            /* triangles measured */
+  double mean_deg, max_deg;
+} lam_metric_normals;
+
+int lam_metric_normal_deviation(lam_ctx *ctx, int32_t nv, const double *X, const double *Y,
+                                int32_t nf, const int32_t *F, const uint8_t *fsel,
+                                lam_metric_normals *out);
+
+/* (4) Locally inverted triangles: count of T with n_X(T) . n_B(T) < 0 (the
+ * result X against the base B it was rebuilt on, both #V by 3 on F);
+ * triangles of zero area in either are not counted. flip (#F, nullable)
+ * receives 1 for counted triangles. Returns the count, or LAM_EINDEX. */
+int32_t lam_metric_inverted(lam_ctx *ctx, int32_t nv, const double *X, const double *B,
+                            int32_t nf, const int32_t *F, uint8_t *flip);
+
+/* (5) Self-intersections: the number of unordered pairs of triangles of X
+ * (#V by 3 on F) that intersect and share no vertex index (pairs sharing a
+ * vertex or an edge are skipped whatever their overlap: fold-overs across a
+ * shared edge show in (4)). Triangles are closed sets: touching counts.
+ * Triangles with a repeated index are skipped. The test is Moller's (1997)
+ * interval overlap with 2D edge/containment tests for coplanar pairs, after
+ * an exact bounding-box rejection; signed distances below 1e-12 of the
+ * pair's scale count as zero. Candidate pairs come from a median-split AABB
+ * tree over the triangles traversed against itself, its top levels split
+ * over the context's threads (the count does not depend on them): typically
+ * O(n log n + k) (bench_compare prints the growth).
+ * lam_metric_self_intersections_brute tests all n(n-1)/2 pairs with the
+ * same predicate (for tests: the counts must agree). Returns the count
+ * (>= 0) or LAM_ENOMEM / LAM_EINDEX / LAM_ENONFINITE. Zero-area
+ * triangles (|cross| <= 1e-12 longest_edge^2) intersect nothing. */
+int64_t lam_metric_self_intersections(lam_ctx *ctx, int32_t nv, const double *X, int32_t nf,
+                                      const int32_t *F);
+int64_t lam_metric_self_intersections_brute(lam_ctx *ctx, int32_t nv, const double *X,
+                                            int32_t nf, const int32_t *F);
+/* The predicate itself: nonzero when the closed triangles (a0,a1,a2) and
+ * (b0,b1,b2) intersect. */
+int lam_tri_tri_intersect(const double a0[3], const double a1[3], const double a2[3],
+                          const double b0[3], const double b1[3], const double b2[3]);
 
 /* ------------------------------------------------------------------------ */
 /* Re-targeting onto compatible targets (engine/retarget.c, DESIGN.md §7)    */
