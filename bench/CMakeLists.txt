@@ -29,3 +29,6 @@ lam_bench(bench_levels levels.c)
 lam_bench(bench_stack_io stack_io.c)
 target_compile_definitions(bench_stack_io PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 lam_bench(bench_rebuild rebuild.c)
+# Job tasks, one child process each: predicted vs measured peak memory.
+lam_bench(bench_job_mem job_mem.c)
+target_link_libraries(bench_job_mem PRIVATE lamina_jobs)

@@ -168,8 +168,8 @@ static void test_expansion(void **state) {
   snprintf(want, sizeof want, "%s/out", d);
   assert_string_equal(lam_job_output_dir(j), want);
   assert_int_equal(lam_job_block_size(j), 1);
-  /* the sphere has 80 faces: the model's fixed part plus per-face bytes */
-  assert_true(lam_job_task_mem_mb(j, 0) > 50 && lam_job_task_mem_mb(j, 0) < 70);
+  /* the sphere's 80 faces, from the OFF header, in the model of FORMAT.md */
+  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + 80 * (900 + 150 * 1) / 1e6)) < 1e-9);
   char hash[65];
   strcpy(hash, lam_job_hash(j));
   assert_int_equal(strlen(hash), 64);
@@ -455,7 +455,7 @@ static void test_prepare(void **state) {
            "{\"inputs\": [\"builtin:bumpy_sphere:3@twist=30\", \"builtin:bumpy_sphere:3@scale=2\"], "
            "\"source\": {\"mesh\": \"builtin:bumpy_sphere:3\", \"decompose\": [%s], "
            "\"edits\": [{\"op\": \"weight\", \"level\": 1, \"value\": 2.0}, {\"op\": \"invert\", \"level\": 0}],"
-           " \"deform\": {\"twist\": \"0,45\", \"factor\": \"area\"}}, "
+           " \"deform\": {\"twist\": \"0,45\", \"axis\": \"z\", \"factor\": \"area\"}}, "
            "\"output\": {\"dir\": \"out\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
            RECIPE);
   lam_job *j = load_ok(d, buf);
