@@ -270,6 +270,8 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   lam_ctx_opts_default(&o);
   o.threads = threads;
   int st = lam_ctx_new(&w->ctx, &o);
+  /* the OpenCL program is built here, not in the first task's timings */
+  if (st >= 0 && lam_ctx_device(w->ctx) == LAM_DEVICE_CL) st = lam_ctx_cl_init(w->ctx, NULL);
   if (st < 0) {
     snprintf(err, errlen, "%s", w->ctx ? lam_errmsg(w->ctx) : lam_strerror(st));
     lam_job_worker_free(w);
