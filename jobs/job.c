@@ -794,6 +794,7 @@ static int v_inputs(vctx *v, const json_t *x) {
     }
     if (r) {
       free(pat);
+      globfree(&gl);
       return verr(v, "inputs.glob", "cannot read '%s' (%s)", g, r == GLOB_NOSPACE ? "out of memory" : "read error");
     }
     free(pat);

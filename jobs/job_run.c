@@ -113,6 +113,20 @@ static int check_level(run *r, int j, int nl) {
   return LAM_OK;
 }
 
+/* A level's per-triangle weights (an extracted level) override its scalar
+ * weight in the engine: setting the scalar would silently do nothing. */
+static int check_scalar_weight(run *r, const lam_stack *s, int j) {
+  lam_level_info li;
+  int st = check_level(r, j, lam_stack_nlevels(s));
+  if (st) return st;
+  lam_stack_level_info(s, j, &li);
+  if (li.has_weights)
+    return run_err(r, LAM_EINVAL,
+                   "level %d carries per-triangle weights (an extracted level): a scalar weight "
+                   "would have no effect on it", j);
+  return LAM_OK;
+}
+
 /* Sets a variant's weights, inversions and masks on s (undone by
  * attrs_restore) and makes its `use` flags. The stack may be the worker's
  * source stack, shared by every task: what is set here is put back. */
@@ -135,7 +149,7 @@ static int attrs_apply(run *r, lam_stack *s, const job_attrs *a, attr_state *as)
   for (int k = 0; k < a->nlevels; k++)
     if ((st = check_level(r, a->levels[k], nl))) return st;
   for (int k = 0; k < a->nw && st >= 0; k++)
-    if (!(st = check_level(r, a->wj[k], nl))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
+    if (!(st = check_scalar_weight(r, s, a->wj[k]))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
   for (int k = 0; k < a->ninv && st >= 0; k++)
     if (!(st = check_level(r, a->inv[k], nl)))
       st = lam_stack_set_inverted(ctx, s, a->inv[k], !as->inv[a->inv[k]]);
@@ -212,7 +226,9 @@ static int apply_edit(run *r, lam_stack *s, const job_edit *e) {
                    lam__job_edit_names[e->op], e->level, nl);
   lam_level_info li;
   switch (e->op) {
-  case EDIT_WEIGHT: return lam_stack_set_weight(ctx, s, e->level, e->value);
+  case EDIT_WEIGHT:
+    if ((st = check_scalar_weight(r, s, e->level))) return st;
+    return lam_stack_set_weight(ctx, s, e->level, e->value);
   case EDIT_INVERT:
     lam_stack_level_info(s, e->level, &li);
     return lam_stack_set_inverted(ctx, s, e->level, !li.inverted);
@@ -512,9 +528,9 @@ int lam_job_prepare_run(lam_job_worker *w, lam_task_result *res) {
     res->stage_ms[LAM_STAGE_IO] += lam_cli_now_ms() - t0;
   }
   for (int k = 0; k < src->nedits && st >= 0; k++)
-    if ((st = apply_edit(&r, s, &src->edits[k])) < 0 && !*r.msg) {
+    if ((st = apply_edit(&r, s, &src->edits[k])) < 0) {
       char m2[700];
-      snprintf(m2, sizeof m2, "%s", lam_errmsg(ctx));
+      snprintf(m2, sizeof m2, "%s", *r.msg ? r.msg : lam_errmsg(ctx));
       run_err(&r, st, "source.edits[%d]: %s", k, m2);
     }
   if (st >= 0) st = write_stack(&r, s, src->out_stack, 0);

@@ -204,6 +204,16 @@ static void test_expansion(void **state) {
   assert_string_equal(outs[1], "/tmp/x/03-rt-lvl0.off");
   assert_int_equal(lam_job_prepare_outputs(j, &outs), 1);
   assert_string_equal(outs[0], "/tmp/x/source.h5");
+  /* the plan names the input, its size and prediction, every output */
+  char *plan = NULL;
+  size_t plen = 0;
+  FILE *ms = open_memstream(&plan, &plen);
+  lam_job_task_describe(j, 3, ms);
+  fclose(ms);
+  assert_non_null(strstr(plan, "task 3: builtin:bumpy_sphere:1@twist=30 (80 faces), predicted peak"));
+  assert_non_null(strstr(plan, "retarget 'rt' domain source, factor area"));
+  assert_non_null(strstr(plan, "variant 'lvl0' levels 0 -> /tmp/x/03-rt-lvl0.off"));
+  free(plan);
   lam_job_free(j);
   assert_int_equal(fx_dir_count(d), 5); /* nothing but what the test wrote */
   lam_mesh_free(m);
@@ -509,11 +519,39 @@ static void test_prepare(void **state) {
   fx_rmdir(d);
 }
 
+/* A prepare phase that fails (a scalar weight on an extracted level, whose
+ * per-triangle weights would override it) leaves none of its outputs. */
+static void test_prepare_failure(void **state) {
+  (void)state;
+  const char *d = fx_tmpdir();
+  char buf[4096];
+  snprintf(buf, sizeof buf,
+           "{\"inputs\": [\"builtin:sphere:2\"], \"source\": {\"mesh\": \"builtin:bumpy_sphere:2\", "
+           "\"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": "
+           "\"sphere:0,0,1,0.5\"}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}]}, "
+           "\"output\": {\"dir\": \"out\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
+           RECIPE);
+  lam_job *j = load_ok(d, buf);
+  lam_job_worker *w = NULL;
+  char err[512];
+  assert_int_equal(lam_job_worker_new(j, 1, &w, err, sizeof err), LAM_OK);
+  lam_task_result res;
+  assert_true(lam_job_prepare_run(w, &res) < 0);
+  assert_non_null(strstr(res.error, "builtin:bumpy_sphere:2: source.edits[1]: level 1 carries per-triangle weights"));
+  const char *const *pre;
+  assert_int_equal(lam_job_prepare_outputs(j, &pre), 1);
+  assert_int_not_equal(access(pre[0], F_OK), 0);
+  lam_job_worker_free(w);
+  lam_job_free(j);
+  fx_rmdir(d);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_malformed),     cmocka_unit_test(test_expansion),
       cmocka_unit_test(test_run_three),     cmocka_unit_test(test_corrupt_input),
       cmocka_unit_test(test_retarget_round_trip), cmocka_unit_test(test_prepare),
+      cmocka_unit_test(test_prepare_failure),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
