@@ -371,7 +371,7 @@ static const char *const factor_names[] = {"area", "none", "linear"};
 static int v_deform(vctx *v, const json_t *o, const char *where, lam_deformspec **out,
                     lam_deform_mode *factor) {
   if (!json_is_object(o)) return verr(v, where, "must be an object (got %s)", type_name(o));
-  int f = 0;
+  int f = (int)*factor; /* kept when not given here */
   if (v_enum(v, o, "factor", where, factor_names, 3, &f)) return -1;
   *factor = (lam_deform_mode)f;
   if (lam_deformspec_new(out)) return verr(v, where, "out of memory");

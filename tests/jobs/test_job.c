@@ -257,7 +257,8 @@ static void test_run_three(void **state) {
            "{\"inputs\": [\"builtin:bumpy_sphere:2\", \"builtin:bumpy_sphere:2@twist=40\", "
            "\"builtin:torus:24,12@taper=0.7\"], \"output\": {\"dir\": \"out\"}, "
            "\"steps\": [{\"kind\": \"rebuild\"}, {\"kind\": \"decompose\", \"recipe\": [%s]}, "
-           "{\"kind\": \"compose\", \"weights\": {\"1\": 1.7}, \"invert\": [0]}]}",
+           "{\"kind\": \"compose\", \"weights\": {\"1\": 1.7}, \"invert\": [0]}, "
+           "{\"kind\": \"deform\", \"deform\": {\"twist\": [0, 30], \"axis\": \"z\"}, \"factor\": \"linear\", \"levels\": [1]}]}",
            RECIPE);
   lam_job *j = load_ok(d, buf);
   lam_job_worker *w = NULL;
@@ -280,7 +281,7 @@ static void test_run_three(void **state) {
     }
     assert_true(sum > 0);
     const char *const *outs;
-    assert_int_equal(lam_job_task_outputs(j, t, &outs), 3);
+    assert_int_equal(lam_job_task_outputs(j, t, &outs), 4);
     lam_mesh *in = NULL;
     const char *spec = lam_job_task_input(j, t);
     /* the same builtin, made by hand */
@@ -315,6 +316,13 @@ static void test_run_three(void **state) {
     assert_int_equal(lam_cmd_compose(8, argv), 0);
     lam_mesh *c = read_out(ctx, cli_out);
     expect_same(ctx, outs[2], c->V, c->nv, 1e-12);
+    lam_mesh_free(c);
+    /* the deform step == `lamina deform` on the same stack file */
+    char *argv2[] = {"deform", (char *)outs[1], "--twist", "0,30", "--axis", "z", "--deform-factor",
+                     "linear", "--levels", "1", "-o", cli_out, NULL};
+    assert_int_equal(lam_cmd_deform(12, argv2), 0);
+    c = read_out(ctx, cli_out);
+    expect_same(ctx, outs[3], c->V, c->nv, 1e-12);
     lam_mesh_free(c);
     free(X);
     free(Y);
