@@ -10,14 +10,3 @@ target_include_directories(lamina_jobs PUBLIC ${CMAKE_SOURCE_DIR} ${JANSSON_INCL
 target_link_libraries(lamina_jobs PUBLIC lamina_engine ${JANSSON_LIBRARY} OpenMP::OpenMP_C)
 add_executable(lamina main.c)
 target_link_libraries(lamina PRIVATE lamina_jobs)
-# Job steps whose implementation is not in this tree yet get stand-ins that
-# reject them at validation (jobs/job_fallback.c).
-foreach(part "LAM_NO_RECIPE:jobs/recipe.c" "LAM_NO_DEFORMSPEC:jobs/deformspec.c"
-             "LAM_NO_RETARGET:engine/retarget.c")
-  string(REPLACE ":" ";" part "${part}")
-  list(GET part 0 def)
-  list(GET part 1 file)
-  if(NOT EXISTS ${CMAKE_SOURCE_DIR}/${file})
-    target_compile_definitions(lamina_jobs PRIVATE ${def})
-  endif()
-endforeach()

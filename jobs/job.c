@@ -541,9 +541,6 @@ static int v_step(vctx *v, const json_t *o, int idx, const char *mesh_pat, const
     break;
   }
   case JOB_RETARGET: {
-#ifdef LAM_NO_RETARGET
-    return verr(v, where, "retarget steps are not available in this build (engine/retarget.c is missing)");
-#endif
     if (!v->j->src.present)
       return verr(v, where, "retarget needs a \"source\" section (the stack whose levels it applies)");
     nl = source_levels(v->j);
