@@ -1301,7 +1301,7 @@ static void describe_attrs(FILE *f, const job_attrs *a) {
   for (int k = 0; k < a->nw; k++)
     fprintf(f, " weight %d=%g", a->wj[k], a->wv[k]);
   for (int k = 0; k < a->ninv; k++)
-    fprintf(f, " invert %d", a->inv[k]);
+    fprintf(f, "%s%d", k ? "," : " invert ", a->inv[k]);
   for (int k = 0; k < a->nm; k++)
     fprintf(f, " mask %d=%d", a->mj[k], a->mv[k]);
 }
