@@ -262,102 +262,74 @@ static int v_level(vctx *v, const char *where, long j, int nl) {
   return 0;
 }
 
-/* levels / weights / invert / mask members of o (a step or a variant). */
-static int v_attrs(vctx *v, const json_t *o, const char *where, int nl, job_attrs *a) {
+/* A list of level indices o[key] (absent: *n untouched). */
+static int v_level_list(vctx *v, const json_t *o, const char *key, const char *where, int nl,
+                        int **out, int *n) {
+  json_t *x = json_object_get(o, key);
+  if (!x) return 0;
   char path[512];
-  a->nlevels = -1;
-  json_t *x;
-  if ((x = json_object_get(o, "levels"))) {
-    join(path, sizeof path, where, "levels");
-    if (!json_is_array(x) || !json_array_size(x))
-      return verr(v, path, "must be a non-empty list of level indices");
-    a->nlevels = (int)json_array_size(x);
-    a->levels = calloc(json_array_size(x), sizeof *a->levels);
-    if (!a->levels) abort();
-    for (size_t k = 0; k < json_array_size(x); k++) {
-      json_t *e = json_array_get(x, k);
-      char p2[540];
-      snprintf(p2, sizeof p2, "%s[%zu]", path, k);
-      if (!json_is_integer(e) || json_integer_value(e) < 0 || json_integer_value(e) > (1 << 20))
-        return verr(v, p2, "must be a level index (integer >= 0)");
-      a->levels[k] = (int)json_integer_value(e);
-      if (v_level(v, p2, a->levels[k], nl)) return -1;
-    }
-  }
-  if ((x = json_object_get(o, "invert"))) {
-    join(path, sizeof path, where, "invert");
-    if (!json_is_array(x)) return verr(v, path, "must be a list of level indices");
-    a->ninv = (int)json_array_size(x);
-    a->inv = calloc(json_array_size(x) + 1, sizeof *a->inv);
-    if (!a->inv) abort();
-    for (size_t k = 0; k < json_array_size(x); k++) {
-      json_t *e = json_array_get(x, k);
-      char p2[540];
-      snprintf(p2, sizeof p2, "%s[%zu]", path, k);
-      if (!json_is_integer(e) || json_integer_value(e) < 0 || json_integer_value(e) > (1 << 20))
-        return verr(v, p2, "must be a level index (integer >= 0)");
-      a->inv[k] = (int)json_integer_value(e);
-      if (v_level(v, p2, a->inv[k], nl)) return -1;
-    }
-  }
-  for (int pass = 0; pass < 2; pass++) {
-    const char *key = pass ? "mask" : "weights";
-    if (!(x = json_object_get(o, key))) continue;
-    join(path, sizeof path, where, key);
-    if (!json_is_object(x))
-      return verr(v, path, "must be an object {\"LEVEL\": %s, ...}", pass ? "0|1" : "WEIGHT");
-    size_t n = json_object_size(x);
-    int *jj = calloc(n + 1, sizeof *jj);
-    double *vv = calloc(n + 1, sizeof *vv);
-    if (!jj || !vv) abort();
-    if (pass) {
-      a->mj = jj;
-      a->mv = calloc(n + 1, sizeof *a->mv);
-      if (!a->mv) abort();
-    } else {
-      a->wj = jj;
-      a->wv = vv;
-    }
-    const char *k;
-    json_t *e;
-    int c = 0;
-    json_object_foreach(x, k, e) {
-      char p2[600];
-      long lj;
-      join(p2, sizeof p2, path, k);
-      if (key_level(k, &lj)) {
-        if (pass) free(vv);
-        return verr(v, p2, "key must be a level index");
-      }
-      if (v_level(v, p2, lj, nl)) {
-        if (pass) free(vv);
-        return -1;
-      }
-      jj[c] = (int)lj;
-      if (pass) {
-        if (!json_is_integer(e) || (json_integer_value(e) != 0 && json_integer_value(e) != 1)) {
-          free(vv);
-          return verr(v, p2, "mask must be 0 (hidden) or 1 (shown)");
-        }
-        a->mv[c] = (int)json_integer_value(e);
-      } else {
-        if (!json_is_number(e)) return verr(v, p2, "must be a number (got %s)", type_name(e));
-        vv[c] = json_number_value(e);
-        /* invert expresses negative influence; a negative a has no meaning in
-           K^a = R^a((1-a)I + aS) that the user would want */
-        if (!(vv[c] >= 0 && vv[c] <= 100))
-          return verr(v, p2, "weight %g out of range [0, 100] (use \"invert\" for dents)", vv[c]);
-      }
-      c++;
-    }
-    if (pass) {
-      a->nm = c;
-      free(vv);
-    } else {
-      a->nw = c;
-    }
+  join(path, sizeof path, where, key);
+  if (!json_is_array(x) || !json_array_size(x))
+    return verr(v, path, "must be a non-empty list of level indices");
+  *n = (int)json_array_size(x);
+  if (!(*out = calloc((size_t)*n, sizeof **out))) abort();
+  for (int k = 0; k < *n; k++) {
+    json_t *e = json_array_get(x, (size_t)k);
+    char p2[540];
+    snprintf(p2, sizeof p2, "%s[%d]", path, k);
+    if (!json_is_integer(e) || json_integer_value(e) < 0 || json_integer_value(e) > (1 << 20))
+      return verr(v, p2, "must be a level index (integer >= 0)");
+    (*out)[k] = (int)json_integer_value(e);
+    if (v_level(v, p2, (*out)[k], nl)) return -1;
   }
   return 0;
+}
+
+/* An object {"LEVEL": value} o[key]: weights in [0, 100] or masks 0|1. */
+static int v_level_map(vctx *v, const json_t *o, const char *key, const char *where, int nl,
+                       int is_mask, int **jj, double **vv, int *n) {
+  json_t *x = json_object_get(o, key);
+  if (!x) return 0;
+  char path[512];
+  join(path, sizeof path, where, key);
+  if (!json_is_object(x))
+    return verr(v, path, "must be an object {\"LEVEL\": %s, ...}", is_mask ? "0|1" : "WEIGHT");
+  size_t cap = json_object_size(x) + 1;
+  if (!(*jj = calloc(cap, sizeof **jj)) || !(*vv = calloc(cap, sizeof **vv))) abort();
+  const char *k;
+  json_t *e;
+  json_object_foreach(x, k, e) {
+    char p2[600];
+    long lj;
+    join(p2, sizeof p2, path, k);
+    if (key_level(k, &lj)) return verr(v, p2, "key must be a level index");
+    if (v_level(v, p2, lj, nl)) return -1;
+    (*jj)[*n] = (int)lj;
+    double d = json_number_value(e);
+    if (is_mask) {
+      if (!json_is_integer(e) || (d != 0 && d != 1))
+        return verr(v, p2, "mask must be 0 (hidden) or 1 (shown)");
+    } else {
+      if (!json_is_number(e)) return verr(v, p2, "must be a number (got %s)", type_name(e));
+      /* invert expresses negative influence; a negative a has no meaning in
+         K^a = R^a((1-a)I + aS) that a user would want */
+      if (!(d >= 0 && d <= 100))
+        return verr(v, p2, "weight %g out of range [0, 100] (use \"invert\" for dents)", d);
+    }
+    (*vv)[(*n)++] = d;
+  }
+  return 0;
+}
+
+/* levels / weights / invert / mask members of o (a step or a variant). */
+static int v_attrs(vctx *v, const json_t *o, const char *where, int nl, job_attrs *a) {
+  a->nlevels = -1;
+  return v_level_list(v, o, "levels", where, nl, &a->levels, &a->nlevels) ||
+                 v_level_list(v, o, "invert", where, nl, &a->inv, &a->ninv) ||
+                 v_level_map(v, o, "weights", where, nl, 0, &a->wj, &a->wv, &a->nw) ||
+                 v_level_map(v, o, "mask", where, nl, 1, &a->mj, &a->mv, &a->nm)
+             ? -1
+             : 0;
 }
 
 /* ---- deformations -------------------------------------------------------------- */
@@ -1024,79 +996,6 @@ static void predict(lam_job *j, job_task *t) {
   t->mem_mb = MEM_FIXED_MB + nf * (MEM_FACE_BYTES + MEM_LEVEL_FACE_BYTES * levels) / 1e6;
 }
 
-/* ---- SHA-256 (FIPS 180-4), for the job hash ---------------------------------------- */
-
-typedef struct { uint32_t h[8]; uint64_t len; unsigned char buf[64]; size_t n; } sha256;
-
-static const uint32_t K256[64] = {
-    0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4, 0xab1c5ed5,
-    0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe, 0x9bdc06a7, 0xc19bf174,
-    0xe49b69c1, 0xefbe4786, 0x0fc19dc6, 0x240ca1cc, 0x2de92c6f, 0x4a7484aa, 0x5cb0a9dc, 0x76f988da,
-    0x983e5152, 0xa831c66d, 0xb00327c8, 0xbf597fc7, 0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967,
-    0x27b70a85, 0x2e1b2138, 0x4d2c6dfc, 0x53380d13, 0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85,
-    0xa2bfe8a1, 0xa81a664b, 0xc24b8b70, 0xc76c51a3, 0xd192e819, 0xd6990624, 0xf40e3585, 0x106aa070,
-    0x19a4c116, 0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a, 0x5b9cca4f, 0x682e6ff3,
-    0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7, 0xc67178f2};
-
-#define ROR(x, r) (((x) >> (r)) | ((x) << (32 - (r))))
-
-static void sha_block(sha256 *s, const unsigned char *p) {
-  uint32_t w[64], a[8];
-  for (int i = 0; i < 16; i++)
-    w[i] = (uint32_t)p[4 * i] << 24 | (uint32_t)p[4 * i + 1] << 16 | (uint32_t)p[4 * i + 2] << 8 | p[4 * i + 3];
-  for (int i = 16; i < 64; i++) {
-    uint32_t s0 = ROR(w[i - 15], 7) ^ ROR(w[i - 15], 18) ^ (w[i - 15] >> 3);
-    uint32_t s1 = ROR(w[i - 2], 17) ^ ROR(w[i - 2], 19) ^ (w[i - 2] >> 10);
-    w[i] = w[i - 16] + s0 + w[i - 7] + s1;
-  }
-  memcpy(a, s->h, sizeof a);
-  for (int i = 0; i < 64; i++) {
-    uint32_t S1 = ROR(a[4], 6) ^ ROR(a[4], 11) ^ ROR(a[4], 25);
-    uint32_t ch = (a[4] & a[5]) ^ (~a[4] & a[6]);
-    uint32_t t1 = a[7] + S1 + ch + K256[i] + w[i];
-    uint32_t S0 = ROR(a[0], 2) ^ ROR(a[0], 13) ^ ROR(a[0], 22);
-    uint32_t mj = (a[0] & a[1]) ^ (a[0] & a[2]) ^ (a[1] & a[2]);
-    memmove(a + 1, a, 7 * sizeof *a);
-    a[4] += t1;
-    a[0] = t1 + S0 + mj;
-  }
-  for (int i = 0; i < 8; i++)
-    s->h[i] += a[i];
-}
-
-static void sha_init(sha256 *s) {
-  static const uint32_t h0[8] = {0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a,
-                                 0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19};
-  memcpy(s->h, h0, sizeof h0);
-  s->len = 0;
-  s->n = 0;
-}
-
-static void sha_add(sha256 *s, const void *data, size_t n) {
-  const unsigned char *p = data;
-  s->len += n;
-  while (n--) {
-    s->buf[s->n++] = *p++;
-    if (s->n == 64) {
-      sha_block(s, s->buf);
-      s->n = 0;
-    }
-  }
-}
-
-static void sha_hex(sha256 *s, char out[65]) {
-  uint64_t bits = s->len * 8;
-  unsigned char pad = 0x80, z = 0;
-  sha_add(s, &pad, 1);
-  while (s->n != 56) sha_add(s, &z, 1);
-  unsigned char L[8];
-  for (int i = 0; i < 8; i++)
-    L[i] = (unsigned char)(bits >> (56 - 8 * i));
-  sha_add(s, L, 8);
-  for (int i = 0; i < 8; i++)
-    snprintf(out + 8 * i, 9, "%08x", s->h[i]);
-}
-
 /* ---- load ------------------------------------------------------------------------ */
 
 void lam_job_free(lam_job *j) {
@@ -1218,15 +1117,15 @@ static int load(vctx *v, json_t *root) {
   /* the hash: canonical job text plus the resolved inputs */
   char *canon = json_dumps(root, JSON_SORT_KEYS | JSON_COMPACT);
   if (!canon) return verr(v, "(top level)", "out of memory");
-  sha256 h;
-  sha_init(&h);
-  sha_add(&h, canon, strlen(canon));
+  lam__sha256 h;
+  lam__sha256_init(&h);
+  lam__sha256_add(&h, canon, strlen(canon));
   free(canon);
   for (int64_t t = 0; t < j->ntasks; t++) {
-    sha_add(&h, "\n", 1);
-    sha_add(&h, j->tasks[t].input, strlen(j->tasks[t].input));
+    lam__sha256_add(&h, "\n", 1);
+    lam__sha256_add(&h, j->tasks[t].input, strlen(j->tasks[t].input));
   }
-  sha_hex(&h, j->hash);
+  lam__sha256_hex(&h, j->hash);
   return 0;
 }
 
@@ -1303,7 +1202,7 @@ static void describe_attrs(FILE *f, const job_attrs *a) {
   for (int k = 0; k < a->ninv; k++)
     fprintf(f, "%s%d", k ? "," : " invert ", a->inv[k]);
   for (int k = 0; k < a->nm; k++)
-    fprintf(f, " mask %d=%d", a->mj[k], a->mv[k]);
+    fprintf(f, " mask %d=%g", a->mj[k], a->mv[k]);
 }
 
 void lam_job_task_describe(const lam_job *j, int64_t t, void *FILE_stream) {

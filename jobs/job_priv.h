@@ -22,7 +22,7 @@ typedef struct job_attrs {
   int *levels, nlevels;  /* nlevels -1: every enabled level */
   int *wj; double *wv; int nw;   /* weight of level wj[k] = wv[k] */
   int *inv; int ninv;            /* levels to invert (toggle) */
-  int *mj; int *mv; int nm;      /* mask of level mj[k]: 0 hidden, 1 shown */
+  int *mj; double *mv; int nm;   /* mask of level mj[k]: 0 hidden, 1 shown */
 } job_attrs;
 
 typedef struct job_step {
@@ -94,6 +94,12 @@ struct lam_job {
 /* Output pattern of task idx with its placeholders replaced (malloc'ed). */
 char *lam__job_expand(const lam_job *j, const char *pat, int64_t idx, const char *step,
                       const char *variant);
+
+/* SHA-256: init, add bytes, then the 64 hex digits (+ NUL) of the digest. */
+typedef struct lam__sha256 { uint32_t h[8]; uint64_t len; unsigned char buf[64]; size_t n; } lam__sha256;
+void lam__sha256_init(lam__sha256 *s);
+void lam__sha256_add(lam__sha256 *s, const void *data, size_t n);
+void lam__sha256_hex(lam__sha256 *s, char out[65]);
 
 /* builtin:NAME:ARGS[@MOD...] inputs (jobs/FORMAT.md). Parses and checks the
  * text; *nf (nullable) gets the face count. Returns 0 or -1 with err. */

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "jobs/job.h"
+#include "jobs/job_priv.h" /* lam__sha256 */
 #include "jobs/recipe.h"
 
 static const char *RECIPE = "\"implicit:t=1\", \"implicit:t=2\"";
@@ -554,12 +555,42 @@ static void test_prepare_failure(void **state) {
   fx_rmdir(d);
 }
 
+/* The job hash's SHA-256 against FIPS 180-4's test vectors, fed in pieces. */
+static void test_sha256(void **state) {
+  (void)state;
+  static const char *const msg[] = {"", "abc",
+                                    "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"};
+  static const char *const want[] = {
+      "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855",
+      "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad",
+      "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1"};
+  for (int k = 0; k < 3; k++) {
+    lam__sha256 h;
+    char hex[65];
+    lam__sha256_init(&h);
+    size_t n = strlen(msg[k]);
+    lam__sha256_add(&h, msg[k], n / 3);
+    lam__sha256_add(&h, msg[k] + n / 3, n - n / 3);
+    lam__sha256_hex(&h, hex);
+    assert_string_equal(hex, want[k]);
+  }
+  /* a million 'a' crosses many blocks */
+  lam__sha256 h;
+  char hex[65], a[1000];
+  memset(a, 'a', sizeof a);
+  lam__sha256_init(&h);
+  for (int k = 0; k < 1000; k++)
+    lam__sha256_add(&h, a, sizeof a);
+  lam__sha256_hex(&h, hex);
+  assert_string_equal(hex, "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_malformed),     cmocka_unit_test(test_expansion),
       cmocka_unit_test(test_run_three),     cmocka_unit_test(test_corrupt_input),
       cmocka_unit_test(test_retarget_round_trip), cmocka_unit_test(test_prepare),
-      cmocka_unit_test(test_prepare_failure),
+      cmocka_unit_test(test_prepare_failure), cmocka_unit_test(test_sha256),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
