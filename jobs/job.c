@@ -442,6 +442,16 @@ static int v_pattern(vctx *v, const char *where, const char *pat, const char *ex
   return 0;
 }
 
+/* Step and variant names become parts of file names. */
+static int v_name(vctx *v, const char *where, const char *name) {
+  for (const char *c = name; *c; c++)
+    if (!((*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') ||
+          *c == '_' || *c == '-' || (*c == '.' && c != name)))
+      return verr(v, where, "'%s': use letters, digits, '_', '-' and '.' (not first)", name);
+  if (strlen(name) > 64) return verr(v, where, "'%s' is longer than 64 characters", name);
+  return 0;
+}
+
 /* Levels of the stack each step of a task sees (-1 unknown). */
 static int source_levels(const lam_job *j) { return j->src.present ? j->src.nlevels : -1; }
 
@@ -478,11 +488,12 @@ static int v_step(vctx *v, const json_t *o, int idx, const char *mesh_pat, const
     }
   }
   const char *name = lam__job_kind_names[kind], *pat = NULL;
-  if (v_str(v, o, "name", where, 0, &name)) return -1;
+  char path[512];
+  join(path, sizeof path, where, "name");
+  if (v_str(v, o, "name", where, 0, &name) || v_name(v, path, name)) return -1;
   s->name = xstrdup(name);
   int makes_stack = kind == JOB_DECOMPOSE || kind == JOB_ENCODE;
   if (v_str(v, o, "output", where, 0, &pat)) return -1;
-  char path[512];
   join(path, sizeof path, where, "output");
   s->pattern = xstrdup(pat ? pat : makes_stack ? stack_pat : mesh_pat);
   if (v_pattern(v, pat ? path : makes_stack ? "output.stack_pattern" : "output.pattern",
@@ -537,8 +548,10 @@ static int v_step(vctx *v, const json_t *o, int idx, const char *mesh_pat, const
         snprintf(vw, sizeof vw, "%s[%d]", path, q);
         json_t *vo = json_array_get(vars, (size_t)q);
         const char *vn = NULL;
+        char vnw[640];
+        snprintf(vnw, sizeof vnw, "%s.name", vw);
         if (v_object(v, vo, vw, vkeys) || v_str(v, vo, "name", vw, 1, &vn) ||
-            v_attrs(v, vo, vw, nl, &s->vars[q]))
+            v_name(v, vnw, vn) || v_attrs(v, vo, vw, nl, &s->vars[q]))
           return -1;
         s->vars[q].name = xstrdup(vn);
         for (int r = 0; r < q; r++)

@@ -118,6 +118,8 @@ static void test_malformed(void **state) {
                "job.json: output.pattern: '{stem}.{nope}.ply': unknown placeholder", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.xyz\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: output.pattern: '{stem}.xyz' must end in .off .obj .ply .stl or .hdf", n);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\", \"name\": \"../x\"}]}",
+               "job.json: steps[0].name: '../x': use letters, digits", n);
   /* output naming that maps two tasks (or two steps) to one file */
   expect_error(d, "{\"inputs\": [\"a.off\", \"sub/a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: output.pattern: tasks 0 and 1 both write '", n);
