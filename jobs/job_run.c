@@ -207,9 +207,7 @@ static int deform_and_compose(run *r, lam_stack *s, const lam_deformspec *d, con
   const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
   double *X = malloc(sizeof(double) * 3 * ((size_t)base->nv + 1));
   if (!X) return run_err(r, LAM_ENOMEM, "out of memory");
-  double t0 = lam_cli_now_ms();
-  int st = lam_deformspec_apply(r->w->ctx, d, base, X);
-  r->res->stage_ms[LAM_STAGE_OTHER] += lam_cli_now_ms() - t0;
+  int st = lam_deformspec_apply(r->w->ctx, d, base, X); /* timed as "other" */
   if (st >= 0) st = compose(r, s, a, X, mode, res);
   free(X);
   return st;
@@ -317,7 +315,12 @@ static int finish(run *r, int st, const char *const *outs, int nouts, double t_s
   res->status = st;
   if (st < 0) {
     const char *m = *r->msg ? r->msg : lam_errmsg(r->w->ctx);
-    snprintf(res->error, sizeof res->error, "%s: %s", r->what, *m ? m : lam_strerror(st));
+    if (!*m) m = lam_strerror(st);
+    /* readers' messages start with the file already */
+    if (!strncmp(m, r->what, strlen(r->what)))
+      snprintf(res->error, sizeof res->error, "%s", m);
+    else
+      snprintf(res->error, sizeof res->error, "%s: %s", r->what, m);
     for (char *c = res->error; *c; c++)
       if (*c == '\n') *c = ' ';
     for (int k = 0; k < nouts; k++)
@@ -454,12 +457,7 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
       break;
     switch (sp->kind) {
     case JOB_REBUILD: st = step_rebuild(&r, in, tk->outs[o]); break;
-    case JOB_DECOMPOSE: {
-      double t0 = lam_cli_now_ms();
-      st = lam_recipe_run(ctx, sp->recipe, in, &made);
-      res->stage_ms[LAM_STAGE_OTHER] += lam_cli_now_ms() - t0;
-      break;
-    }
+    case JOB_DECOMPOSE: st = lam_recipe_run(ctx, sp->recipe, in, &made); break; /* "other" */
     case JOB_ENCODE: {
       char *bp = lam__job_expand(j, sp->base, t, sp->name, sp->name);
       lam_mesh *b = NULL;

@@ -379,7 +379,9 @@ static void test_corrupt_input(void **state) {
       assert_int_equal(res.status, st);
       char want[4096];
       snprintf(want, sizeof want, "%s/b.off", d);
-      assert_non_null(strstr(res.error, want));
+      assert_true(!strncmp(res.error, want, strlen(want))); /* named once, first */
+      assert_null(strstr(res.error + 1, want));
+      assert_non_null(strstr(res.error, "ends in face"));
       assert_null(strchr(res.error, '\n'));
       for (int k = 0; k < no; k++)
         assert_int_not_equal(access(outs[k], F_OK), 0);
