@@ -404,8 +404,9 @@ static int step_retarget(run *r, int sidx, const lam_mesh *m, const char *const 
   }
   double t0 = lam_cli_now_ms();
   if ((st = lam_retarget_set_target(w->ctx, w->rt[sidx], m->V)) < 0) return st;
-  /* domain target: the numeric factorization on the target */
-  r->res->stage_ms[LAM_STAGE_FACTOR] += lam_cli_now_ms() - t0;
+  /* domain target: the numeric factorization on the target (domain source
+     factorizes once, inside the first solve) */
+  if (s->domain == LAM_RETARGET_TARGET) r->res->stage_ms[LAM_STAGE_FACTOR] += lam_cli_now_ms() - t0;
   lam_mesh *x = NULL;
   if ((st = lam_mesh_copy(w->ctx, &x, m)) < 0) return st;
   for (int q = 0; q < s->nvars && st >= 0; q++) {

@@ -428,6 +428,8 @@ static void test_retarget_round_trip(void **state) {
   assert_int_equal(lam_mesh_copy(ctx, &moved, base), LAM_OK);
   lam_affine_apply(M, moved->nv, base->V, moved->V);
   write_mesh_file(ctx, moved, d, "moved.ply");
+  write_mesh_file(ctx, base, d, "base2.ply");
+  write_mesh_file(ctx, moved, d, "moved2.ply");
   lam_job *j = load_ok(d,
                        "{\"inputs\": [\"base.ply\", \"moved.ply\"], \"source\": {\"stack\": \"src.h5\"}, "
                        "\"output\": {\"dir\": \"out\", \"pattern\": \"{stem}.{step}.{variant}.ply\"}, "
@@ -454,6 +456,22 @@ static void test_retarget_round_trip(void **state) {
     expect_same(ctx, outs[0], want, m->nv, 1e-8);
     expect_same(ctx, outs[1], t ? Cm : C, m->nv, 1e-8);
     expect_same(ctx, outs[2], want, m->nv, 1e-8);
+  }
+  lam_job_worker_free(w);
+  lam_job_free(j);
+  /* domain source: one factorization per worker serves every target */
+  j = load_ok(d, "{\"inputs\": [\"base.ply\", \"moved.ply\", \"base2.ply\", \"moved2.ply\"], "
+                 "\"source\": {\"stack\": \"src.h5\"}, \"output\": {\"dir\": \"out2\", "
+                 "\"pattern\": \"{index}.ply\"}, \"steps\": [{\"kind\": \"retarget\"}]}");
+  assert_int_equal(lam_job_worker_new(j, 1, &w, err, sizeof err), LAM_OK);
+  for (int64_t t = 0; t < 4; t++) {
+    lam_task_result res;
+    assert_true(run_task(w, t, &res) >= 0);
+    if (t == 0) assert_true(res.stage_ms[LAM_STAGE_FACTOR] > 0);
+    else assert_true(res.stage_ms[LAM_STAGE_FACTOR] == 0);
+    assert_true(res.stage_ms[LAM_STAGE_SOLVE] > 0);
+    assert_int_equal(lam_job_task_outputs(j, t, &outs), 1);
+    expect_same(ctx, outs[0], t % 2 ? Xm : m->V, m->nv, 1e-8);
   }
   free(C);
   free(Cm);
