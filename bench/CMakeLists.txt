@@ -38,3 +38,6 @@ lam_bench(bench_deform deform.c)
 target_compile_definitions(bench_deform PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
 # Normal filter of the smoothers and a poisson pass vs size (near-linear).
 lam_bench(bench_smooth smooth.c)
+# Job tasks, one child process each: predicted vs measured peak memory.
+lam_bench(bench_job_mem job_mem.c)
+target_link_libraries(bench_job_mem PRIVATE lamina_jobs)
