@@ -32,3 +32,15 @@ lam_bench(bench_rebuild rebuild.c)
 # Compatible re-targeting onto N targets, domains source and target side by side.
 lam_bench(bench_retarget retarget.c)
 target_compile_definitions(bench_retarget PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
+
+# The paper's comparison (Fig. 10-12): local transforms vs displacements.
+lam_bench(bench_compare compare.c)
+target_compile_definitions(bench_compare PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
+# Handle deformer set-up and apply on CGAL meshes, beside the Poisson factor.
+lam_bench(bench_deform deform.c)
+target_compile_definitions(bench_deform PRIVATE LAM_CGAL_DATA="${LAM_CGAL_DIR}")
+# Normal filter of the smoothers and a poisson pass vs size (near-linear).
+lam_bench(bench_smooth smooth.c)
+# Job tasks, one child process each: predicted vs measured peak memory.
+lam_bench(bench_job_mem job_mem.c)
+target_link_libraries(bench_job_mem PRIVATE lamina_jobs)

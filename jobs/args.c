@@ -4,6 +4,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -139,6 +140,19 @@ int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path)
     r->kind = LAM_REGION_BOX;
     memcpy(r->lo, x, sizeof r->lo);
     memcpy(r->hi, x + 3, sizeof r->hi);
+  } else if (klen == 8 && !strncmp(spec, "geodesic", 8)) {
+    long seed;
+    const char *comma = strchr(v, ',');
+    char tmp[32];
+    if (!comma || (size_t)(comma - v) >= sizeof tmp) return -1;
+    memcpy(tmp, v, (size_t)(comma - v));
+    tmp[comma - v] = 0;
+    if (lam_cli_parse_long(tmp, 0, INT32_MAX, &seed) || lam_cli_parse_double(comma + 1, &x[0]) ||
+        x[0] < 0)
+      return -1;
+    r->kind = LAM_REGION_GEODESIC;
+    r->seed = (int32_t)seed;
+    r->radius = x[0];
   } else if (klen == 5 && !strncmp(spec, "faces", 5)) {
     r->kind = LAM_REGION_FACES;
     *ids_path = v;
@@ -147,6 +161,40 @@ int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path)
     *ids_path = v;
   } else {
     return -1;
+  }
+  return 0;
+}
+
+int lam_cli_parse_deform_mode(const char *s, lam_deform_mode *mode) {
+  static const char *const names[] = {"area", "none", "linear"};
+  for (int k = 0; k < 3; k++)
+    if (!strcmp(s, names[k])) {
+      *mode = (lam_deform_mode)k;
+      return 0;
+    }
+  return -1;
+}
+
+int lam_cli_write_surface(lam_ctx *ctx, const lam_mesh *m, const char *path) {
+  return lam_cli_ends_with(path, ".hdf") ? lam_vtkhdf_write(ctx, m, path)
+                                         : lam_mesh_write(ctx, m, path, LAM_FMT_AUTO);
+}
+
+int lam_cli_levels_use(const char *cmd, const char *stack_path, const int *levels, int n,
+                       int nl, uint8_t **use) {
+  if (!(*use = calloc((size_t)nl + 1, 1))) {
+    fprintf(stderr, "lamina %s: out of memory\n", cmd);
+    return LAM_EXIT_INTERNAL;
+  }
+  for (int k = 0; k < n; k++) {
+    if (levels[k] >= nl) {
+      fprintf(stderr, "lamina %s: --levels: level %d out of range (%s has %d levels)\n", cmd,
+              levels[k], stack_path, nl);
+      free(*use);
+      *use = NULL;
+      return LAM_EXIT_USAGE;
+    }
+    (*use)[levels[k]] = 1;
   }
   return 0;
 }
