@@ -1,0 +1,209 @@
+/* resume.c — per-task records that let a re-run skip finished tasks.
+ *
+ * After a task's outputs are written (each atomically, by job.c), its worker
+ * writes OUTDIR/.lamina/tasks/<t>.json holding the job hash, the size and
+ * checksum of every output and the task's report line. A task is skipped
+ * only when that record exists, names the same job hash and the same output
+ * paths, and every output still has the recorded size and checksum: a
+ * killed run (record missing), an edited job (hash differs) or a damaged or
+ * replaced output (checksum differs) all mean "recompute". */
+#include "run.h"
+
+#include "io/atomic.h"
+
+#include <errno.h>
+#include <inttypes.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+/* 4 lanes of multiply-rotate over 8-byte words (xxHash64's round, without
+ * its finalisation subtleties): a word at a time, so hashing costs far less
+ * than reading the file; the length is mixed in at the end. */
+#define LAM__P1 0x9E3779B185EBCA87ull
+#define LAM__P2 0xC2B2AE3D27D4EB4Full
+static inline uint64_t lam__round(uint64_t h, uint64_t v) {
+  h += v * LAM__P2;
+  h = (h << 31) | (h >> 33);
+  return h * LAM__P1;
+}
+
+int lam_file_digest(const char *path, int64_t *size, uint64_t *sum) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return -1;
+  enum { CHUNK = 1 << 20 };
+  uint64_t *buf = malloc(CHUNK);
+  if (!buf) {
+    fclose(f);
+    return -1;
+  }
+  uint64_t h[4] = {LAM__P1 + LAM__P2, LAM__P2, 0, (uint64_t)0 - LAM__P1};
+  int64_t total = 0;
+  size_t got;
+  while ((got = fread(buf, 1, CHUNK, f)) > 0) {
+    size_t words = got / 8;
+    if (got % 8) { /* only the file's last chunk can be short: zero-pad it */
+      memset((char *)buf + got, 0, 8 - got % 8);
+      words++;
+    }
+    for (size_t k = 0; k < words; k++) h[k & 3] = lam__round(h[k & 3], buf[k]);
+    total += (int64_t)got;
+  }
+  int bad = ferror(f);
+  fclose(f);
+  free(buf);
+  if (bad) return -1;
+  uint64_t r = (uint64_t)total * LAM__P1;
+  for (int k = 0; k < 4; k++) r = lam__round(r ^ h[k], h[k]);
+  r ^= r >> 29;
+  *size = total;
+  *sum = r;
+  return 0;
+}
+
+int lam_mkdirs(const char *dir) {
+  char buf[4096];
+  size_t n = strlen(dir);
+  if (n == 0 || n >= sizeof buf) {
+    errno = ENAMETOOLONG;
+    return -1;
+  }
+  memcpy(buf, dir, n + 1);
+  for (size_t k = 1; k <= n; k++) {
+    if (buf[k] != '/' && buf[k] != 0) continue;
+    char c = buf[k];
+    buf[k] = 0;
+    if (mkdir(buf, 0777) != 0 && errno != EEXIST) return -1;
+    buf[k] = c;
+  }
+  struct stat sb;
+  if (stat(dir, &sb) != 0) return -1;
+  if (!S_ISDIR(sb.st_mode)) {
+    errno = ENOTDIR;
+    return -1;
+  }
+  return 0;
+}
+
+char *lam_resume_path(const lam_job *j, int64_t t) {
+  const char *od = lam_job_output_dir(j);
+  size_t n = strlen(od) + 64;
+  char *p = malloc(n);
+  if (!p) return NULL;
+  if (t >= 0)
+    snprintf(p, n, "%s/.lamina/tasks/%" PRId64 ".json", od, t);
+  else
+    snprintf(p, n, "%s/.lamina/prepare.json", od);
+  return p;
+}
+
+/* The outputs of task t (t < 0: the prepare phase). */
+static int lam__outputs(const lam_job *j, int64_t t, const char *const **paths) {
+  *paths = NULL;
+  return t >= 0 ? lam_job_task_outputs(j, t, paths) : lam_job_prepare_outputs(j, paths);
+}
+
+int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
+  if (line) *line = NULL;
+  char *path = lam_resume_path(j, t);
+  if (!path) return 0;
+  json_t *rec = json_load_file(path, 0, NULL);
+  free(path);
+  if (!rec) return 0;
+  int ok = 0;
+  const char *const *outs;
+  int nout = lam__outputs(j, t, &outs);
+  json_t *arr = json_object_get(rec, "outputs");
+  const char *hash = json_string_value(json_object_get(rec, "job"));
+  if (!hash || strcmp(hash, lam_job_hash(j)) != 0 || !json_is_array(arr) ||
+      (int)json_array_size(arr) != nout)
+    goto done;
+  for (int k = 0; k < nout; k++) {
+    json_t *o = json_array_get(arr, (size_t)k);
+    const char *p = json_string_value(json_object_get(o, "path"));
+    const char *sum = json_string_value(json_object_get(o, "sum"));
+    json_t *size = json_object_get(o, "size");
+    int64_t sz;
+    uint64_t s;
+    char hex[17];
+    if (!p || !sum || !json_is_integer(size) || strcmp(p, outs[k]) != 0) goto done;
+    if (lam_file_digest(p, &sz, &s) != 0 || sz != json_integer_value(size)) goto done;
+    snprintf(hex, sizeof hex, "%016" PRIx64, s);
+    if (strcmp(hex, sum) != 0) goto done;
+  }
+  ok = 1;
+  if (line) {
+    json_t *l = json_object_get(rec, "line");
+    *line = json_is_object(l) ? json_deep_copy(l) : NULL;
+    ok = *line != NULL;
+  }
+done:
+  json_decref(rec);
+  return ok;
+}
+
+int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err,
+                      size_t errlen) {
+  const char *const *outs;
+  int nout = lam__outputs(j, t, &outs);
+  char *path = lam_resume_path(j, t);
+  json_t *rec = json_object(), *arr = json_array();
+  char *text = NULL;
+  lam_ctx *ctx = NULL;
+  int rc = -1;
+  if (!path || !rec || !arr) {
+    snprintf(err, errlen, "out of memory writing a resume record");
+    goto done;
+  }
+  for (int k = 0; k < nout; k++) {
+    int64_t sz;
+    uint64_t s;
+    char hex[17];
+    if (lam_file_digest(outs[k], &sz, &s) != 0) {
+      snprintf(err, errlen, "%s: cannot read the output back: %s", outs[k], strerror(errno));
+      goto done;
+    }
+    snprintf(hex, sizeof hex, "%016" PRIx64, s);
+    json_array_append_new(arr, json_pack("{s:s,s:I,s:s}", "path", outs[k], "size",
+                                         (json_int_t)sz, "sum", hex));
+  }
+  json_object_set_new(rec, "job", json_string(lam_job_hash(j)));
+  json_object_set_new(rec, "task", json_integer(t));
+  json_object_set(rec, "outputs", arr);
+  json_object_set_new(rec, "line", json_deep_copy(line));
+  text = json_dumps(rec, JSON_COMPACT);
+  char *slash = strrchr(path, '/');
+  *slash = 0;
+  int mk = lam_mkdirs(path);
+  *slash = '/';
+  if (!text || mk != 0) {
+    snprintf(err, errlen, "%s: cannot create the folder: %s", path, strerror(errno));
+    goto done;
+  }
+  lam__atomic a;
+  if (lam_ctx_new(&ctx, NULL) != LAM_OK) goto done;
+  if (lam__atomic_open(ctx, &a, path, 1) != LAM_OK) {
+    snprintf(err, errlen, "%s", lam_errmsg(ctx));
+    goto done;
+  }
+  fputs(text, a.fp);
+  fputc('\n', a.fp);
+  if (lam__atomic_commit(ctx, &a) != LAM_OK) {
+    snprintf(err, errlen, "%s", lam_errmsg(ctx));
+    goto done;
+  }
+  rc = 0;
+done:
+  lam_ctx_free(ctx);
+  free(text);
+  free(path);
+  json_decref(arr);
+  json_decref(rec);
+  return rc;
+}
+
+void lam_resume_forget(const lam_job *j, int64_t t) {
+  char *path = lam_resume_path(j, t);
+  if (path) remove(path);
+  free(path);
+}
