@@ -212,7 +212,7 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   }
   lam_job_worker_free(w);
   if (lock >= 0) close(lock);
-  _exit(0);
+  exit(0);
 }
 
 /* ---- the parent ------------------------------------------------------------ */

@@ -57,7 +57,7 @@ static pid_t start(const char *dir, const char *cmd, char **args) {
     argv[argc] = NULL;
     int rc = !strcmp(cmd, "run") ? lam_cmd_run(argc, argv) : lam_cmd_report(argc, argv);
     fflush(NULL);
-    _exit(rc);
+    exit(rc);
   }
   return pid;
 }
