@@ -606,6 +606,14 @@ typedef enum lam_warp_kind {
   LAM_WARP_BEND         /* bend the axis into a circular arc of total angle
                            a0 radians, towards axis (axis+1)%3 */
 } lam_warp_kind;
+/* Details (engine/deform.c): the axis keeps the box centre fixed. Taper
+ * scales the offsets from the axis by a0 + (a1-a0) t, the axis coordinate
+ * unchanged. Twist rotates right-handed about the axis by a0 + (a1-a0) t.
+ * Bend is exact-arc: the axis segment through the centre becomes an arc of
+ * radius R = L/a0 (L the box's extent along the axis) tangent to the axis at
+ * the centre, with its length L kept; a point at height h towards the bend
+ * lands on the circle of radius R - h (cross-sections stay planar and
+ * normal to the arc); a1 is ignored; a0 = 0 is the identity. */
 
 typedef struct lam_warp {
   lam_warp_kind kind;
@@ -613,9 +621,11 @@ typedef struct lam_warp {
   double a0, a1;
 } lam_warp;
 
-/* Y = warp(X), both #V by 3 (may alias). LAM_EINVAL for a bad warp. */
+/* Y = warp(X), both #V by 3 (may alias). LAM_EINVAL for a bad warp (kind,
+ * axis, non-finite a0/a1) or when X has no extent along the axis. */
 int lam_warp_apply(lam_ctx *ctx, const lam_warp *w, int32_t nv, const double *X, double *Y);
-/* Y = A X + b for A = M[0..2,0..2], b = M[0..2,3] (3x4 row-major). */
+/* Y = A X + b for A = M[0..2,0..2], b = M[0..2,3] (3x4 row-major); X and Y
+ * (#V by 3) may alias. */
 void lam_affine_apply(const double M[12], int32_t nv, const double *X, double *Y);
 
 typedef enum lam_handle_method {
@@ -629,15 +639,44 @@ typedef enum lam_handle_method {
  * every transform applied to it. */
 typedef struct lam_handle_deformer lam_handle_deformer;
 
-/* handle and fixed are #V flags (disjoint; at least one handle vertex).
- * LAM_EINVAL (empty or overlapping sets), LAM_ESOLVER. */
+/* handle and fixed are #V flags (disjoint; at least one handle vertex;
+ * fixed may be NULL = none). The mesh is copied (m may be freed
+ * afterwards). The unknowns are displacements d = X - P of the free
+ * vertices: A_ff d_f = -A_fc d_c with A = L (harmonic) or A = L M^-1 L
+ * (bi-harmonic, M the lumped mass: the standard constrained form, the
+ * mesh boundary left free with natural conditions, no extra ring fixed).
+ * Vertices of a connected component holding no handle or fixed vertex, and
+ * vertices on no kept triangle, are held where they are (counted in
+ * lam_handle_deformer_info.held) so every system is well posed. The domain
+ * (degenerate triangles dropped, as lam_domain_new) and the factorization
+ * are made here. Returns LAM_OK, LAM_WDEGENERATE (usable), LAM_EINVAL
+ * (empty handle, overlapping sets, unknown method), LAM_ESOLVER (CHOLMOD
+ * failure, not positive definite included), LAM_ENOMEM, or lam_domain_new's
+ * errors on the mesh. */
 int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_mesh *m,
                             const uint8_t *handle, const uint8_t *fixed,
                             lam_handle_method method);
 void lam_handle_deformer_free(lam_handle_deformer *h);
-/* X (#V by 3): the deformed positions for handle transform M (3x4). */
+/* X (#V by 3): the deformed positions for handle transform M (3x4, as
+ * lam_affine_apply): handle vertices are exactly M applied to their rest
+ * positions, fixed and held vertices exactly at rest, the free ones a
+ * 3-column back-substitution (checked by its residual). LAM_OK, LAM_EINVAL
+ * (non-finite M), LAM_ESOLVER (residual rejected), LAM_ENOMEM. */
 int lam_handle_deformer_apply(lam_ctx *ctx, lam_handle_deformer *h, const double M[12],
                               double *X);
+
+typedef struct lam_handle_deformer_info {
+  lam_handle_method method;
+  int32_t handle, fixed;  /* vertices flagged */
+  int32_t held;           /* free vertices held at rest (see _new) */
+  int64_t n_free;         /* unknowns per column */
+  int64_t nnz_A;          /* entries of A_ff factorized (upper triangle) */
+  double factor_ms;       /* _new: domain, assembly, analysis, factorization */
+  double solve_ms;        /* the last _apply */
+  double residual;        /* the last _apply: ||A_ff d_f - rhs|| / ||rhs|| */
+} lam_handle_deformer_info;
+
+void lam_handle_deformer_get_info(const lam_handle_deformer *h, lam_handle_deformer_info *info);
 
 /* ------------------------------------------------------------------------ */
 /* Displacement baseline and quality metrics (engine/baseline.c,            */
@@ -656,7 +695,9 @@ typedef enum lam_retarget_domain {
 
 typedef struct lam_retarget_opts {
   lam_retarget_domain domain;     /* default LAM_RETARGET_SOURCE */
-  const lam_solver_opts *solver;  /* NULL: defaults with reuse on */
+  const lam_solver_opts *solver;  /* NULL: defaults with reuse on (copied by
+                                     lam_retarget_new; domain `source`: used
+                                     only if the stack has no factor yet) */
 } lam_retarget_opts;
 
 void lam_retarget_opts_default(lam_retarget_opts *o);
@@ -668,23 +709,69 @@ void lam_retarget_opts_default(lam_retarget_opts *o);
  * take effect at the next solve. */
 typedef struct lam_retarget lam_retarget;
 
+/* opts may be NULL (defaults). No work is done until the first target.
+ * LAM_OK, LAM_EINVAL (NULL stack, unknown domain), LAM_ENOMEM. */
 int lam_retarget_new(lam_ctx *ctx, lam_retarget **out, lam_stack *src,
                      const lam_retarget_opts *opts);
 void lam_retarget_free(lam_retarget *r);
 
 /* Sets the current target base Y (#V by 3 on the stack's connectivity;
  * copied). Domain `target`: numeric factorization on Y's own domain (the
- * symbolic analysis made for the first target is reused). Domain `source`:
- * no factorization. LAM_EMISMATCH / LAM_ENONFINITE / LAM_ESOLVER. */
+ * symbolic analysis made for the first target is reused; a target that drops
+ * other triangles than the previous one, or needs other pins, gets a fresh
+ * one, counted in lam_retarget_stats). Its pins are the stack's pins at their
+ * DESIGN §3 positions plus, where the target's dropped triangles split a
+ * component or leave a vertex on no triangle, the target's own default pins
+ * at their target positions. Domain `source`: no factorization. On an error
+ * r holds no target until the next successful call. LAM_EMISMATCH /
+ * LAM_ENONFINITE (message names the vertex) / LAM_ESOLVER / LAM_EINVAL (NULL
+ * arguments) / LAM_ENOMEM, or LAM_WDEGENERATE (domain `target`: the target's
+ * domain dropped or clamped triangles; usable). */
 int lam_retarget_set_target(lam_ctx *ctx, lam_retarget *r, const double *Y);
 
 /* Rebuilds the detailed surface on the current target: compose (opts->use,
- * opts->deform; opts->base is ignored: the target is the base) ->
- * deforming factors -> divergence -> one 3-column solve with the factor
- * held. Every variant of one target (weights, masks, inversions, level
- * choice) is a solve only. X is #V by 3. */
+ * opts->deform; opts->base is ignored: the target is the base; opts->solver
+ * is ignored: the factor follows r's options) -> deforming factors ->
+ * divergence -> one 3-column solve with the factor held. Every variant of
+ * one target (weights, masks, inversions, level choice) is a solve only.
+ * X is #V by 3. Domain `source` is exactly lam_stack_compose with the
+ * target as deformed base (stats: its factor_ms is that of the stack's
+ * factor, made at the stack's first compose); domain `target` adds the
+ * W J+ pull-back to deform_ms and has factor_ms 0 (set_target factorizes:
+ * lam_retarget_stats). LAM_EINVAL (no target, NULL X, bad opts),
+ * LAM_ESOLVER, LAM_ENOMEM, LAM_ECL. */
 int lam_retarget_solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *opts,
                        double *X, lam_compose_stats *stats);
+
+/* lam_retarget_set_target for a target mesh: its connectivity is checked
+ * against the stack's base first (same #V, #F and face array, else
+ * LAM_EMISMATCH naming the first differing count or face). */
+int lam_retarget_set_target_mesh(lam_ctx *ctx, lam_retarget *r, const lam_mesh *target);
+
+/* Counters and timings of a re-targeting object (cumulative since
+ * lam_retarget_new unless marked "last"). */
+typedef struct lam_retarget_stats {
+  int64_t targets;        /* successful set_target calls */
+  int64_t solves;         /* successful solves */
+  int64_t analyses;       /* symbolic analyses made for it: domain `target`:
+                             1 for the first target, +1 for each target whose
+                             dropped triangles or extra pins differ from the
+                             previous one's (pattern changed); domain
+                             `source`: 1 if the stack's factor was made by one
+                             of its solves, else 0 */
+  int64_t factorizations; /* numeric factorizations (analyses included) */
+  int32_t extra_pins;     /* last target (domain `target`): pins added where
+                             the target's dropped triangles split a
+                             component or leave a vertex on no triangle */
+  int32_t dropped;        /* last target (domain `target`): triangles dropped
+                             as degenerate on the target's domain */
+  double domain_ms;       /* last target: the target's domain (geometry
+                             kernel, assembly of its L); 0 for `source` */
+  double factor_ms;       /* last target: analysis (if made) + factorization */
+  double pullback_ms;     /* last solve: the W J+ kernel (domain `target`) */
+} lam_retarget_stats;
+
+void lam_retarget_get_stats(const lam_retarget *r, lam_retarget_stats *st);
 
 #ifdef __cplusplus
 }
