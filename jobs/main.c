@@ -1,5 +1,6 @@
 /* main.c — the `lamina` command line: dispatch to subcommands. */
 #include "cli.h"
+#include "run.h"
 
 #include <stdio.h>
 #include <string.h>
@@ -21,11 +22,16 @@ static const char lam_usage[] =
     "  level STACK.h5 OP ...   edit levels in place: insert remove disable enable\n"
     "                          collapse reorder invert weight extract sparse dense rename\n"
     "  deform STACK.h5 -o OUT  deform the base (handle, affine, taper/twist/bend), rebuild\n"
+    "  run JOB                 run a job file's tasks on a worker pool (resume, shards,\n"
+    "                          report); --dry-run prints the plan\n"
+    "  validate JOB            check a job file, write nothing\n"
+    "  report merge OUT IN...  merge the reports of a job's shards\n"
     "  version                 print the version\n"
     "\n"
     "Run `lamina <command> --help` for a command's options.\n"
     "Mesh formats: .off .obj .ply .stl (read and write).\n"
-    "Exit codes: 0 ok, 1 usage, 2 bad input, 3 solver/OpenCL/internal failure.\n"
+    "Exit codes: 0 ok, 1 usage, 2 bad input, 3 solver/OpenCL/internal failure;\n"
+    "run also: 4 some tasks failed, 75 interrupted (run again to resume).\n"
     "Messages go to stderr; results and reports to stdout.\n";
 
 int main(int argc, char **argv) {
@@ -49,6 +55,9 @@ int main(int argc, char **argv) {
   if (!strcmp(cmd, "compose")) return lam_cmd_compose(argc - 1, argv + 1);
   if (!strcmp(cmd, "level")) return lam_cmd_level(argc - 1, argv + 1);
   if (!strcmp(cmd, "deform")) return lam_cmd_deform(argc - 1, argv + 1);
+  if (!strcmp(cmd, "run")) return lam_cmd_run(argc - 1, argv + 1);
+  if (!strcmp(cmd, "validate")) return lam_cmd_validate(argc - 1, argv + 1);
+  if (!strcmp(cmd, "report")) return lam_cmd_report(argc - 1, argv + 1);
   fprintf(stderr, "lamina: unknown command '%s'\n\n%s", cmd, lam_usage);
   return LAM_EXIT_USAGE;
 }

@@ -189,6 +189,7 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     memset(&r, 0, sizeof r);
     r.residual = NAN;
     lam_resume_forget(j, t); /* a record exists only after a success */
+    if (t >= 0) lam_resume_clean_temps(j, t); /* shards may share the prepare's */
     lam__hwm_reset();
     double t0 = lam__now_ms();
     if (t < 0)
@@ -273,8 +274,8 @@ static void lam__finish(lam__pool *p, int64_t k, json_t *line) {
   lam_summary_add(p->sum, line);
   if (!ok) {
     lam__progress_clear(p);
-    const char *in = json_string_value(json_object_get(line, "input"));
-    fprintf(stderr, "lamina run: task %lld (%s): %s\n", (long long)p->todo[k], in ? in : "",
+    /* job.c's messages name the input already */
+    fprintf(stderr, "lamina run: task %lld: %s\n", (long long)p->todo[k],
             json_string_value(json_object_get(line, "error")));
   }
   if (p->o->progress == LAM_PROGRESS_JSON) {

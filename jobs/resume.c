@@ -15,7 +15,10 @@
 #include <inttypes.h>
 #include <stdlib.h>
 #include <string.h>
+#include <glob.h>
+#include <signal.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 /* 4 lanes of multiply-rotate over 8-byte words (xxHash64's round, without
  * its finalisation subtleties): a word at a time, so hashing costs far less
@@ -200,6 +203,27 @@ done:
   json_decref(arr);
   json_decref(rec);
   return rc;
+}
+
+/* io/atomic.c names its temporary files ".<name>.tmp-<pid>-<salt>" beside
+ * the target; a killed writer leaves its own behind. */
+void lam_resume_clean_temps(const lam_job *j, int64_t t) {
+  const char *const *outs;
+  int nout = lam__outputs(j, t, &outs);
+  for (int k = 0; k < nout; k++) {
+    const char *slash = strrchr(outs[k], '/');
+    char pat[4200];
+    if (!slash || snprintf(pat, sizeof pat, "%.*s/.%s.tmp-*", (int)(slash - outs[k]), outs[k],
+                           slash + 1) >= (int)sizeof pat)
+      continue;
+    glob_t g;
+    if (glob(pat, GLOB_NOSORT, NULL, &g) != 0) continue;
+    for (size_t m = 0; m < g.gl_pathc; m++) {
+      long pid = strtol(g.gl_pathv[m] + strlen(pat) - 1, NULL, 10); /* after "tmp-" */
+      if (pid > 0 && kill((pid_t)pid, 0) != 0 && errno == ESRCH) unlink(g.gl_pathv[m]);
+    }
+    globfree(&g);
+  }
 }
 
 void lam_resume_forget(const lam_job *j, int64_t t) {

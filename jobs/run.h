@@ -72,6 +72,9 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line);
  * fsync, rename). Returns 0, or -1 with a message in err. */
 int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err,
                       size_t errlen);
+/* Removes the temporary files that writers of task t's outputs killed
+ * before renaming them left behind (those whose process is gone). */
+void lam_resume_clean_temps(const lam_job *j, int64_t t);
 /* Removes the record of task t (forced recomputation, failed task). */
 void lam_resume_forget(const lam_job *j, int64_t t);
 /* mkdir -p; 0 or -1 (errno set). */

@@ -8,3 +8,6 @@ set_tests_properties(test_stack_cli PROPERTIES
 add_test(NAME test_deform_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_deform_cli.sh $<TARGET_FILE:lamina>)
 set_tests_properties(test_deform_cli PROPERTIES
   ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_deform_cli" TIMEOUT 600)
+add_test(NAME test_run_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_run_cli.sh $<TARGET_FILE:lamina>)
+set_tests_properties(test_run_cli PROPERTIES
+  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_run_cli" TIMEOUT 600)

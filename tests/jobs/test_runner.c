@@ -50,6 +50,7 @@ static pid_t start(const char *dir, const char *cmd, char **args) {
     PATHF(out, sizeof out, "%s/out.txt", dir);
     PATHF(err, sizeof err, "%s/err.txt", dir);
     if (!freopen(out, "w", stdout) || !freopen(err, "w", stderr)) _exit(99);
+    setvbuf(stderr, NULL, _IONBF, 0); /* as a terminal's: the tests read it live */
     char *argv[32];
     int argc = 0;
     argv[argc++] = (char *)cmd;
@@ -300,7 +301,7 @@ static void test_fail_and_crash(void **state) {
   char p[1024];
   PATHF(p, sizeof p, "%s/err.txt", d);
   char *err = slurp(p);
-  assert_non_null(strstr(err, "task 3 ("));
+  assert_non_null(strstr(err, "task 3: "));
   assert_non_null(strstr(err, "corrupt face"));
   free(err);
   json_decref(r);
@@ -403,6 +404,11 @@ static void test_resume_after_kill(void **state) {
     assert_true(output_ok(out, t));
     assert_int_equal(lam_resume_check(j, t, NULL), 1);
   }
+  /* The killed writers' temporary files (".t3.txt.tmp-PID-SALT") are gone. */
+  DIR *dir = opendir(out);
+  struct dirent *e;
+  while ((e = readdir(dir))) assert_null(strstr(e->d_name, ".tmp-"));
+  closedir(dir);
   char rep[1024];
   PATHF(rep, sizeof rep, "%s/report.jsonl", out);
   json_t *r = read_report(rep);
@@ -464,13 +470,24 @@ static void test_sigterm(void **state) {
   }
   json_decref(r);
 
-  /* A second signal abandons the running tasks at once. */
-  job = job_file(d, "job2.json", "{\"tasks\": 4, \"sleep_ms\": 5000, \"output\": \"out2\"}");
+  /* A second signal abandons the running tasks at once. Each signal is sent
+   * once the previous step is seen (signals sent together would merge). */
+  job = job_file(d, "job2.json",
+                 "{\"tasks\": 4, \"sleep_ms\": 5000, \"output\": \"out2\", \"log\": \"log2.txt\"}");
+  PATHF(log, sizeof log, "%s/log2.txt", d);
   pid = start(d, "run", (char *[]){job, "--workers", "2", "--threads", "2", "--quiet", NULL});
-  sleep_ms(300);
+  for (int w = 0; w < 500 && log_starts(log, counts, 12, NULL, NULL) < 2; w++) sleep_ms(10);
   double t0 = lam__now_ms();
   kill(pid, SIGINT);
-  sleep_ms(50);
+  char errf[1024];
+  PATHF(errf, sizeof errf, "%s/err.txt", d);
+  for (int w = 0; w < 500; w++) {
+    char *e = slurp(errf);
+    int seen = e && strstr(e, "no new tasks");
+    free(e);
+    if (seen) break;
+    sleep_ms(10);
+  }
   kill(pid, SIGINT);
   assert_int_equal(finish(pid), LAM_EXIT_REQUEUE);
   assert_true(lam__now_ms() - t0 < 3000);
