@@ -160,14 +160,9 @@ static double lam__hwm_mb(void) {
 
 static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
                              const lam_pool_opts *o, int cmd, int res, pid_t parent) {
-  /* Die with the parent (a SIGKILLed run must not leave workers behind); the
-   * parent stops us itself, so the run's signals are ignored here. */
+  /* Die with the parent: a SIGKILLed run must not leave workers behind. */
   prctl(PR_SET_PDEATHSIG, SIGKILL);
   if (getppid() != parent) _exit(0);
-  signal(SIGINT, SIG_IGN);
-  signal(SIGTERM, SIG_IGN);
-  signal(SIGUSR1, SIG_IGN);
-  signal(SIGPIPE, SIG_IGN);
   char num[16];
   snprintf(num, sizeof num, "%d", o->threads);
   setenv("OMP_NUM_THREADS", num, 1);
@@ -327,10 +322,17 @@ static int lam__spawn(lam__pool *p, int slot) {
     return -1;
   }
   if (pid == 0) {
+    /* The run's signals are the parent's to handle; ignore them before the
+     * handler's pipe goes away. A worker keeps only its own pipes. */
+    signal(SIGINT, SIG_IGN);
+    signal(SIGTERM, SIG_IGN);
+    signal(SIGUSR1, SIG_IGN);
+    signal(SIGPIPE, SIG_IGN);
     for (int s = 0; s < p->nw; s++)
       if (p->w[s].pid > 0) close(p->w[s].cmd), close(p->w[s].res);
     close(lam__sigpipe[0]);
     close(lam__sigpipe[1]);
+    lam__sigpipe[0] = lam__sigpipe[1] = -1;
     close(cmd[1]);
     close(res[0]);
     lam__worker_main(p->j, p->todo, slot, p->o, cmd[0], res[1], parent);
@@ -523,13 +525,9 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
           fatal = 1;
           break;
         }
-        if (lam__dispatch(&p, s, k) != 0) {
-          /* its pipe broke: the worker died; the poll below reports how */
-          p.w[s].task = LAM__IDLE;
-          p.used_mb -= p.w[s].mem;
-          p.state[k] = LAM__PENDING;
-          break;
-        }
+        /* A broken pipe means the worker died: the poll below says how, and
+         * the task stays pending. */
+        if (lam__dispatch(&p, s, k) != 0) break;
         running++;
       }
     }

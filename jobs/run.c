@@ -301,7 +301,7 @@ int lam_cmd_run(int argc, char **argv) {
   if (a.progress == LAM_PROGRESS_JSON) {
     json_t *ev = lam_summary_json(&sum, wall);
     json_object_set_new(ev, "exit", json_integer(rc));
-    char *text = json_dumps(ev, JSON_COMPACT);
+    char *text = ev ? json_dumps(ev, JSON_COMPACT) : NULL;
     if (text) printf("%s\n", text);
     free(text);
     json_decref(ev);
