@@ -113,6 +113,20 @@ static int check_level(run *r, int j, int nl) {
   return LAM_OK;
 }
 
+/* A level's per-triangle weights (an extracted level) override its scalar
+ * weight in the engine: setting the scalar would silently do nothing. */
+static int check_scalar_weight(run *r, const lam_stack *s, int j) {
+  lam_level_info li;
+  int st = check_level(r, j, lam_stack_nlevels(s));
+  if (st) return st;
+  lam_stack_level_info(s, j, &li);
+  if (li.has_weights)
+    return run_err(r, LAM_EINVAL,
+                   "level %d carries per-triangle weights (an extracted level): a scalar weight "
+                   "would have no effect on it", j);
+  return LAM_OK;
+}
+
 /* Sets a variant's weights, inversions and masks on s (undone by
  * attrs_restore) and makes its `use` flags. The stack may be the worker's
  * source stack, shared by every task: what is set here is put back. */
@@ -135,7 +149,7 @@ static int attrs_apply(run *r, lam_stack *s, const job_attrs *a, attr_state *as)
   for (int k = 0; k < a->nlevels; k++)
     if ((st = check_level(r, a->levels[k], nl))) return st;
   for (int k = 0; k < a->nw && st >= 0; k++)
-    if (!(st = check_level(r, a->wj[k], nl))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
+    if (!(st = check_scalar_weight(r, s, a->wj[k]))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
   for (int k = 0; k < a->ninv && st >= 0; k++)
     if (!(st = check_level(r, a->inv[k], nl)))
       st = lam_stack_set_inverted(ctx, s, a->inv[k], !as->inv[a->inv[k]]);
@@ -193,9 +207,7 @@ static int deform_and_compose(run *r, lam_stack *s, const lam_deformspec *d, con
   const lam_mesh *base = lam_domain_mesh(lam_stack_domain(s));
   double *X = malloc(sizeof(double) * 3 * ((size_t)base->nv + 1));
   if (!X) return run_err(r, LAM_ENOMEM, "out of memory");
-  double t0 = lam_cli_now_ms();
-  int st = lam_deformspec_apply(r->w->ctx, d, base, X);
-  r->res->stage_ms[LAM_STAGE_OTHER] += lam_cli_now_ms() - t0;
+  int st = lam_deformspec_apply(r->w->ctx, d, base, X); /* timed as "other" */
   if (st >= 0) st = compose(r, s, a, X, mode, res);
   free(X);
   return st;
@@ -212,7 +224,9 @@ static int apply_edit(run *r, lam_stack *s, const job_edit *e) {
                    lam__job_edit_names[e->op], e->level, nl);
   lam_level_info li;
   switch (e->op) {
-  case EDIT_WEIGHT: return lam_stack_set_weight(ctx, s, e->level, e->value);
+  case EDIT_WEIGHT:
+    if ((st = check_scalar_weight(r, s, e->level))) return st;
+    return lam_stack_set_weight(ctx, s, e->level, e->value);
   case EDIT_INVERT:
     lam_stack_level_info(s, e->level, &li);
     return lam_stack_set_inverted(ctx, s, e->level, !li.inverted);
@@ -270,6 +284,8 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   lam_ctx_opts_default(&o);
   o.threads = threads;
   int st = lam_ctx_new(&w->ctx, &o);
+  /* the OpenCL program is built here, not in the first task's timings */
+  if (st >= 0 && lam_ctx_device(w->ctx) == LAM_DEVICE_CL) st = lam_ctx_cl_init(w->ctx, NULL);
   if (st < 0) {
     snprintf(err, errlen, "%s", w->ctx ? lam_errmsg(w->ctx) : lam_strerror(st));
     lam_job_worker_free(w);
@@ -299,7 +315,12 @@ static int finish(run *r, int st, const char *const *outs, int nouts, double t_s
   res->status = st;
   if (st < 0) {
     const char *m = *r->msg ? r->msg : lam_errmsg(r->w->ctx);
-    snprintf(res->error, sizeof res->error, "%s: %s", r->what, *m ? m : lam_strerror(st));
+    if (!*m) m = lam_strerror(st);
+    /* readers' messages start with the file already */
+    if (!strncmp(m, r->what, strlen(r->what)))
+      snprintf(res->error, sizeof res->error, "%s", m);
+    else
+      snprintf(res->error, sizeof res->error, "%s: %s", r->what, m);
     for (char *c = res->error; *c; c++)
       if (*c == '\n') *c = ' ';
     for (int k = 0; k < nouts; k++)
@@ -383,8 +404,9 @@ static int step_retarget(run *r, int sidx, const lam_mesh *m, const char *const 
   }
   double t0 = lam_cli_now_ms();
   if ((st = lam_retarget_set_target(w->ctx, w->rt[sidx], m->V)) < 0) return st;
-  /* domain target: the numeric factorization on the target */
-  r->res->stage_ms[LAM_STAGE_FACTOR] += lam_cli_now_ms() - t0;
+  /* domain target: the numeric factorization on the target (domain source
+     factorizes once, inside the first solve) */
+  if (s->domain == LAM_RETARGET_TARGET) r->res->stage_ms[LAM_STAGE_FACTOR] += lam_cli_now_ms() - t0;
   lam_mesh *x = NULL;
   if ((st = lam_mesh_copy(w->ctx, &x, m)) < 0) return st;
   for (int q = 0; q < s->nvars && st >= 0; q++) {
@@ -436,12 +458,7 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
       break;
     switch (sp->kind) {
     case JOB_REBUILD: st = step_rebuild(&r, in, tk->outs[o]); break;
-    case JOB_DECOMPOSE: {
-      double t0 = lam_cli_now_ms();
-      st = lam_recipe_run(ctx, sp->recipe, in, &made);
-      res->stage_ms[LAM_STAGE_OTHER] += lam_cli_now_ms() - t0;
-      break;
-    }
+    case JOB_DECOMPOSE: st = lam_recipe_run(ctx, sp->recipe, in, &made); break; /* "other" */
     case JOB_ENCODE: {
       char *bp = lam__job_expand(j, sp->base, t, sp->name, sp->name);
       lam_mesh *b = NULL;
@@ -510,9 +527,9 @@ int lam_job_prepare_run(lam_job_worker *w, lam_task_result *res) {
     res->stage_ms[LAM_STAGE_IO] += lam_cli_now_ms() - t0;
   }
   for (int k = 0; k < src->nedits && st >= 0; k++)
-    if ((st = apply_edit(&r, s, &src->edits[k])) < 0 && !*r.msg) {
+    if ((st = apply_edit(&r, s, &src->edits[k])) < 0) {
       char m2[700];
-      snprintf(m2, sizeof m2, "%s", lam_errmsg(ctx));
+      snprintf(m2, sizeof m2, "%s", *r.msg ? r.msg : lam_errmsg(ctx));
       run_err(&r, st, "source.edits[%d]: %s", k, m2);
     }
   if (st >= 0) st = write_stack(&r, s, src->out_stack, 0);

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "jobs/job.h"
+#include "jobs/job_priv.h" /* lam__sha256 */
 #include "jobs/recipe.h"
 
 static const char *RECIPE = "\"implicit:t=1\", \"implicit:t=2\"";
@@ -117,6 +118,8 @@ static void test_malformed(void **state) {
                "job.json: output.pattern: '{stem}.{nope}.ply': unknown placeholder", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.xyz\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: output.pattern: '{stem}.xyz' must end in .off .obj .ply .stl or .hdf", n);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\", \"name\": \"../x\"}]}",
+               "job.json: steps[0].name: '../x': use letters, digits", n);
   /* output naming that maps two tasks (or two steps) to one file */
   expect_error(d, "{\"inputs\": [\"a.off\", \"sub/a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: output.pattern: tasks 0 and 1 both write '", n);
@@ -204,6 +207,16 @@ static void test_expansion(void **state) {
   assert_string_equal(outs[1], "/tmp/x/03-rt-lvl0.off");
   assert_int_equal(lam_job_prepare_outputs(j, &outs), 1);
   assert_string_equal(outs[0], "/tmp/x/source.h5");
+  /* the plan names the input, its size and prediction, every output */
+  char *plan = NULL;
+  size_t plen = 0;
+  FILE *ms = open_memstream(&plan, &plen);
+  lam_job_task_describe(j, 3, ms);
+  fclose(ms);
+  assert_non_null(strstr(plan, "task 3: builtin:bumpy_sphere:1@twist=30 (80 faces), predicted peak"));
+  assert_non_null(strstr(plan, "retarget 'rt' domain source, factor area"));
+  assert_non_null(strstr(plan, "variant 'lvl0' levels 0 -> /tmp/x/03-rt-lvl0.off"));
+  free(plan);
   lam_job_free(j);
   assert_int_equal(fx_dir_count(d), 5); /* nothing but what the test wrote */
   lam_mesh_free(m);
@@ -247,7 +260,8 @@ static void test_run_three(void **state) {
            "{\"inputs\": [\"builtin:bumpy_sphere:2\", \"builtin:bumpy_sphere:2@twist=40\", "
            "\"builtin:torus:24,12@taper=0.7\"], \"output\": {\"dir\": \"out\"}, "
            "\"steps\": [{\"kind\": \"rebuild\"}, {\"kind\": \"decompose\", \"recipe\": [%s]}, "
-           "{\"kind\": \"compose\", \"weights\": {\"1\": 1.7}, \"invert\": [0]}]}",
+           "{\"kind\": \"compose\", \"weights\": {\"1\": 1.7}, \"invert\": [0]}, "
+           "{\"kind\": \"deform\", \"deform\": {\"twist\": [0, 30], \"axis\": \"z\"}, \"factor\": \"linear\", \"levels\": [1]}]}",
            RECIPE);
   lam_job *j = load_ok(d, buf);
   lam_job_worker *w = NULL;
@@ -270,7 +284,7 @@ static void test_run_three(void **state) {
     }
     assert_true(sum > 0);
     const char *const *outs;
-    assert_int_equal(lam_job_task_outputs(j, t, &outs), 3);
+    assert_int_equal(lam_job_task_outputs(j, t, &outs), 4);
     lam_mesh *in = NULL;
     const char *spec = lam_job_task_input(j, t);
     /* the same builtin, made by hand */
@@ -305,6 +319,13 @@ static void test_run_three(void **state) {
     assert_int_equal(lam_cmd_compose(8, argv), 0);
     lam_mesh *c = read_out(ctx, cli_out);
     expect_same(ctx, outs[2], c->V, c->nv, 1e-12);
+    lam_mesh_free(c);
+    /* the deform step == `lamina deform` on the same stack file */
+    char *argv2[] = {"deform", (char *)outs[1], "--twist", "0,30", "--axis", "z", "--deform-factor",
+                     "linear", "--levels", "1", "-o", cli_out, NULL};
+    assert_int_equal(lam_cmd_deform(12, argv2), 0);
+    c = read_out(ctx, cli_out);
+    expect_same(ctx, outs[3], c->V, c->nv, 1e-12);
     lam_mesh_free(c);
     free(X);
     free(Y);
@@ -358,7 +379,9 @@ static void test_corrupt_input(void **state) {
       assert_int_equal(res.status, st);
       char want[4096];
       snprintf(want, sizeof want, "%s/b.off", d);
-      assert_non_null(strstr(res.error, want));
+      assert_true(!strncmp(res.error, want, strlen(want))); /* named once, first */
+      assert_null(strstr(res.error + 1, want));
+      assert_non_null(strstr(res.error, "ends in face"));
       assert_null(strchr(res.error, '\n'));
       for (int k = 0; k < no; k++)
         assert_int_not_equal(access(outs[k], F_OK), 0);
@@ -405,6 +428,8 @@ static void test_retarget_round_trip(void **state) {
   assert_int_equal(lam_mesh_copy(ctx, &moved, base), LAM_OK);
   lam_affine_apply(M, moved->nv, base->V, moved->V);
   write_mesh_file(ctx, moved, d, "moved.ply");
+  write_mesh_file(ctx, base, d, "base2.ply");
+  write_mesh_file(ctx, moved, d, "moved2.ply");
   lam_job *j = load_ok(d,
                        "{\"inputs\": [\"base.ply\", \"moved.ply\"], \"source\": {\"stack\": \"src.h5\"}, "
                        "\"output\": {\"dir\": \"out\", \"pattern\": \"{stem}.{step}.{variant}.ply\"}, "
@@ -431,6 +456,22 @@ static void test_retarget_round_trip(void **state) {
     expect_same(ctx, outs[0], want, m->nv, 1e-8);
     expect_same(ctx, outs[1], t ? Cm : C, m->nv, 1e-8);
     expect_same(ctx, outs[2], want, m->nv, 1e-8);
+  }
+  lam_job_worker_free(w);
+  lam_job_free(j);
+  /* domain source: one factorization per worker serves every target */
+  j = load_ok(d, "{\"inputs\": [\"base.ply\", \"moved.ply\", \"base2.ply\", \"moved2.ply\"], "
+                 "\"source\": {\"stack\": \"src.h5\"}, \"output\": {\"dir\": \"out2\", "
+                 "\"pattern\": \"{index}.ply\"}, \"steps\": [{\"kind\": \"retarget\"}]}");
+  assert_int_equal(lam_job_worker_new(j, 1, &w, err, sizeof err), LAM_OK);
+  for (int64_t t = 0; t < 4; t++) {
+    lam_task_result res;
+    assert_true(run_task(w, t, &res) >= 0);
+    if (t == 0) assert_true(res.stage_ms[LAM_STAGE_FACTOR] > 0);
+    else assert_true(res.stage_ms[LAM_STAGE_FACTOR] == 0);
+    assert_true(res.stage_ms[LAM_STAGE_SOLVE] > 0);
+    assert_int_equal(lam_job_task_outputs(j, t, &outs), 1);
+    expect_same(ctx, outs[0], t % 2 ? Xm : m->V, m->nv, 1e-8);
   }
   free(C);
   free(Cm);
@@ -509,11 +550,69 @@ static void test_prepare(void **state) {
   fx_rmdir(d);
 }
 
+/* A prepare phase that fails (a scalar weight on an extracted level, whose
+ * per-triangle weights would override it) leaves none of its outputs. */
+static void test_prepare_failure(void **state) {
+  (void)state;
+  const char *d = fx_tmpdir();
+  char buf[4096];
+  snprintf(buf, sizeof buf,
+           "{\"inputs\": [\"builtin:sphere:2\"], \"source\": {\"mesh\": \"builtin:bumpy_sphere:2\", "
+           "\"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": "
+           "\"sphere:0,0,1,0.5\"}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}]}, "
+           "\"output\": {\"dir\": \"out\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
+           RECIPE);
+  lam_job *j = load_ok(d, buf);
+  lam_job_worker *w = NULL;
+  char err[512];
+  assert_int_equal(lam_job_worker_new(j, 1, &w, err, sizeof err), LAM_OK);
+  lam_task_result res;
+  assert_true(lam_job_prepare_run(w, &res) < 0);
+  assert_non_null(strstr(res.error, "builtin:bumpy_sphere:2: source.edits[1]: level 1 carries per-triangle weights"));
+  const char *const *pre;
+  assert_int_equal(lam_job_prepare_outputs(j, &pre), 1);
+  assert_int_not_equal(access(pre[0], F_OK), 0);
+  lam_job_worker_free(w);
+  lam_job_free(j);
+  fx_rmdir(d);
+}
+
+/* The job hash's SHA-256 against FIPS 180-4's test vectors, fed in pieces. */
+static void test_sha256(void **state) {
+  (void)state;
+  static const char *const msg[] = {"", "abc",
+                                    "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"};
+  static const char *const want[] = {
+      "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855",
+      "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad",
+      "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1"};
+  for (int k = 0; k < 3; k++) {
+    lam__sha256 h;
+    char hex[65];
+    lam__sha256_init(&h);
+    size_t n = strlen(msg[k]);
+    lam__sha256_add(&h, msg[k], n / 3);
+    lam__sha256_add(&h, msg[k] + n / 3, n - n / 3);
+    lam__sha256_hex(&h, hex);
+    assert_string_equal(hex, want[k]);
+  }
+  /* a million 'a' crosses many blocks */
+  lam__sha256 h;
+  char hex[65], a[1000];
+  memset(a, 'a', sizeof a);
+  lam__sha256_init(&h);
+  for (int k = 0; k < 1000; k++)
+    lam__sha256_add(&h, a, sizeof a);
+  lam__sha256_hex(&h, hex);
+  assert_string_equal(hex, "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_malformed),     cmocka_unit_test(test_expansion),
       cmocka_unit_test(test_run_three),     cmocka_unit_test(test_corrupt_input),
       cmocka_unit_test(test_retarget_round_trip), cmocka_unit_test(test_prepare),
+      cmocka_unit_test(test_prepare_failure), cmocka_unit_test(test_sha256),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
