@@ -440,7 +440,7 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     if (k == LAM__PREPARE) {
       const char *s = json_string_value(json_object_get(line, "status"));
       int ok = s && !strcmp(s, "ok");
-      if (line) lam_report_append(p->rep, line);
+      if (line) lam_report_append(p->rep, line), lam_summary_add(p->sum, line);
       if (!ok) {
         lam__progress_clear(p);
         fprintf(stderr, "lamina run: prepare phase: %s\n",

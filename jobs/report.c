@@ -116,7 +116,10 @@ static double lam__get(const json_t *o, const char *key) {
 }
 
 void lam_summary_add(lam_summary *s, const json_t *line) {
-  if (!json_is_integer(json_object_get(line, "task"))) return; /* prepare */
+  if (!json_is_integer(json_object_get(line, "task"))) { /* the prepare phase */
+    s->prepare_ms += lam__get(json_object_get(line, "ms"), "total");
+    return;
+  }
   if (json_is_true(json_object_get(line, "skipped"))) {
     s->skipped++;
     return;
@@ -162,6 +165,9 @@ void lam_summary_print(const lam_summary *s, double wall_s, FILE *f) {
   fprintf(f, "throughput  %.3f meshes/s, %.4g triangles/s over %.2f s wall; peak %.0f MB per task\n",
           wall > 0 ? s->ok / wall : 0.0, wall > 0 ? (double)s->triangles / wall : 0.0, wall,
           s->peak_mb);
+  if (s->prepare_ms > 0)
+    fprintf(f, "prepare     %.2f s (once, before the tasks; part of the wall time)\n",
+            s->prepare_ms * 1e-3);
   /* Shares of the tasks' wall time; what no stage timed is "untimed". */
   double whole = s->task_ms > stages ? s->task_ms : stages;
   fprintf(f, "time share ");
@@ -176,11 +182,11 @@ json_t *lam_summary_json(const lam_summary *s, double wall_s) {
   json_t *share = json_object();
   for (int k = 0; k < LAM_STAGE_COUNT; k++)
     json_object_set_new(share, lam_stage_names[k], json_real(s->stage_ms[k] * 1e-3));
-  return json_pack("{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:f,s:f,s:o}", "event", "summary",
+  return json_pack("{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:f,s:f,s:f,s:o}", "event", "summary",
                    "total", (json_int_t)s->total, "ok", (json_int_t)s->ok, "failed",
                    (json_int_t)s->failed, "skipped", (json_int_t)s->skipped, "not_run",
                    (json_int_t)lam__not_run(s), "triangles", (json_int_t)s->triangles,
-                   "wall_s", wall, "meshes_per_s", wall > 0 ? s->ok / wall : 0.0,
+                   "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "meshes_per_s", wall > 0 ? s->ok / wall : 0.0,
                    "triangles_per_s", wall > 0 ? (double)s->triangles / wall : 0.0,
                    "peak_mb", s->peak_mb, "stage_s", share);
 }

@@ -112,6 +112,7 @@ typedef struct lam_summary {
   int64_t triangles;    /* of the tasks computed (not skipped) */
   double stage_ms[LAM_STAGE_COUNT];
   double task_ms;       /* sum of the computed tasks' wall times */
+  double prepare_ms;    /* the prepare phase's wall time (0: not run) */
   double peak_mb;       /* largest peak of a task */
   double t0, t1;        /* earliest start, latest end (Unix s) */
 } lam_summary;
