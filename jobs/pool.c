@@ -47,11 +47,11 @@ typedef struct lam__msg {
 } lam__msg;
 
 typedef struct lam__worker {
-  pid_t pid;       /* 0: no process in this slot */
-  int cmd, res;    /* pipes: task indices out, messages in */
-  int64_t task;    /* running task (LAM__PREPARE, an index into todo), or LAM__IDLE */
-  double mem;      /* predicted MB of the running task */
-  int ready;       /* sent LAM__MSG_READY */
+  pid_t pid;    /* 0: no process in this slot */
+  int cmd, res; /* pipes: task indices out, messages in */
+  int64_t task; /* running task (LAM__PREPARE, an index into todo), or LAM__IDLE */
+  double mem;   /* predicted MB of the running task */
+  int ready;    /* sent LAM__MSG_READY */
 } lam__worker;
 
 static int lam__sigpipe[2] = {-1, -1};
@@ -117,8 +117,7 @@ static int lam__pocl_cache(int slot) {
     snprintf(root, sizeof root, "%s", base);
   else
     snprintf(root, sizeof root, "%s/lamina-pocl-%ld",
-             getenv("TMPDIR") && *getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp",
-             (long)getuid());
+             getenv("TMPDIR") && *getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp", (long)getuid());
   for (int k = 0; k < 64; k++) {
     if (k == 0)
       snprintf(dir, sizeof dir, "%s/lamina-w%d", root, slot);
@@ -183,7 +182,7 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     lam_task_result r;
     memset(&r, 0, sizeof r);
     r.residual = NAN;
-    lam_resume_forget(j, t); /* a record exists only after a success */
+    lam_resume_forget(j, t);                  /* a record exists only after a success */
     if (t >= 0) lam_resume_clean_temps(j, t); /* shards may share the prepare's */
     lam__hwm_reset();
     double t0 = lam__now_ms();
@@ -198,8 +197,8 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
                        .shard = o->shard};
     json_t *line = lam_report_line(j, t, &r, &x);
     if (line && r.status >= 0 && lam_resume_record(j, t, line, err, sizeof err) != 0)
-      fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n",
-              (long long)t, err);
+      fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n", (long long)t,
+              err);
     char *text = line ? json_dumps(line, JSON_COMPACT) : NULL;
     json_decref(line);
     int sent = lam__send(res, k, LAM__MSG_RESULT, text);
@@ -228,7 +227,7 @@ typedef struct lam__pool {
   double used_mb;         /* predicted MB of the running tasks */
   double t_start, t_last; /* monotonic ms: run start, last progress line */
   int tty;
-  int progress_open;      /* a \r line is on the terminal */
+  int progress_open; /* a \r line is on the terminal */
 } lam__pool;
 
 static void lam__progress_clear(lam__pool *p) {
@@ -250,8 +249,8 @@ static void lam__progress(lam__pool *p, int force) {
     snprintf(eta, sizeof eta, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
   }
   fprintf(stderr, "%slamina run: %lld/%lld tasks, %lld failed, %.2f tasks/s, ETA %s%s",
-          p->tty ? "\r\033[K" : "", (long long)done, (long long)p->n,
-          (long long)p->st->failed, rate, eta, p->tty ? "" : "\n");
+          p->tty ? "\r\033[K" : "", (long long)done, (long long)p->n, (long long)p->st->failed,
+          rate, eta, p->tty ? "" : "\n");
   p->progress_open = p->tty;
   fflush(stderr);
 }
@@ -261,7 +260,10 @@ static void lam__finish(lam__pool *p, int64_t k, json_t *line) {
   p->state[k] = LAM__DONE;
   const char *status = json_string_value(json_object_get(line, "status"));
   int ok = status && !strcmp(status, "ok");
-  if (ok) p->st->done++; else p->st->failed++;
+  if (ok)
+    p->st->done++;
+  else
+    p->st->failed++;
   if (lam_report_append(p->rep, line) != 0) {
     lam__progress_clear(p);
     fprintf(stderr, "lamina run: cannot append to the report: %s\n", strerror(errno));
@@ -274,16 +276,12 @@ static void lam__finish(lam__pool *p, int64_t k, json_t *line) {
             json_string_value(json_object_get(line, "error")));
   }
   if (p->o->progress == LAM_PROGRESS_JSON) {
-    json_t *ev = json_pack("{s:s,s:O,s:s,s:O,s:I,s:I,s:I}", "event", "task", "task",
-                           json_object_get(line, "task"), "status", ok ? "ok" : "failed",
-                           "error", json_object_get(line, "error"), "done",
-                           (json_int_t)(p->st->done + p->st->failed), "failed",
-                           (json_int_t)p->st->failed, "total", (json_int_t)p->n);
-    char *text = ev ? json_dumps(ev, JSON_COMPACT) : NULL;
-    if (text) printf("%s\n", text);
-    fflush(stdout);
-    free(text);
-    json_decref(ev);
+    json_t *ev =
+        json_pack("{s:s,s:O,s:s,s:O,s:I,s:I,s:I}", "event", "task", "task",
+                  json_object_get(line, "task"), "status", ok ? "ok" : "failed", "error",
+                  json_object_get(line, "error"), "done", (json_int_t)(p->st->done + p->st->failed),
+                  "failed", (json_int_t)p->st->failed, "total", (json_int_t)p->n);
+    lam_report_event(ev);
   }
   lam__progress(p, 0);
 }
@@ -300,8 +298,8 @@ static void lam__fail(lam__pool *p, int64_t k, int worker, const char *fmt, ...)
   va_start(ap, fmt);
   vsnprintf(r.error, sizeof r.error, fmt, ap);
   va_end(ap);
-  lam_run_extra x = {.worker = worker, .peak_mb = -1, .finished = lam__unix_now(),
-                     .shard = p->o->shard};
+  lam_run_extra x = {
+      .worker = worker, .peak_mb = -1, .finished = lam__unix_now(), .shard = p->o->shard};
   json_t *line = lam_report_line(p->j, k >= 0 ? p->todo[k] : -1, &r, &x);
   if (k >= 0 && line) lam__finish(p, k, line);
   json_decref(line);
@@ -339,8 +337,8 @@ static int lam__spawn(lam__pool *p, int slot) {
   }
   close(cmd[0]);
   close(res[1]);
-  p->w[slot] = (lam__worker){.pid = pid, .cmd = cmd[1], .res = res[0], .task = LAM__IDLE,
-                             .mem = 0, .ready = 0};
+  p->w[slot] = (lam__worker){
+      .pid = pid, .cmd = cmd[1], .res = res[0], .task = LAM__IDLE, .mem = 0, .ready = 0};
   return 0;
 }
 
@@ -369,7 +367,8 @@ static void lam__describe_status(int status, char *buf, size_t n) {
 
 /* The next pending entry that fits the memory budget, or -1. */
 static int64_t lam__pick(lam__pool *p) {
-  while (p->next < p->n && p->state[p->next] != LAM__PENDING) p->next++;
+  while (p->next < p->n && p->state[p->next] != LAM__PENDING)
+    p->next++;
   for (int64_t k = p->next; k < p->n; k++) {
     if (p->state[k] != LAM__PENDING) continue;
     double m = lam_job_task_mem_mb(p->j, p->todo[k]);
@@ -419,8 +418,7 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
       fprintf(stderr, "lamina run: prepare phase: worker %d (pid %d) %s\n", slot, (int)pid, why);
       *prepare_state = -1;
     } else if (k != LAM__IDLE) {
-      lam__fail(p, k, slot, "worker %d (pid %d) %s while running the task", slot, (int)pid,
-                why);
+      lam__fail(p, k, slot, "worker %d (pid %d) %s while running the task", slot, (int)pid, why);
     }
     return 0; /* the slot is refilled by the main loop when work remains */
   }
@@ -461,8 +459,15 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
 int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_pool_opts *o,
                  lam_report *rep, lam_summary *sum, lam_pool_stats *st) {
   memset(st, 0, sizeof *st);
-  lam__pool p = {.j = j, .todo = todo, .n = n, .o = o, .rep = rep, .sum = sum, .st = st,
-                 .tty = isatty(2), .t_start = lam__now_ms()};
+  lam__pool p = {.j = j,
+                 .todo = todo,
+                 .n = n,
+                 .o = o,
+                 .rep = rep,
+                 .sum = sum,
+                 .st = st,
+                 .tty = isatty(2),
+                 .t_start = lam__now_ms()};
   p.t_last = p.t_start;
   p.state = calloc(n > 0 ? (size_t)n : 1, 1);
   p.nw = o->workers > 0 ? o->workers : 1;
@@ -483,7 +488,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   sa.sa_handler = lam__on_signal;
   sigemptyset(&sa.sa_mask);
   lam__last_signal = 0;
-  for (int s = 0; s < 3; s++) sigaction(sigs[s], &sa, &old[s]);
+  for (int s = 0; s < 3; s++)
+    sigaction(sigs[s], &sa, &old[s]);
   struct sigaction ign = {.sa_handler = SIG_IGN}, oldpipe;
   sigaction(SIGPIPE, &ign, &oldpipe); /* a dead worker's pipe: EPIPE, not death */
 
@@ -499,7 +505,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   /* prepare_state: 0 running or not needed yet, 1 done, -1 failed */
   int prepare_state = o->prepare ? 0 : 1;
   int64_t pending = 0;
-  for (int64_t k = 0; k < n; k++) pending += p.state[k] == LAM__PENDING;
+  for (int64_t k = 0; k < n; k++)
+    pending += p.state[k] == LAM__PENDING;
   if (o->prepare || pending > 0) {
     int nw = (int)(pending < p.nw ? (pending > 0 ? pending : 1) : p.nw);
     for (int s = 0; s < nw; s++)
@@ -514,7 +521,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
     if (fatal || abandon) break;
     if (prepare_state < 0) stopping = 1;
     int running = 0;
-    for (int s = 0; s < p.nw; s++) running += p.w[s].pid > 0 && p.w[s].task != LAM__IDLE;
+    for (int s = 0; s < p.nw; s++)
+      running += p.w[s].pid > 0 && p.w[s].task != LAM__IDLE;
     if (!stopping && prepare_state == 1) {
       for (int s = 0; s < p.nw && !fatal; s++) {
         if (p.w[s].pid > 0 && p.w[s].task != LAM__IDLE) continue;
@@ -554,7 +562,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
       char buf[64];
       int got = 0;
       ssize_t rd;
-      while ((rd = read(lam__sigpipe[0], buf, sizeof buf)) > 0) got += (int)rd;
+      while ((rd = read(lam__sigpipe[0], buf, sizeof buf)) > 0)
+        got += (int)rd;
       for (int g = 0; g < got && !abandon; g++) {
         lam__progress_clear(&p);
         if (!stopping) {
@@ -584,11 +593,13 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
     if (busy && p.w[s].task >= 0) st->abandoned++;
     lam__reap(&p.w[s], busy);
   }
-  for (int64_t k = 0; k < n; k++) st->not_run += p.state[k] != LAM__DONE;
+  for (int64_t k = 0; k < n; k++)
+    st->not_run += p.state[k] != LAM__DONE;
   st->fatal = fatal;
   lam__progress(&p, 1);
   if (p.progress_open) fputc('\n', stderr);
-  for (int s = 0; s < 3; s++) sigaction(sigs[s], &old[s], NULL);
+  for (int s = 0; s < 3; s++)
+    sigaction(sigs[s], &old[s], NULL);
   sigaction(SIGPIPE, &oldpipe, NULL);
   close(lam__sigpipe[0]);
   close(lam__sigpipe[1]);

@@ -11,7 +11,9 @@
 #include <unistd.h>
 
 /* JSON has no NaN/Inf: unknown or non-finite numbers become null. */
-static json_t *lam__num(double v) { return isfinite(v) ? json_real(v) : json_null(); }
+static json_t *lam__num(double v) {
+  return isfinite(v) ? json_real(v) : json_null();
+}
 
 json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
                         const lam_run_extra *x) {
@@ -19,7 +21,8 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   if (!l || !ms || !outs) goto oom;
   const char *const *paths = NULL;
   int nout = t >= 0 ? lam_job_task_outputs(j, t, &paths) : lam_job_prepare_outputs(j, &paths);
-  for (int k = 0; k < nout; k++) json_array_append_new(outs, json_string(paths[k]));
+  for (int k = 0; k < nout; k++)
+    json_array_append_new(outs, json_string(paths[k]));
   for (int s = 0; s < LAM_STAGE_COUNT; s++)
     json_object_set_new(ms, lam_stage_names[s], lam__num(res->stage_ms[s]));
   json_object_set_new(ms, "total", lam__num(x->wall_ms));
@@ -133,7 +136,8 @@ void lam_summary_add(lam_summary *s, const json_t *line) {
     s->failed++;
   }
   json_t *ms = json_object_get(line, "ms");
-  for (int k = 0; k < LAM_STAGE_COUNT; k++) s->stage_ms[k] += lam__get(ms, lam_stage_names[k]);
+  for (int k = 0; k < LAM_STAGE_COUNT; k++)
+    s->stage_ms[k] += lam__get(ms, lam_stage_names[k]);
   double total = lam__get(ms, "total"), fin = lam__get(line, "finished");
   s->task_ms += total;
   double peak = lam__get(line, "peak_mb");
@@ -156,13 +160,15 @@ static int64_t lam__not_run(const lam_summary *s) {
 
 void lam_summary_print(const lam_summary *s, double wall_s, FILE *f) {
   double wall = lam__wall(s, wall_s), stages = 0;
-  for (int k = 0; k < LAM_STAGE_COUNT; k++) stages += s->stage_ms[k];
+  for (int k = 0; k < LAM_STAGE_COUNT; k++)
+    stages += s->stage_ms[k];
   fprintf(f, "tasks       %lld ok, %lld failed, %lld skipped (done before), %lld not run",
           (long long)s->ok, (long long)s->failed, (long long)s->skipped,
           (long long)lam__not_run(s));
   if (s->total > 0) fprintf(f, " (of %lld)", (long long)s->total);
   fputc('\n', f);
-  fprintf(f, "throughput  %.3f meshes/s, %.4g triangles/s over %.2f s wall; peak %.0f MB per task\n",
+  fprintf(f,
+          "throughput  %.3f meshes/s, %.4g triangles/s over %.2f s wall; peak %.0f MB per task\n",
           wall > 0 ? s->ok / wall : 0.0, wall > 0 ? (double)s->triangles / wall : 0.0, wall,
           s->peak_mb);
   if (s->prepare_ms > 0)
@@ -182,20 +188,28 @@ json_t *lam_summary_json(const lam_summary *s, double wall_s) {
   json_t *share = json_object();
   for (int k = 0; k < LAM_STAGE_COUNT; k++)
     json_object_set_new(share, lam_stage_names[k], json_real(s->stage_ms[k] * 1e-3));
-  return json_pack("{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:f,s:f,s:f,s:o}", "event", "summary",
-                   "total", (json_int_t)s->total, "ok", (json_int_t)s->ok, "failed",
-                   (json_int_t)s->failed, "skipped", (json_int_t)s->skipped, "not_run",
-                   (json_int_t)lam__not_run(s), "triangles", (json_int_t)s->triangles,
-                   "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "meshes_per_s", wall > 0 ? s->ok / wall : 0.0,
-                   "triangles_per_s", wall > 0 ? (double)s->triangles / wall : 0.0,
-                   "peak_mb", s->peak_mb, "stage_s", share);
+  return json_pack(
+      "{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:f,s:f,s:f,s:o}", "event", "summary", "total",
+      (json_int_t)s->total, "ok", (json_int_t)s->ok, "failed", (json_int_t)s->failed, "skipped",
+      (json_int_t)s->skipped, "not_run", (json_int_t)lam__not_run(s), "triangles",
+      (json_int_t)s->triangles, "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "meshes_per_s",
+      wall > 0 ? s->ok / wall : 0.0, "triangles_per_s",
+      wall > 0 ? (double)s->triangles / wall : 0.0, "peak_mb", s->peak_mb, "stage_s", share);
+}
+
+void lam_report_event(json_t *ev) {
+  char *text = ev ? json_dumps(ev, JSON_COMPACT) : NULL;
+  if (text) printf("%s\n", text);
+  fflush(stdout);
+  free(text);
+  json_decref(ev);
 }
 
 /* ---- merge ----------------------------------------------------------------- */
 
 typedef struct lam__entry {
-  int64_t task;  /* -1: prepare */
-  int64_t seq;   /* reading order: later lines win */
+  int64_t task; /* -1: prepare */
+  int64_t seq;  /* reading order: later lines win */
   int ok;
   json_t *line;
 } lam__entry;
@@ -206,8 +220,8 @@ static int lam__entry_cmp(const void *a, const void *b) {
   return x->seq < y->seq ? -1 : x->seq > y->seq;
 }
 
-int lam_report_merge(const char *out, const char *const *in, int nin, lam_summary *s,
-                     char *err, size_t errlen) {
+int lam_report_merge(const char *out, const char *const *in, int nin, lam_summary *s, char *err,
+                     size_t errlen) {
   lam__entry *e = NULL;
   size_t n = 0, cap = 0;
   char *buf = NULL, *hash = NULL;
@@ -230,8 +244,8 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
       json_t *l = json_loads(buf, 0, &je);
       const char *h = json_string_value(json_object_get(l, "job"));
       json_t *task = json_object_get(l, "task");
-      const char *why = !l ? je.text
-                        : !h ? "no \"job\" hash"
+      const char *why = !l                                                 ? je.text
+                        : !h                                               ? "no \"job\" hash"
                         : !(json_is_integer(task) || json_is_string(task)) ? "no \"task\""
                         : hash && strcmp(hash, h) ? "comes from another job (job hash differs)"
                                                   : NULL;
@@ -280,7 +294,8 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
   }
   for (size_t g = 0; g < n;) {
     size_t end = g, pick = g;
-    while (end < n && e[end].task == e[g].task) end++;
+    while (end < n && e[end].task == e[g].task)
+      end++;
     for (size_t k = g; k < end; k++)
       if (e[k].ok || !e[pick].ok) pick = k; /* last ok, else last */
     char *text = json_dumps(e[pick].line, JSON_COMPACT);
@@ -296,7 +311,8 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
   }
   rc = LAM_EXIT_OK;
 done:
-  for (size_t k = 0; k < n; k++) json_decref(e[k].line);
+  for (size_t k = 0; k < n; k++)
+    json_decref(e[k].line);
   free(e);
   free(buf);
   free(hash);

@@ -49,7 +49,8 @@ int lam_file_digest(const char *path, int64_t *size, uint64_t *sum) {
       memset((char *)buf + got, 0, 8 - got % 8);
       words++;
     }
-    for (size_t k = 0; k < words; k++) h[k & 3] = lam__round(h[k & 3], buf[k]);
+    for (size_t k = 0; k < words; k++)
+      h[k & 3] = lam__round(h[k & 3], buf[k]);
     total += (int64_t)got;
   }
   int bad = ferror(f);
@@ -57,7 +58,8 @@ int lam_file_digest(const char *path, int64_t *size, uint64_t *sum) {
   free(buf);
   if (bad) return -1;
   uint64_t r = (uint64_t)total * LAM__P1;
-  for (int k = 0; k < 4; k++) r = lam__round(r ^ h[k], h[k]);
+  for (int k = 0; k < 4; k++)
+    r = lam__round(r ^ h[k], h[k]);
   r ^= r >> 29;
   *size = total;
   *sum = r;
@@ -145,8 +147,7 @@ done:
   return ok;
 }
 
-int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err,
-                      size_t errlen) {
+int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err, size_t errlen) {
   const char *const *outs;
   int nout = lam__outputs(j, t, &outs);
   char *path = lam_resume_path(j, t);
@@ -167,8 +168,8 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
       goto done;
     }
     snprintf(hex, sizeof hex, "%016" PRIx64, s);
-    json_array_append_new(arr, json_pack("{s:s,s:I,s:s}", "path", outs[k], "size",
-                                         (json_int_t)sz, "sum", hex));
+    json_array_append_new(
+        arr, json_pack("{s:s,s:I,s:s}", "path", outs[k], "size", (json_int_t)sz, "sum", hex));
   }
   json_object_set_new(rec, "job", json_string(lam_job_hash(j)));
   json_object_set_new(rec, "task", json_integer(t));

@@ -57,32 +57,6 @@ static const char lam_report_help[] =
     "Exit codes: 0 every task of the job ok, 1 usage, 2 unreadable or mixed reports,\n"
     "4 some tasks failed or are missing.\n";
 
-static int lam__long(const char *s, long lo, long hi, long *out) {
-  char *end;
-  errno = 0;
-  long v = strtol(s, &end, 10);
-  if (!*s || *end || errno || v < lo || v > hi) return -1;
-  *out = v;
-  return 0;
-}
-
-static int lam__num(const char *s, double lo, double *out) {
-  char *end;
-  errno = 0;
-  double v = strtod(s, &end);
-  if (!*s || *end || errno || !(v >= lo) || v > 1e12) return -1;
-  *out = v;
-  return 0;
-}
-
-/* Usage error: message + hint on stderr, LAM_EXIT_USAGE. */
-static int lam__usage(const char *cmd, const char *fmt, const char *arg) {
-  fprintf(stderr, "lamina %s: ", cmd);
-  fprintf(stderr, fmt, arg);
-  fprintf(stderr, " (see `lamina %s --help`)\n", cmd);
-  return LAM_EXIT_USAGE;
-}
-
 /* CPUs this process may use, by the engine's rule (ctx.c); creating a
  * context starts neither OpenMP nor OpenCL. */
 static int lam__granted_threads(void) {
@@ -111,7 +85,7 @@ static int lam__run_parse(int argc, char **argv, lam__run_args *a) {
       fputs(lam_run_help, stdout);
       return -1;
     }
-    if (takes && i + 1 >= argc) return lam__usage("run", "%s needs a value", o);
+    if (takes && i + 1 >= argc) return lam_cli_usage_error("run", "%s needs a value", o);
     const char *v = takes ? argv[++i] : NULL;
     if (!strcmp(o, "--dry-run")) {
       a->dry = 1;
@@ -120,31 +94,36 @@ static int lam__run_parse(int argc, char **argv, lam__run_args *a) {
     } else if (!strcmp(o, "--quiet") || !strcmp(o, "--json")) {
       int mode = o[2] == 'q' ? LAM_PROGRESS_QUIET : LAM_PROGRESS_JSON;
       if (a->progress && a->progress != mode)
-        return lam__usage("run", "%s", "--quiet and --json exclude each other");
+        return lam_cli_usage_error("run", "--quiet and --json exclude each other");
       a->progress = mode;
     } else if (!strcmp(o, "--shard")) {
       int64_t si, sn;
-      if (lam_shard_parse(v, &si, &sn)) return lam__usage("run", "bad --shard '%s' (want I/N, 0 <= I < N)", v);
+      if (lam_shard_parse(v, &si, &sn))
+        return lam_cli_usage_error("run", "bad --shard '%s' (want I/N, 0 <= I < N)", v);
       a->shard_arg = v;
     } else if (!strcmp(o, "--workers")) {
-      if (lam__long(v, 1, 4096, &a->workers)) return lam__usage("run", "bad --workers '%s'", v);
+      if (lam_cli_parse_long(v, 1, 4096, &a->workers))
+        return lam_cli_usage_error("run", "bad --workers '%s'", v);
     } else if (!strcmp(o, "--threads")) {
-      if (lam__long(v, 1, 4096, &a->threads)) return lam__usage("run", "bad --threads '%s'", v);
+      if (lam_cli_parse_long(v, 1, 4096, &a->threads))
+        return lam_cli_usage_error("run", "bad --threads '%s'", v);
     } else if (!strcmp(o, "--memory-mb")) {
-      if (lam__num(v, 1, &a->memory_mb)) return lam__usage("run", "bad --memory-mb '%s'", v);
+      if (lam_cli_parse_double(v, &a->memory_mb) || a->memory_mb < 1)
+        return lam_cli_usage_error("run", "bad --memory-mb '%s'", v);
     } else if (!strcmp(o, "--progress-seconds")) {
-      if (lam__num(v, 0, &a->progress_s)) return lam__usage("run", "bad --progress-seconds '%s'", v);
+      if (lam_cli_parse_double(v, &a->progress_s) || a->progress_s < 0)
+        return lam_cli_usage_error("run", "bad --progress-seconds '%s'", v);
     } else if (!strcmp(o, "--report")) {
       a->report = v;
     } else if (o[0] == '-' && o[1]) {
-      return lam__usage("run", "unknown option '%s'", o);
+      return lam_cli_usage_error("run", "unknown option '%s'", o);
     } else if (a->job) {
-      return lam__usage("run", "one job file only ('%s')", o);
+      return lam_cli_usage_error("run", "one job file only ('%s')", o);
     } else {
       a->job = o;
     }
   }
-  if (!a->job) return lam__usage("run", "%s", "missing JOB");
+  if (!a->job) return lam_cli_usage_error("run", "missing JOB");
   return 0;
 }
 
@@ -196,7 +175,7 @@ int lam_cmd_run(int argc, char **argv) {
   lam_job_limits lim;
   lam_job_get_limits(j, &lim);
   int granted = lam__granted_threads();
-  int T = a.threads > 0 ? (int)a.threads
+  int T = a.threads > 0     ? (int)a.threads
           : lim.threads > 0 ? (lim.threads < granted ? lim.threads : granted)
                             : granted;
   double budget = a.memory_mb > 0 ? a.memory_mb : lim.memory_mb > 0 ? lim.memory_mb : 0;
@@ -219,7 +198,9 @@ int lam_cmd_run(int argc, char **argv) {
   const char *const *prep_out;
   int nprep = lam_job_prepare_outputs(j, &prep_out);
   int prepare = ntodo > 0 && nprep > 0 && (a.force || !lam_resume_check(j, -1, NULL));
-  long W = a.workers > 0 ? a.workers : lim.workers > 0 ? lim.workers : (ntodo < T ? (long)ntodo : T);
+  long W = a.workers > 0     ? a.workers
+           : lim.workers > 0 ? lim.workers
+                             : (ntodo < T ? (long)ntodo : T);
   if (W > T) W = T;
   if (W < 1) W = 1;
   int per = T / (int)W;
@@ -231,9 +212,12 @@ int lam_cmd_run(int argc, char **argv) {
     printf("shard %s: tasks %lld..%lld: %lld to run, %lld done before (skipped)%s\n", shard,
            (long long)lo, (long long)hi - 1, (long long)ntodo, (long long)ndone,
            a.force ? " [--force]" : "");
-    printf("pool: %ld workers x %d threads (of %d; %d CPUs granted), memory budget ", W, per,
-           T, granted);
-    if (budget > 0) printf("%.0f MB\n", budget); else printf("none\n");
+    printf("pool: %ld workers x %d threads (of %d; %d CPUs granted), memory budget ", W, per, T,
+           granted);
+    if (budget > 0)
+      printf("%.0f MB\n", budget);
+    else
+      printf("none\n");
     if (nprep > 0) printf("prepare phase: %s\n", prepare ? "runs first" : "done before");
     for (int64_t k = 0, d = 0; lo + k < hi; k++) {
       int64_t t = lo + k;
@@ -252,8 +236,7 @@ int lam_cmd_run(int argc, char **argv) {
   /* The report, then the skipped tasks' lines, then the pool. */
   const char *od = lam_job_output_dir(j);
   if (lam_mkdirs(od) != 0) {
-    fprintf(stderr, "lamina run: %s: cannot create the output folder: %s\n", od,
-            strerror(errno));
+    fprintf(stderr, "lamina run: %s: cannot create the output folder: %s\n", od, strerror(errno));
     rc = LAM_EXIT_INPUT;
     goto done;
   }
@@ -277,41 +260,39 @@ int lam_cmd_run(int argc, char **argv) {
     lam_summary_add(&sum, done[d]);
   }
   if (a.progress == LAM_PROGRESS_JSON) {
-    json_t *ev = json_pack("{s:s,s:s,s:s,s:s,s:I,s:I,s:I,s:i,s:i,s:f}", "event", "start", "job",
-                           lam_job_path(j), "report", report_path, "shard", shard, "tasks",
-                           (json_int_t)(hi - lo), "to_run", (json_int_t)ntodo, "skipped",
-                           (json_int_t)ndone, "workers", (int)W, "threads", per, "memory_mb",
-                           budget);
-    char *text = ev ? json_dumps(ev, JSON_COMPACT) : NULL;
-    if (text) printf("%s\n", text);
-    free(text);
-    json_decref(ev);
-    fflush(stdout);
+    json_t *ev =
+        json_pack("{s:s,s:s,s:s,s:s,s:I,s:I,s:I,s:i,s:i,s:f}", "event", "start", "job",
+                  lam_job_path(j), "report", report_path, "shard", shard, "tasks",
+                  (json_int_t)(hi - lo), "to_run", (json_int_t)ntodo, "skipped", (json_int_t)ndone,
+                  "workers", (int)W, "threads", per, "memory_mb", budget);
+    lam_report_event(ev);
   } else if (a.progress == LAM_PROGRESS_AUTO) {
     fprintf(stderr, "lamina run: %lld tasks (%lld done before), %ld workers x %d threads\n",
             (long long)(hi - lo), (long long)ndone, W, per);
   }
   double t0 = lam__now_ms();
   lam_pool_stats ps;
-  lam_pool_opts po = {.workers = (int)W, .threads = per, .memory_mb = budget,
-                      .progress = a.progress, .progress_s = a.progress_s, .shard = shard,
+  lam_pool_opts po = {.workers = (int)W,
+                      .threads = per,
+                      .memory_mb = budget,
+                      .progress = a.progress,
+                      .progress_s = a.progress_s,
+                      .shard = shard,
                       .prepare = prepare};
   rc = ntodo > 0 || prepare ? lam_pool_run(j, todo, ntodo, &po, rep, &sum, &ps) : LAM_EXIT_OK;
   double wall = (lam__now_ms() - t0) * 1e-3;
   if (a.progress == LAM_PROGRESS_JSON) {
     json_t *ev = lam_summary_json(&sum, wall);
     json_object_set_new(ev, "exit", json_integer(rc));
-    char *text = ev ? json_dumps(ev, JSON_COMPACT) : NULL;
-    if (text) printf("%s\n", text);
-    free(text);
-    json_decref(ev);
+    lam_report_event(ev);
   } else if (a.progress == LAM_PROGRESS_AUTO) {
     lam_summary_print(&sum, wall, stdout);
     printf("report      %s\n", report_path);
   }
   fflush(stdout);
 done:
-  for (int64_t d = 0; d < ndone; d++) json_decref(done[d]);
+  for (int64_t d = 0; d < ndone; d++)
+    json_decref(done[d]);
   free(done);
   free(todo);
   lam_report_close(rep);
@@ -326,7 +307,7 @@ int lam_cmd_validate(int argc, char **argv) {
     return LAM_EXIT_OK;
   }
   if (argc != 2 || argv[1][0] == '-')
-    return lam__usage("validate", "%s", "want exactly one JOB file");
+    return lam_cli_usage_error("validate", "want exactly one JOB file");
   char err[1200];
   lam_job *j = NULL;
   if (lam_job_load(argv[1], &j, err, sizeof err) != 0) {
@@ -347,11 +328,10 @@ int lam_cmd_report(int argc, char **argv) {
     return LAM_EXIT_OK;
   }
   if (argc < 4 || strcmp(argv[1], "merge") != 0)
-    return lam__usage("report", "%s", "want: merge OUT.jsonl IN.jsonl...");
+    return lam_cli_usage_error("report", "want: merge OUT.jsonl IN.jsonl...");
   char err[1200];
   lam_summary s;
-  int rc = lam_report_merge(argv[2], (const char *const *)argv + 3, argc - 3, &s, err,
-                            sizeof err);
+  int rc = lam_report_merge(argv[2], (const char *const *)argv + 3, argc - 3, &s, err, sizeof err);
   if (rc != LAM_EXIT_OK) {
     fprintf(stderr, "lamina report: %s\n", err);
     return rc;

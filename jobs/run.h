@@ -21,9 +21,9 @@
 
 /* Exit codes of `lamina run` beyond those of cli.h. */
 enum {
-  LAM_EXIT_TASKS = 4,     /* the run finished but some tasks failed */
-  LAM_EXIT_REQUEUE = 75   /* interrupted by a signal (EX_TEMPFAIL): run again
-                             to resume ("requeue me" for Slurm) */
+  LAM_EXIT_TASKS = 4,   /* the run finished but some tasks failed */
+  LAM_EXIT_REQUEUE = 75 /* interrupted by a signal (EX_TEMPFAIL): run again
+                           to resume ("requeue me" for Slurm) */
 };
 
 /* ---- shard.c ------------------------------------------------------------ */
@@ -36,16 +36,15 @@ void lam_shard_block(int64_t ntasks, int64_t block, int64_t b, int64_t *lo, int6
 /* Tasks [*lo, *hi) of shard i of n (0 <= i < n): the contiguous blocks
  * floor(i*nb/n) .. floor((i+1)*nb/n)-1, so the n shards are disjoint, cover
  * every task once, and differ in size by at most one block. */
-void lam_shard_range(int64_t ntasks, int64_t block, int64_t i, int64_t n, int64_t *lo,
-                     int64_t *hi);
+void lam_shard_range(int64_t ntasks, int64_t block, int64_t i, int64_t n, int64_t *lo, int64_t *hi);
 /* Parses "I/N" (0 <= I < N <= 1e6). Returns 0, or -1 on a bad value. */
 int lam_shard_parse(const char *s, int64_t *i, int64_t *n);
 
 /* The Slurm array index this process runs under. */
 typedef struct lam_shard_slurm {
-  int64_t id;     /* SLURM_ARRAY_TASK_ID: the block processed */
-  int64_t min;    /* SLURM_ARRAY_TASK_MIN, -1 when unset */
-  int64_t count;  /* SLURM_ARRAY_TASK_COUNT, -1 when unset */
+  int64_t id;    /* SLURM_ARRAY_TASK_ID: the block processed */
+  int64_t min;   /* SLURM_ARRAY_TASK_MIN, -1 when unset */
+  int64_t count; /* SLURM_ARRAY_TASK_COUNT, -1 when unset */
 } lam_shard_slurm;
 /* Returns 1 inside an array task (*s filled), 0 outside (no
  * SLURM_ARRAY_TASK_ID), -1 when a variable is not a number (message in
@@ -70,8 +69,7 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line);
 /* Writes the record of task t after its outputs: the job hash, the size and
  * checksum of every output, and the report line. Atomic (temporary file,
  * fsync, rename). Returns 0, or -1 with a message in err. */
-int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err,
-                      size_t errlen);
+int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err, size_t errlen);
 /* Removes the temporary files that writers of task t's outputs killed
  * before renaming them left behind (those whose process is gone). */
 void lam_resume_clean_temps(const lam_job *j, int64_t t);
@@ -84,11 +82,11 @@ int lam_mkdirs(const char *dir);
 
 /* What the runner adds to a task's lam_task_result in its report line. */
 typedef struct lam_run_extra {
-  int worker;          /* worker slot, -1 for tasks the parent decided */
-  double wall_ms;      /* the task from start to end in its worker */
-  double peak_mb;      /* peak resident memory of the task, -1 unknown */
-  double finished;     /* Unix time (s) when the task ended */
-  const char *shard;   /* "0/1", "3/8", "array:7" */
+  int worker;        /* worker slot, -1 for tasks the parent decided */
+  double wall_ms;    /* the task from start to end in its worker */
+  double peak_mb;    /* peak resident memory of the task, -1 unknown */
+  double finished;   /* Unix time (s) when the task ended */
+  const char *shard; /* "0/1", "3/8", "array:7" */
 } lam_run_extra;
 
 /* One report line (keys in jobs/RUNNING.md) for task t (t < 0: the prepare
@@ -107,14 +105,14 @@ void lam_report_close(lam_report *r);
 
 /* Totals over report lines, for the summary table. */
 typedef struct lam_summary {
-  int64_t total;        /* tasks planned (0 unknown) */
+  int64_t total; /* tasks planned (0 unknown) */
   int64_t ok, failed, skipped;
-  int64_t triangles;    /* of the tasks computed (not skipped) */
+  int64_t triangles; /* of the tasks computed (not skipped) */
   double stage_ms[LAM_STAGE_COUNT];
-  double task_ms;       /* sum of the computed tasks' wall times */
-  double prepare_ms;    /* the prepare phase's wall time (0: not run) */
-  double peak_mb;       /* largest peak of a task */
-  double t0, t1;        /* earliest start, latest end (Unix s) */
+  double task_ms;    /* sum of the computed tasks' wall times */
+  double prepare_ms; /* the prepare phase's wall time (0: not run) */
+  double peak_mb;    /* largest peak of a task */
+  double t0, t1;     /* earliest start, latest end (Unix s) */
 } lam_summary;
 void lam_summary_init(lam_summary *s);
 void lam_summary_add(lam_summary *s, const json_t *line);
@@ -123,32 +121,36 @@ void lam_summary_print(const lam_summary *s, double wall_s, FILE *f);
 /* The summary as a JSON object ({"event":"summary", ...}); new reference. */
 json_t *lam_summary_json(const lam_summary *s, double wall_s);
 
+/* Prints ev as one compact line on stdout (--json events) and releases it
+ * (NULL is ignored). */
+void lam_report_event(json_t *ev);
+
 /* `lamina report merge OUT IN...`: reads every line of every input (all
  * must carry one job hash), keeps per task the last successful line (else
  * the last line), writes them sorted by task to out atomically and fills
  * *s. Returns 0, or an exit code with a message "FILE:LINE: problem" in
  * err. */
-int lam_report_merge(const char *out, const char *const *in, int nin, lam_summary *s,
-                     char *err, size_t errlen);
+int lam_report_merge(const char *out, const char *const *in, int nin, lam_summary *s, char *err,
+                     size_t errlen);
 
 /* ---- pool.c ------------------------------------------------------------- */
 
 enum { LAM_PROGRESS_AUTO = 0, LAM_PROGRESS_QUIET, LAM_PROGRESS_JSON };
 
 typedef struct lam_pool_opts {
-  int workers;          /* concurrent worker processes (>= 1) */
-  int threads;          /* threads per worker (>= 1) */
-  double memory_mb;     /* budget of predicted memory, 0 = none */
-  int progress;         /* LAM_PROGRESS_* */
-  double progress_s;    /* seconds between plain progress lines */
-  const char *shard;    /* report label */
-  int prepare;          /* run lam_job_prepare_run first */
+  int workers;       /* concurrent worker processes (>= 1) */
+  int threads;       /* threads per worker (>= 1) */
+  double memory_mb;  /* budget of predicted memory, 0 = none */
+  int progress;      /* LAM_PROGRESS_* */
+  double progress_s; /* seconds between plain progress lines */
+  const char *shard; /* report label */
+  int prepare;       /* run lam_job_prepare_run first */
 } lam_pool_opts;
 
 typedef struct lam_pool_stats {
   int64_t done, failed, abandoned, not_run;
-  int interrupted;      /* a signal stopped the run */
-  int fatal;            /* a worker could not start (message printed) */
+  int interrupted; /* a signal stopped the run */
+  int fatal;       /* a worker could not start (message printed) */
 } lam_pool_stats;
 
 /* Runs tasks todo[0..n) on o->workers forked workers, appending one line per

@@ -4,7 +4,7 @@ target_link_libraries(test_job PRIVATE lamina_jobs)
 # The runner against a fake job (fake_job.c implements jobs/job.h), so its
 # tests need no real job and cannot pick up job.c from lamina_jobs.
 find_library(LAM_TEST_JANSSON jansson REQUIRED)
-set(LAM_RUNNER_SOURCES run.c pool.c report.c shard.c resume.c)
+set(LAM_RUNNER_SOURCES run.c pool.c report.c shard.c resume.c args.c cli_common.c)
 list(TRANSFORM LAM_RUNNER_SOURCES PREPEND ${CMAKE_SOURCE_DIR}/jobs/)
 lam_test(test_runner test_runner.c fake_job.c ${LAM_RUNNER_SOURCES})
 target_link_libraries(test_runner PRIVATE ${LAM_TEST_JANSSON})

@@ -23,8 +23,7 @@
 #include <time.h>
 #include <unistd.h>
 
-const char *const lam_stage_names[LAM_STAGE_COUNT] = {"io", "kernels", "factor", "solve",
-                                                      "other"};
+const char *const lam_stage_names[LAM_STAGE_COUNT] = {"io", "kernels", "factor", "solve", "other"};
 
 struct lam_job {
   char *path, *outdir, *log, hash[17];
@@ -64,10 +63,10 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   double mem = 10;
   int sleep_ms = 0, prepare = 0;
   json_t *lim = NULL;
-  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?b,s?s,s?o}",
-                     "tasks", &n, "output", &outdir, "block", &block, "mem_mb", &mem, "fail",
-                     &j->fail, "crash", &j->crash, "big", &j->big, "sleep_ms", &sleep_ms,
-                     "slow", &j->slow, "prepare", &prepare, "log", &log, "limits", &lim) ||
+  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?b,s?s,s?o}", "tasks", &n,
+                     "output", &outdir, "block", &block, "mem_mb", &mem, "fail", &j->fail, "crash",
+                     &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow", &j->slow, "prepare",
+                     &prepare, "log", &log, "limits", &lim) ||
       n < 0) {
     snprintf(err, errlen, "%s: %s", path, n < 0 ? "tasks: negative" : je.text);
     json_decref(root);
@@ -81,7 +80,10 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   char dir[PATH_MAX], full[PATH_MAX + 64];
   snprintf(dir, sizeof dir, "%s", path);
   char *slash = strrchr(dir, '/');
-  if (slash) *slash = 0; else strcpy(dir, ".");
+  if (slash)
+    *slash = 0;
+  else
+    strcpy(dir, ".");
   j->path = strdup(path);
   snprintf(full, sizeof full, "%s/%s", dir, outdir);
   j->outdir = strdup(full);
@@ -93,7 +95,8 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   /* The hash of the file's bytes: any edit invalidates resumed outputs. */
   char *text = json_dumps(root, JSON_SORT_KEYS | JSON_COMPACT);
   uint64_t h = 1469598103934665603ull;
-  for (const char *c = text; *c; c++) h = (h ^ (unsigned char)*c) * 1099511628211ull;
+  for (const char *c = text; *c; c++)
+    h = (h ^ (unsigned char)*c) * 1099511628211ull;
   free(text);
   snprintf(j->hash, sizeof j->hash, "%016llx", (unsigned long long)h);
   j->inputs = calloc((size_t)n + 1, sizeof *j->inputs);
@@ -113,20 +116,35 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
 
 void lam_job_free(lam_job *j) {
   if (!j) return;
-  for (int64_t t = 0; t < j->n; t++) free(j->inputs[t]), free(j->outputs[t]);
+  for (int64_t t = 0; t < j->n; t++)
+    free(j->inputs[t]), free(j->outputs[t]);
   free(j->inputs), free(j->outputs), free(j->prep_out);
   json_decref(j->fail), json_decref(j->crash), json_decref(j->big), json_decref(j->slow);
   free(j->path), free(j->outdir), free(j->log);
   free(j);
 }
 
-const char *lam_job_path(const lam_job *j) { return j->path; }
-const char *lam_job_hash(const lam_job *j) { return j->hash; }
-const char *lam_job_output_dir(const lam_job *j) { return j->outdir; }
-int64_t lam_job_ntasks(const lam_job *j) { return j->n; }
-int64_t lam_job_block_size(const lam_job *j) { return j->block; }
-void lam_job_get_limits(const lam_job *j, lam_job_limits *l) { *l = j->lim; }
-const char *lam_job_task_input(const lam_job *j, int64_t t) { return j->inputs[t]; }
+const char *lam_job_path(const lam_job *j) {
+  return j->path;
+}
+const char *lam_job_hash(const lam_job *j) {
+  return j->hash;
+}
+const char *lam_job_output_dir(const lam_job *j) {
+  return j->outdir;
+}
+int64_t lam_job_ntasks(const lam_job *j) {
+  return j->n;
+}
+int64_t lam_job_block_size(const lam_job *j) {
+  return j->block;
+}
+void lam_job_get_limits(const lam_job *j, lam_job_limits *l) {
+  *l = j->lim;
+}
+const char *lam_job_task_input(const lam_job *j, int64_t t) {
+  return j->inputs[t];
+}
 int lam_job_task_outputs(const lam_job *j, int64_t t, const char *const **paths) {
   *paths = (const char *const *)&j->outputs[t];
   return 1;
@@ -179,7 +197,8 @@ static int write_file(lam_job_worker *w, const char *path, int64_t t, lam_task_r
   lam__atomic a;
   if (lam__atomic_open(w->ctx, &a, path, 1) != LAM_OK) goto fail;
   /* Depends on t only, so runs of equal jobs in other folders compare. */
-  for (int k = 0; k < 200; k++) fprintf(a.fp, "task %lld line %d\n", (long long)t, k);
+  for (int k = 0; k < 200; k++)
+    fprintf(a.fp, "task %lld line %d\n", (long long)t, k);
   if (lam__atomic_commit(w->ctx, &a) != LAM_OK) goto fail;
   return LAM_OK;
 fail:
@@ -214,7 +233,8 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
     snprintf(res->error, sizeof res->error, "%s: missing (prepare phase not run)", j->prep_out);
     return res->status = LAM_EINTERNAL;
   }
-  for (int s = 0; s < LAM_STAGE_COUNT; s++) res->stage_ms[s] = s + 1;
+  for (int s = 0; s < LAM_STAGE_COUNT; s++)
+    res->stage_ms[s] = s + 1;
   res->triangles = 100 * (t + 1);
   res->residual = 1e-12;
   int st = write_file(w, j->outputs[t], t, res);

@@ -54,7 +54,8 @@ static pid_t start(const char *dir, const char *cmd, char **args) {
     char *argv[32];
     int argc = 0;
     argv[argc++] = (char *)cmd;
-    for (; args[argc - 1] && argc < 31; argc++) argv[argc] = args[argc - 1];
+    for (; args[argc - 1] && argc < 31; argc++)
+      argv[argc] = args[argc - 1];
     argv[argc] = NULL;
     int rc = !strcmp(cmd, "run") ? lam_cmd_run(argc, argv) : lam_cmd_report(argc, argv);
     fflush(NULL);
@@ -65,7 +66,8 @@ static pid_t start(const char *dir, const char *cmd, char **args) {
 
 static int finish(pid_t pid) {
   int status;
-  while (waitpid(pid, &status, 0) < 0) assert_int_equal(errno, EINTR);
+  while (waitpid(pid, &status, 0) < 0)
+    assert_int_equal(errno, EINTR);
   assert_true(WIFEXITED(status));
   return WEXITSTATUS(status);
 }
@@ -163,7 +165,8 @@ static int log_starts(const char *log, int *counts, int n, int *pids, int *npids
     total++;
     if (pids) {
       int seen = 0;
-      for (int k = 0; k < *npids; k++) seen |= pids[k] == pid;
+      for (int k = 0; k < *npids; k++)
+        seen |= pids[k] == pid;
       if (!seen && *npids < 64) pids[(*npids)++] = pid;
     }
   }
@@ -192,16 +195,18 @@ static void test_shard_cover(void **state) {
           int64_t lo, hi;
           lam_shard_range(nt, b, i, n, &lo, &hi);
           assert_true(lo <= hi);
-          assert_int_equal(lo, prev_hi); /* contiguous, in order */
+          assert_int_equal(lo, prev_hi);        /* contiguous, in order */
           assert_true(lo % b == 0 || lo == nt); /* whole blocks */
           prev_hi = hi;
-          for (int64_t t = lo; t < hi; t++) seen[t]++;
+          for (int64_t t = lo; t < hi; t++)
+            seen[t]++;
           int64_t blocks = lam_shard_nblocks(hi, b) - lam_shard_nblocks(lo, b);
           if (blocks < smin) smin = blocks;
           if (blocks > smax) smax = blocks;
         }
         assert_int_equal(prev_hi, nt);
-        for (int64_t t = 0; t < nt; t++) assert_int_equal(seen[t], 1);
+        for (int64_t t = 0; t < nt; t++)
+          assert_int_equal(seen[t], 1);
         if (nb > 0) assert_true(smax - smin <= 1); /* balanced to one block */
       }
       /* Array indices: block b is tasks [b*B, min((b+1)*B, n)), each task once. */
@@ -210,9 +215,11 @@ static void test_shard_cover(void **state) {
         int64_t lo, hi;
         lam_shard_block(nt, b, k, &lo, &hi);
         if (k >= nb) assert_int_equal(hi - lo, 0);
-        for (int64_t t = lo; t < hi; t++) seen[t]++, assert_int_equal(t / b, k);
+        for (int64_t t = lo; t < hi; t++)
+          seen[t]++, assert_int_equal(t / b, k);
       }
-      for (int64_t t = 0; t < nt; t++) assert_int_equal(seen[t], 1);
+      for (int64_t t = 0; t < nt; t++)
+        assert_int_equal(seen[t], 1);
     }
 }
 
@@ -258,7 +265,8 @@ static void test_slurm_array_block(void **state) {
   assert_int_equal(rc, 0);
   int counts[10] = {0};
   assert_int_equal(log_starts(log, counts, 10, NULL, NULL), 3);
-  for (int t = 0; t < 10; t++) assert_int_equal(counts[t], t >= 6 && t < 9);
+  for (int t = 0; t < 10; t++)
+    assert_int_equal(counts[t], t >= 6 && t < 9);
   assert_true(exists(out, "report.array-2.jsonl"));
   fx_rmdir(d);
 }
@@ -319,8 +327,8 @@ static void test_threads_split(void **state) {
   const char *cases[][3] = {{"4", "3", "1"}, {"4", "2", "2"}, {"2", "5", "1"}};
   for (int c = 0; c < 3; c++) {
     remove(log);
-    int rc = RUN(d, "run", job, "--threads", (char *)cases[c][0], "--workers",
-                 (char *)cases[c][1], "--force", "--quiet");
+    int rc = RUN(d, "run", job, "--threads", (char *)cases[c][0], "--workers", (char *)cases[c][1],
+                 "--force", "--quiet");
     assert_int_equal(rc, 0);
     FILE *f = fopen(log, "r");
     char line[2048], omp[32], pocl[1024], dirs[8][1024];
@@ -332,7 +340,8 @@ static void test_threads_split(void **state) {
       assert_string_equal(omp, cases[c][2]);
       assert_int_equal(thr, atoi(cases[c][2]));
       int k = 0;
-      while (k < ndirs && pids[k] != pid) k++;
+      while (k < ndirs && pids[k] != pid)
+        k++;
       if (k == ndirs && ndirs < 8) {
         pids[ndirs] = pid;
         snprintf(dirs[ndirs++], 1024, "%s", pocl);
@@ -342,7 +351,8 @@ static void test_threads_split(void **state) {
     int T = atoi(cases[c][0]), per = atoi(cases[c][2]);
     assert_true(ndirs * per <= T);
     for (int a = 0; a < ndirs; a++)
-      for (int b = a + 1; b < ndirs; b++) assert_string_not_equal(dirs[a], dirs[b]);
+      for (int b = a + 1; b < ndirs; b++)
+        assert_string_not_equal(dirs[a], dirs[b]);
   }
   fx_rmdir(d);
 }
@@ -370,13 +380,14 @@ static void test_resume_after_kill(void **state) {
   setup_env();
   const char *d = fx_tmpdir();
   const int n = 16;
-  char *job = job_file(d, "job.json",
-                       "{\"tasks\": 16, \"sleep_ms\": 60, \"log\": \"log.txt\", \"prepare\": true}");
+  char *job = job_file(
+      d, "job.json", "{\"tasks\": 16, \"sleep_ms\": 60, \"log\": \"log.txt\", \"prepare\": true}");
   char out[1024], log[1024];
   PATHF(out, sizeof out, "%s/out", d);
   PATHF(log, sizeof log, "%s/log.txt", d);
   pid_t pid = start(d, "run", (char *[]){job, "--workers", "2", "--threads", "2", "--quiet", NULL});
-  for (int w = 0; w < 400 && count_records(out) < 5; w++) sleep_ms(10);
+  for (int w = 0; w < 400 && count_records(out) < 5; w++)
+    sleep_ms(10);
   kill(pid, SIGKILL);
   int status;
   waitpid(pid, &status, 0);
@@ -407,7 +418,8 @@ static void test_resume_after_kill(void **state) {
   /* The killed writers' temporary files (".t3.txt.tmp-PID-SALT") are gone. */
   DIR *dir = opendir(out);
   struct dirent *e;
-  while ((e = readdir(dir))) assert_null(strstr(e->d_name, ".tmp-"));
+  while ((e = readdir(dir)))
+    assert_null(strstr(e->d_name, ".tmp-"));
   closedir(dir);
   char rep[1024];
   PATHF(rep, sizeof rep, "%s/report.jsonl", out);
@@ -455,7 +467,8 @@ static void test_sigterm(void **state) {
   PATHF(log, sizeof log, "%s/log.txt", d);
   PATHF(rep, sizeof rep, "%s/report.jsonl", out);
   pid_t pid = start(d, "run", (char *[]){job, "--workers", "2", "--threads", "2", "--quiet", NULL});
-  for (int w = 0; w < 400 && count_records(out) < 2; w++) sleep_ms(10);
+  for (int w = 0; w < 400 && count_records(out) < 2; w++)
+    sleep_ms(10);
   kill(pid, SIGTERM);
   assert_int_equal(finish(pid), LAM_EXIT_REQUEUE);
   /* Every task started was let finish and reported; the rest never ran. */
@@ -476,7 +489,8 @@ static void test_sigterm(void **state) {
                  "{\"tasks\": 4, \"sleep_ms\": 5000, \"output\": \"out2\", \"log\": \"log2.txt\"}");
   PATHF(log, sizeof log, "%s/log2.txt", d);
   pid = start(d, "run", (char *[]){job, "--workers", "2", "--threads", "2", "--quiet", NULL});
-  for (int w = 0; w < 500 && log_starts(log, counts, 12, NULL, NULL) < 2; w++) sleep_ms(10);
+  for (int w = 0; w < 500 && log_starts(log, counts, 12, NULL, NULL) < 2; w++)
+    sleep_ms(10);
   double t0 = lam__now_ms();
   kill(pid, SIGINT);
   char errf[1024];
@@ -492,7 +506,8 @@ static void test_sigterm(void **state) {
   assert_int_equal(finish(pid), LAM_EXIT_REQUEUE);
   assert_true(lam__now_ms() - t0 < 3000);
   PATHF(out, sizeof out, "%s/out2", d);
-  for (int t = 0; t < 4; t++) assert_false(output_ok(out, t));
+  for (int t = 0; t < 4; t++)
+    assert_false(output_ok(out, t));
   fx_rmdir(d);
 }
 
