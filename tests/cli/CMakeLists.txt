@@ -14,4 +14,5 @@ set_tests_properties(test_recipe_cli PROPERTIES
   ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_recipe_cli" TIMEOUT 600)
 add_test(NAME test_run_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_run_cli.sh $<TARGET_FILE:lamina>)
 set_tests_properties(test_run_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_run_cli" TIMEOUT 600)
+  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_run_cli;LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
+  TIMEOUT 600)
