@@ -3,12 +3,12 @@
  * only into test_runner. Job file (JSON, relative paths against its folder):
  *   {"tasks": N, "output": DIR, "block": B, "mem_mb": M,
  *    "fail": [t...], "crash": [t...], "big": [t...] (predicts 1e6 MB),
- *    "sleep_ms": S, "slow": [t...] (only these sleep; default all),
- *    "prepare": true, "log": FILE (per task run: "S t PID OMP POCL THREADS NS" at
- *    its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time),
- *    "limits": {"threads": T, "workers": W, "memory_mb": M}}
- * Task t writes DIR/t<t>.txt; with "prepare", DIR/prepared.txt first (the
- * tasks fail without it). */
+ *    "sleep_ms": S, "slow": [t...] (only these sleep; default all; S < 0:
+ *    lam_job_worker_new fails),
+ *    "prepare": 1 (2: the prepare phase fails), "log": FILE (per task run: "S t PID OMP POCL
+ * THREADS NS" at its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time), "limits":
+ * {"threads": T, "workers": W, "memory_mb": M}} Task t writes DIR/t<t>.txt; with "prepare",
+ * DIR/prepared.txt first (the tasks fail without it). */
 #define _GNU_SOURCE
 #include "jobs/job.h"
 
@@ -63,7 +63,7 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   double mem = 10;
   int sleep_ms = 0, prepare = 0;
   json_t *lim = NULL;
-  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?b,s?s,s?o}", "tasks", &n,
+  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o}", "tasks", &n,
                      "output", &outdir, "block", &block, "mem_mb", &mem, "fail", &j->fail, "crash",
                      &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow", &j->slow, "prepare",
                      &prepare, "log", &log, "limits", &lim) ||
@@ -158,6 +158,10 @@ void lam_job_task_describe(const lam_job *j, int64_t t, void *stream) {
 
 int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char *err,
                        size_t errlen) {
+  if (j->sleep_ms < 0) { /* a worker that cannot start */
+    snprintf(err, errlen, "no OpenCL device found (fake)");
+    return -1;
+  }
   lam_job_worker *w = calloc(1, sizeof *w);
   if (!w || lam_ctx_new(&w->ctx, NULL) != LAM_OK) {
     snprintf(err, errlen, "out of memory");
@@ -212,6 +216,10 @@ int lam_job_prepare_outputs(const lam_job *j, const char *const **paths) {
 }
 
 int lam_job_prepare_run(lam_job_worker *w, lam_task_result *res) {
+  if (w->j->prepare == 2) {
+    snprintf(res->error, sizeof res->error, "source.off: not a mesh");
+    return res->status = LAM_EFORMAT;
+  }
   return write_file(w, w->j->prep_out, -1, res);
 }
 

@@ -380,8 +380,8 @@ static void test_resume_after_kill(void **state) {
   setup_env();
   const char *d = fx_tmpdir();
   const int n = 16;
-  char *job = job_file(
-      d, "job.json", "{\"tasks\": 16, \"sleep_ms\": 60, \"log\": \"log.txt\", \"prepare\": true}");
+  char *job = job_file(d, "job.json",
+                       "{\"tasks\": 16, \"sleep_ms\": 60, \"log\": \"log.txt\", \"prepare\": 1}");
   char out[1024], log[1024];
   PATHF(out, sizeof out, "%s/out", d);
   PATHF(log, sizeof log, "%s/log.txt", d);
@@ -448,7 +448,7 @@ static void test_resume_after_kill(void **state) {
 
   /* An edited job (new hash) recomputes everything. */
   job = job_file(d, "job.json",
-                 "{\"tasks\": 16, \"sleep_ms\": 0, \"log\": \"log.txt\", \"prepare\": true}");
+                 "{\"tasks\": 16, \"sleep_ms\": 0, \"log\": \"log.txt\", \"prepare\": 1}");
   remove(log);
   assert_int_equal(RUN(d, "run", job, "--quiet"), 0);
   assert_int_equal(log_starts(log, counts, n, NULL, NULL), n);
@@ -621,6 +621,34 @@ static void test_shards_and_merge(void **state) {
   fx_rmdir(d);
 }
 
+/* A failing prepare phase: no task runs, the report says why, exit 4; a
+ * worker that cannot start: exit 3. */
+static void test_prepare_worker_fail(void **state) {
+  (void)state;
+  setup_env();
+  const char *d = fx_tmpdir();
+  char *job = job_file(d, "job.json", "{\"tasks\": 3, \"prepare\": 2, \"log\": \"log.txt\"}");
+  char rep[1024], log[1024];
+  PATHF(rep, sizeof rep, "%s/out/report.jsonl", d);
+  PATHF(log, sizeof log, "%s/log.txt", d);
+  assert_int_equal(RUN(d, "run", job, "--quiet"), LAM_EXIT_TASKS);
+  assert_int_equal(access(log, F_OK), -1); /* no task started */
+  json_t *r = read_report(rep);
+  assert_int_equal(json_array_size(r), 1);
+  assert_string_equal(str(json_array_get(r, 0), "task"), "prepare");
+  assert_string_equal(str(json_array_get(r, 0), "error"), "source.off: not a mesh");
+  json_decref(r);
+  /* Workers that cannot start end the run at once with exit 3. */
+  job = job_file(d, "job.json", "{\"tasks\": 3, \"sleep_ms\": -1}");
+  assert_int_equal(RUN(d, "run", job, "--quiet"), LAM_EXIT_INTERNAL);
+  char p[1024];
+  PATHF(p, sizeof p, "%s/err.txt", d);
+  char *err = slurp(p);
+  assert_non_null(strstr(err, "no OpenCL device found (fake)"));
+  free(err);
+  fx_rmdir(d);
+}
+
 static void test_dry_run_json(void **state) {
   (void)state;
   setup_env();
@@ -654,11 +682,17 @@ static void test_dry_run_json(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_shard_cover),       cmocka_unit_test(test_shard_parse_env),
-      cmocka_unit_test(test_slurm_array_block), cmocka_unit_test(test_fail_and_crash),
-      cmocka_unit_test(test_threads_split),     cmocka_unit_test(test_resume_after_kill),
-      cmocka_unit_test(test_sigterm),           cmocka_unit_test(test_memory_budget),
-      cmocka_unit_test(test_shards_and_merge),  cmocka_unit_test(test_dry_run_json),
+      cmocka_unit_test(test_shard_cover),
+      cmocka_unit_test(test_shard_parse_env),
+      cmocka_unit_test(test_slurm_array_block),
+      cmocka_unit_test(test_fail_and_crash),
+      cmocka_unit_test(test_threads_split),
+      cmocka_unit_test(test_resume_after_kill),
+      cmocka_unit_test(test_sigterm),
+      cmocka_unit_test(test_memory_budget),
+      cmocka_unit_test(test_shards_and_merge),
+      cmocka_unit_test(test_dry_run_json),
+      cmocka_unit_test(test_prepare_worker_fail),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
