@@ -201,7 +201,12 @@ int lam_cmd_run(int argc, char **argv) {
   long W = a.workers > 0     ? a.workers
            : lim.workers > 0 ? lim.workers
                              : (ntodo < T ? (long)ntodo : T);
-  if (W > T) W = T;
+  if (W > T) {
+    if (a.progress != LAM_PROGRESS_QUIET)
+      fprintf(stderr, "lamina run: note: %ld workers asked, %d threads: %d workers of 1 thread\n",
+              W, T, T);
+    W = T; /* never oversubscribe */
+  }
   if (W < 1) W = 1;
   int per = T / (int)W;
 
