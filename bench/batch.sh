@@ -8,6 +8,7 @@
 # time (target of issue 5: <= 1.5).
 #
 #   bench/batch.sh BUILD_DIR [N_TARGETS=32] [LEVEL=7]
+#   env DATASETS="A B" DOMAINS="source target" select configurations
 #
 # Datasets: CGAL's fandisk (12 946 faces) decomposed into 2 levels, targets =
 # its base deformed by N twists (`lamina deform --base-out`, PLY files); and
@@ -24,19 +25,23 @@ CGAL=$(ls -d "$B"/cgal-data/data/meshes 2>/dev/null || true)
 
 echo "# lamina batch benchmark: $N targets per dataset, $(nproc) CPUs, $(date -u +%FT%TZ)"
 # --- dataset A: fandisk + N twisted bases (files) ---
+if [[ " ${DATASETS:-A B} " == *" A "* ]]; then
 "$LAMINA" decompose "$CGAL/fandisk.off" -o A.h5 --passes 2 >/dev/null
 mkdir -p A
 for k in $(seq 1 "$N"); do
   "$LAMINA" deform A.h5 --twist "0,$((k * 3))" -o A/full.ply --base-out "A/t$k.ply" >/dev/null
 done
 rm -f A/full.ply
+fi
 # --- dataset B: builtin bumpy sphere ---
+if [[ " ${DATASETS:-A B} " == *" B "* ]]; then
 cat >mkB.json <<EOF
 {"inputs": ["builtin:bumpy_sphere:$L"], "steps": [{"kind": "rebuild"}],
  "output": {"dir": "B", "pattern": "src.ply"}}
 EOF
 "$LAMINA" run mkB.json --quiet
 "$LAMINA" decompose B/src.ply -o B.h5 --passes 2 >/dev/null
+fi
 
 job() { # name source inputs-json domain
   cat >"$1.json" <<EOF
@@ -51,8 +56,8 @@ for d in source target; do job "A-$d" A.h5 "$inA" $d; job "B-$d" B.h5 "$inB" $d;
 
 printf '%-10s %-7s %9s %3s %8s %8s %11s %6s %8s %7s %6s %6s %8s\n' dataset domain faces W \
   wall_s mesh/s tri/s io% kernels% factor% solve% other% wall*W/fs
-for ds in A B; do
-  for d in source target; do
+for ds in ${DATASETS:-A B}; do
+  for d in ${DOMAINS:-source target}; do
     "$LAMINA" run "$ds-$d.json" --workers 2 --threads 2 --force --quiet  # warm-up
     for w in 1 2; do
       "$LAMINA" run "$ds-$d.json" --workers $w --threads 2 --force --json --report "r.jsonl" >ev.jsonl
