@@ -24,6 +24,8 @@ PACKAGES=(
   libeigen3-dev                             # solver comparators in bench/ only
   libcgal-demo                              # CGAL's real meshes for tests/benches
 )
+# The test suite also starts a real single-node Slurm (tests/slurm/).
+TEST_PACKAGES=(slurm-wlm munge)
 
 log() { printf '== %s\n' "$*" >&2; }
 
@@ -34,9 +36,9 @@ as_root() {
   fi
 }
 
-deps() {
+deps() { # extra packages...
   local missing=()
-  for p in "${PACKAGES[@]}"; do
+  for p in "${PACKAGES[@]}" "$@"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   if [ ${#missing[@]} -gt 0 ]; then
@@ -64,9 +66,10 @@ configure_build() { # dir, extra cmake args...
   cmake --build "$dir" -j"$JOBS"
 }
 
-run_tests() { # dir
+run_tests() { # dir, extra ctest args...
   # Each test has its own PoCL cache (set in tests/CMakeLists.txt).
-  ctest --test-dir "$1" -j"$JOBS" --output-on-failure --timeout 900
+  local dir=$1; shift
+  ctest --test-dir "$dir" -j"$JOBS" --output-on-failure --timeout 900 "$@"
 }
 
 cmd=${1:-demo}
@@ -92,7 +95,7 @@ case "$cmd" in
     log "outputs in $D/"
     ;;
   test)
-    deps
+    if [ "${LAMINA_SKIP_SLURM:-}" = 1 ]; then deps; else deps "${TEST_PACKAGES[@]}"; fi
     log "release build (-Werror)"
     configure_build build -DLAM_WERROR=ON
     run_tests build
@@ -101,7 +104,7 @@ case "$cmd" in
     ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1} \
     LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0} \
     UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1} \
-      run_tests build-asan
+      run_tests build-asan -LE slurm   # the Slurm test runs once, in the release build
     log "all tests passed in both builds"
     ;;
   *) echo "usage: $0 demo|test|build|deps" >&2; exit 1 ;;

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# submit.sh — submit a lamina job to Slurm as an array job (one array index
+# per block of the job's manifest) plus a reduce job that merges the reports.
+#
+#   jobs/slurm/submit.sh JOB.json [--array LIST] [--wait] [-- SBATCH_OPTIONS...]
+#
+#   --array LIST   only these array indices (e.g. 3,7-9: resubmit failed
+#                  blocks; an index always means the same block of tasks)
+#   --wait         wait for the reduce job; exit with its exit code
+#   SBATCH_OPTIONS go to the array job (e.g. --cpus-per-task=4 --time=4:00:00
+#                  --partition=big); they override array.sbatch's defaults
+#
+# Environment: LAMINA = the lamina binary (default: `lamina` on PATH).
+# Prints the two job ids ("array JOBID", "reduce JOBID").
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+LAMINA=${LAMINA:-lamina}
+export LAMINA
+
+job="" array="" wait=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --array) array=${2:?--array needs a list}; shift 2 ;;
+    --wait) wait=1; shift ;;
+    --) shift; break ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -*) echo "submit.sh: unknown option '$1'" >&2; exit 1 ;;
+    *) [ -z "$job" ] || { echo "submit.sh: one job file only" >&2; exit 1; }; job=$1; shift ;;
+  esac
+done
+[ -n "$job" ] || { echo "usage: submit.sh JOB.json [--array LIST] [--wait] [-- SBATCH_OPTIONS...]" >&2; exit 1; }
+
+# Validate first (nothing is submitted for a bad job); `lamina validate`
+# prints the block count as "(Slurm: --array=0-N)" and the output folder.
+plan=$("$LAMINA" validate "$job") || exit $?
+full=$(sed -n 's/.*(Slurm: --array=\([0-9-]*\)).*/\1/p' <<<"$plan")
+outdir=$(sed -n 's/.*; outputs under \(.*\)$/\1/p' <<<"$plan")
+if [ -z "$full" ] || [ -z "$outdir" ]; then
+  echo "submit.sh: cannot read the block count from: $plan" >&2
+  exit 3
+fi
+mkdir -p "$outdir/slurm"
+job_abs=$(cd "$(dirname "$job")" && pwd)/$(basename "$job")
+
+arr=$(sbatch --parsable --array="${array:-$full}" \
+        --output="$outdir/slurm/%A_%a.out" "$@" "$here/array.sbatch" "$job_abs")
+arr=${arr%%;*}
+echo "array $arr"
+red_opts=(--parsable --dependency="afterany:$arr" --output="$outdir/slurm/reduce-%j.out")
+[ "$wait" = 1 ] && red_opts+=(--wait)
+set +e
+red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir")
+rc=$?
+set -e
+echo "reduce ${red%%;*}"
+exit $rc
