@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# test_slurm.sh LAMINA — a job run as a Slurm array on a real single-node
+# cluster started here (tests/slurm/cluster.sh): submit through
+# jobs/slurm/submit.sh --wait, then check the merged report covers every task
+# exactly once, all ok, and that resubmitting one array index processes exactly
+# that block again (recomputing only what is missing). LAMINA_SKIP_SLURM=1 skips (exit 77); a cluster that does not
+# start fails the test with the daemons' logs.
+set -euo pipefail
+LAMINA=$(cd "$(dirname "$1")" && pwd)/$(basename "$1")
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+if [ "${LAMINA_SKIP_SLURM:-}" = 1 ]; then
+  echo "test_slurm: skipped (LAMINA_SKIP_SLURM=1)"
+  exit 77
+fi
+
+work=$(mktemp -d "${TMPDIR:-/tmp}/lamina-slurm.XXXXXX")
+chmod 755 "$work"
+cleanup() {
+  "$here/cluster.sh" stop "$work/cluster" || true
+  [ "${KEEP:-}" = 1 ] || rm -rf "$work"
+}
+trap cleanup EXIT
+fail() {
+  echo "test_slurm: FAIL: $*" >&2
+  for f in "$work"/out/slurm/*.out; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 20 "$f" >&2; }; done
+  "$here/cluster.sh" logs "$work/cluster"
+  exit 1
+}
+
+eval "$("$here/cluster.sh" start "$work/cluster")" || fail "the cluster did not start"
+echo "test_slurm: cluster up ($SLURM_CONF)"
+
+# 7 compatible targets in blocks of 2 => array indices 0-3 (the last block short).
+cat >"$work/job.json" <<JOB
+{
+  "description": "Slurm integration test: re-target a decomposed bumpy sphere onto 7 targets",
+  "source": {"mesh": "builtin:bumpy_sphere:3", "decompose": ["implicit:t=1", "implicit:t=4"]},
+  "inputs": ["builtin:sphere:3@twist=10", "builtin:sphere:3@twist=20", "builtin:sphere:3@twist=30",
+             "builtin:sphere:3@taper=0.8", "builtin:sphere:3@taper=1.2", "builtin:sphere:3@bend=40",
+             "builtin:sphere:3@scale=2"],
+  "steps": [{"kind": "retarget", "variants": [{"name": "full"}, {"name": "coarse", "levels": [0]}]}],
+  "output": {"dir": "out", "pattern": "{stem}.{variant}.ply"},
+  "block_size": 2
+}
+JOB
+export LAMINA
+"$LAMINA" validate "$work/job.json" | grep -q -- '--array=0-3' || fail "validate does not plan 4 blocks"
+
+rc=0
+"$root/jobs/slurm/submit.sh" "$work/job.json" --wait -- --cpus-per-task=1 --mem-per-cpu=1G || rc=$?
+[ "$rc" = 0 ] || fail "the reduce job exited with $rc"
+
+rep="$work/out/report.jsonl"
+[ -f "$rep" ] || fail "no merged report"
+# one line per task (plus the once-per-run "prepare" line of the source)
+n=$(grep -c '"task": *[0-9]' "$rep" || true)
+[ "$n" = 7 ] || fail "merged report has $n task lines, want 7"
+tasks=$(sed -n 's/.*"task": *\([0-9][0-9]*\).*/\1/p' "$rep" | sort -n | tr '\n' ' ')
+[ "$tasks" = "0 1 2 3 4 5 6 " ] || fail "tasks in the merged report: $tasks"
+bad=$(grep -v '"status": *"ok"' "$rep" || true)
+[ -z "$bad" ] || fail "failed tasks: $bad"
+for a in 0 1 2 3; do
+  [ -f "$work/out/report.array-$a.jsonl" ] || fail "no report of array index $a"
+done
+for f in "$work"/out/sphere_3_*.full.ply "$work"/out/sphere_3_*.coarse.ply; do [ -s "$f" ] || fail "missing output $f"; done
+[ "$(ls "$work"/out/sphere_3_*.ply | wc -l)" = 14 ] || fail "want 14 outputs"
+
+# Resubmit only index 2 after removing one of its outputs: block 2 = tasks 4, 5.
+rm "$work/out/sphere_3_taper_1.2.full.ply"
+"$root/jobs/slurm/submit.sh" "$work/job.json" --array 2 --wait -- --cpus-per-task=1 || fail "resubmission failed"
+again=$(cat "$work/out/report.array-2.jsonl")
+grep -q '"task": *4' <<<"$again" || fail "index 2 did not process task 4 again"
+grep -q '"task": *5' <<<"$again" || fail "index 2 did not report task 5"
+[ "$(grep -c '"task": *[0-9]' <<<"$again")" = 2 ] || fail "index 2 processed other tasks: $again"
+[ -s "$work/out/sphere_3_taper_1.2.full.ply" ] || fail "the removed output was not rebuilt"
+# task 4 lost an output: recomputed; task 5's outputs verify: skipped
+grep '"task": *4' <<<"$again" | grep -q '"skipped": *false' || fail "task 4 was not recomputed"
+grep '"task": *5' <<<"$again" | grep -q '"skipped": *true' || fail "task 5 was recomputed"
+echo "test_slurm: ok (7 tasks in 4 array tasks, merged; index 2 resubmitted)"
