@@ -18,9 +18,10 @@ JOB=${1:?usage: sbatch --array=0-N array.sbatch JOB.json [lamina run options]}
 shift
 LAMINA=${LAMINA:-lamina}
 
-# PoCL must not share its kernel cache between concurrent tasks (NOTES.md).
-export POCL_CACHE_DIR="${TMPDIR:-/tmp}/lamina-pocl-${SLURM_ARRAY_JOB_ID:-$SLURM_JOB_ID}-${SLURM_ARRAY_TASK_ID:-0}"
-mkdir -p "$POCL_CACHE_DIR"
+# PoCL must not share a kernel cache between concurrent processes (NOTES.md):
+# each lamina worker locks a cache folder of its own under $POCL_CACHE_DIR
+# (else $TMPDIR), so array tasks on one node never share one and later tasks
+# find the kernels compiled.
 # Cluster file systems often refuse HDF5's file locks.
 export HDF5_USE_FILE_LOCKING=${HDF5_USE_FILE_LOCKING:-FALSE}
 
@@ -36,7 +37,6 @@ while kill -0 "$pid" 2>/dev/null; do # wait was interrupted by the trap
   rc=0
   wait "$pid" || rc=$?
 done
-rm -rf "$POCL_CACHE_DIR"
 if [ "$rc" = 75 ] && [ -n "${SLURM_ARRAY_JOB_ID:-}" ]; then
   # Requeue this array element; on restart, finished tasks are skipped.
   scontrol requeue "${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}" && exit 0
