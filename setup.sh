@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # setup.sh — one-command set-up for lamina on Debian 12.
 #
-#   ./setup.sh demo   install what is missing, build, run the main job on the
-#                     embedded default mesh
+#   ./setup.sh demo   install what is missing, build, run the main job
+#                     (jobs/examples/main.json) on embedded generated meshes
 #   ./setup.sh test   install what is missing, build twice (release with
 #                     -Werror, and ASan+UBSan) and run the whole test suite
 #                     in both
@@ -81,18 +81,12 @@ case "$cmd" in
     configure_build build
     L=./build/jobs/lamina D=build/demo
     mkdir -p "$D"
-    log "1/5 rebuild the embedded bumpy sphere through the Poisson operator (P grad S = S)"
-    "$L" rebuild -o "$D/sphere.ply"
-    log "2/5 decompose it into a base and 3 detail levels by implicit smoothing"
-    "$L" decompose "$D/sphere.ply" -o "$D/stack.h5" --passes 3
-    "$L" info "$D/stack.h5"
-    log "3/5 compose every level: the input again"
-    "$L" compose "$D/stack.h5" -o "$D/full.ply"
-    log "4/5 enhance the coarsest detail level twofold, invert the finest"
-    "$L" compose "$D/stack.h5" -o "$D/edited.ply" --weight 0=2 --invert 2
-    log "5/5 the base alone, as a VTKHDF file for ParaView"
-    "$L" compose "$D/stack.h5" -o "$D/base.hdf" --weight 0=0 --weight 1=0 --weight 2=0
-    log "outputs in $D/"
+    # The main job (jobs/examples/main.json) on embedded generated meshes:
+    # decompose -> edit levels -> deform the base -> rebuild with deforming
+    # factors -> re-target onto compatible targets -> outputs + report.
+    cp jobs/examples/main.json "$D/main.json"
+    "$L" run "$D/main.json"
+    log "outputs and report.jsonl in $D/out/main/ (the job: jobs/examples/main.json)"
     ;;
   test)
     if [ "${LAMINA_SKIP_SLURM:-}" = 1 ]; then deps; else deps "${TEST_PACKAGES[@]}"; fi
