@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # setup.sh — one-command set-up for lamina on Debian 12.
 #
-#   ./setup.sh demo   install what is missing, build, run the main job on the
-#                     embedded default mesh
+#   ./setup.sh demo   install what is missing, build, run the main job
+#                     (jobs/examples/main.json) on embedded generated meshes
 #   ./setup.sh test   install what is missing, build twice (release with
 #                     -Werror, and ASan+UBSan) and run the whole test suite
 #                     in both
@@ -24,6 +24,8 @@ PACKAGES=(
   libeigen3-dev                             # solver comparators in bench/ only
   libcgal-demo                              # CGAL's real meshes for tests/benches
 )
+# The test suite also starts a real single-node Slurm (tests/slurm/).
+TEST_PACKAGES=(slurm-wlm munge)
 
 log() { printf '== %s\n' "$*" >&2; }
 
@@ -34,9 +36,9 @@ as_root() {
   fi
 }
 
-deps() {
+deps() { # extra packages...
   local missing=()
-  for p in "${PACKAGES[@]}"; do
+  for p in "${PACKAGES[@]}" "$@"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   if [ ${#missing[@]} -gt 0 ]; then
@@ -64,9 +66,10 @@ configure_build() { # dir, extra cmake args...
   cmake --build "$dir" -j"$JOBS"
 }
 
-run_tests() { # dir
+run_tests() { # dir, extra ctest args...
   # Each test has its own PoCL cache (set in tests/CMakeLists.txt).
-  ctest --test-dir "$1" -j"$JOBS" --output-on-failure --timeout 900
+  local dir=$1; shift
+  ctest --test-dir "$dir" -j"$JOBS" --output-on-failure --timeout 900 "$@"
 }
 
 cmd=${1:-demo}
@@ -78,21 +81,15 @@ case "$cmd" in
     configure_build build
     L=./build/jobs/lamina D=build/demo
     mkdir -p "$D"
-    log "1/5 rebuild the embedded bumpy sphere through the Poisson operator (P grad S = S)"
-    "$L" rebuild -o "$D/sphere.ply"
-    log "2/5 decompose it into a base and 3 detail levels by implicit smoothing"
-    "$L" decompose "$D/sphere.ply" -o "$D/stack.h5" --passes 3
-    "$L" info "$D/stack.h5"
-    log "3/5 compose every level: the input again"
-    "$L" compose "$D/stack.h5" -o "$D/full.ply"
-    log "4/5 enhance the coarsest detail level twofold, invert the finest"
-    "$L" compose "$D/stack.h5" -o "$D/edited.ply" --weight 0=2 --invert 2
-    log "5/5 the base alone, as a VTKHDF file for ParaView"
-    "$L" compose "$D/stack.h5" -o "$D/base.hdf" --weight 0=0 --weight 1=0 --weight 2=0
-    log "outputs in $D/"
+    # The main job (jobs/examples/main.json) on embedded generated meshes:
+    # decompose -> edit levels -> deform the base -> rebuild with deforming
+    # factors -> re-target onto compatible targets -> outputs + report.
+    cp jobs/examples/main.json "$D/main.json"
+    "$L" run "$D/main.json"
+    log "outputs and report.jsonl in $D/out/main/ (the job: jobs/examples/main.json)"
     ;;
   test)
-    deps
+    if [ "${LAMINA_SKIP_SLURM:-}" = 1 ]; then deps; else deps "${TEST_PACKAGES[@]}"; fi
     log "release build (-Werror)"
     configure_build build -DLAM_WERROR=ON
     run_tests build
@@ -101,7 +98,7 @@ case "$cmd" in
     ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1} \
     LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0} \
     UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1} \
-      run_tests build-asan
+      run_tests build-asan -LE slurm   # the Slurm test runs once, in the release build
     log "all tests passed in both builds"
     ;;
   *) echo "usage: $0 demo|test|build|deps" >&2; exit 1 ;;
