@@ -102,6 +102,17 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
       snprintf(smooth_msg, sizeof smooth_msg, "step %d: %s", p, lam_errmsg(ctx));
     }
     if (regional) {
+      int32_t nmoved = 0, nin = 0;
+      for (int32_t v = 0; v < nv; v++) nmoved += moved[v];
+      for (int32_t f = 0; f < nf; f++) nin += inside[f];
+      if (!nmoved) {
+        st = LAM_ERROR(ctx, LAM_EINVAL,
+                       "step %d (%s): its region holds %d of %d triangles and no vertex that "
+                       "can move (one whose triangles are all inside, off the mesh boundary): "
+                       "is the region on the mesh?",
+                       p, lam_smoother_name(sp->smooth.kind), (int)nin, (int)nf);
+        goto cleanup;
+      }
       double *wl = lw + (size_t)(p - 1) * ((size_t)nf + 1);
       LAM_TRY(st = lam_region_weights(ctx, d0, r, wl));
       for (int32_t f = 0; f < nf; f++) {

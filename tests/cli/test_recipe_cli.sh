@@ -100,6 +100,8 @@ grep_in "closed membrane message" "$T/err" "no fixed vertex"
 printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' >"$T/tri.off"
 check "base mismatch" 2 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" $D --step poisson --step "base:file=$T/tri.off"
 grep_in "base mismatch message" "$T/err" "step 2: base has 3 vertices"
+check "empty region" 1 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" $D --step "membrane:region=sphere:9,9,9,0.1"
+grep_in "empty region message" "$T/err" "step 1 (membrane): its region holds 0 of"
 absent "nothing written on errors" "$T/e.h5"
 
 echo "test_recipe_cli: $pass passed, $fail failed"
