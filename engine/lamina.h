@@ -683,8 +683,10 @@ typedef struct lam_decompose_step {
  * m. The level of a region step carries per-triangle weights: the region's
  * (1 inside, 0 outside, smooth over its falloff band), and 1 on every
  * triangle a moved vertex touches, so a full composition still gives back
- * the input exactly. Returns as lam_smooth and lam_stack_new; LAM_EINVAL
- * for nsteps outside [1, 64]. */
+ * the input exactly; such a level is stored sparse. Returns as lam_smooth
+ * and lam_stack_new; LAM_EINVAL for nsteps outside [1, 64] or a region
+ * step with no vertex that can move (a region off the mesh);
+ * LAM_EMISMATCH / LAM_ENONFINITE for a base step's mesh. */
 int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
                   const lam_decompose_step *steps, int nsteps);
 

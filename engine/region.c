@@ -21,7 +21,7 @@
  *    than the geodesic disc.
  * VERTICES selects the triangles with all three corners listed.
  */
-#include "internal.h"
+#include "smooth_priv.h"
 
 #include <math.h>
 
@@ -82,31 +82,16 @@ static heap_item heap_pop(heap_item *h, size_t *n) {
  * triangles with in[f] != 0, or from vertex seed alone when in is NULL. */
 static int graph_distances(lam_ctx *ctx, const lam_mesh *m, const lam_topology *t,
                            const uint8_t *in, int32_t seed, double limit, double *dist) {
-  int st = LAM_OK;
   int32_t nv = m->nv;
-  /* vertex adjacency in CSR from the undirected edge list */
-  int32_t *off = lam__calloc(ctx, (size_t)nv + 1, sizeof *off, "adjacency offsets");
-  int32_t *adj = lam__alloc(ctx, 2 * (size_t)t->ne, sizeof *adj, "adjacency");
-  int32_t *cur = lam__alloc(ctx, (size_t)nv, sizeof *cur, "adjacency cursors");
+  int32_t *off = NULL, *adj = NULL;
+  int st = lam__vertex_adjacency(ctx, t, &off, &adj);
+  if (st < 0) return st;
   /* each edge relaxation pushes at most once: 2 #E + #V entries bound it */
   heap_item *h = lam__alloc(ctx, 2 * (size_t)t->ne + (size_t)nv, sizeof *h, "distance heap");
   size_t hn = 0;
-  if (!off || !adj || !cur || !h) {
+  if (!h) {
     st = LAM_ENOMEM;
     goto cleanup;
-  }
-  for (int32_t e = 0; e < t->ne; e++) {
-    off[t->E[2 * (size_t)e] + 1]++;
-    off[t->E[2 * (size_t)e + 1] + 1]++;
-  }
-  for (int32_t v = 0; v < nv; v++)
-    off[v + 1] += off[v];
-  for (int32_t v = 0; v < nv; v++)
-    cur[v] = off[v];
-  for (int32_t e = 0; e < t->ne; e++) {
-    int32_t a = t->E[2 * (size_t)e], b = t->E[2 * (size_t)e + 1];
-    adj[cur[a]++] = b;
-    adj[cur[b]++] = a;
   }
   for (int32_t v = 0; v < nv; v++)
     dist[v] = INFINITY;
@@ -139,7 +124,6 @@ static int graph_distances(lam_ctx *ctx, const lam_mesh *m, const lam_topology *
 cleanup:
   free(off);
   free(adj);
-  free(cur);
   free(h);
   return st;
 }

@@ -1,6 +1,7 @@
 /*
  * smooth_priv.h — neighbourhoods shared by the smoothers (engine/smooth.c,
- * engine/neighbors.c) and engine/decompose.c (library-internal).
+ * engine/neighbors.c), engine/decompose.c and engine/region.c
+ * (library-internal).
  */
 #ifndef LAM_SMOOTH_PRIV_H
 #define LAM_SMOOTH_PRIV_H

@@ -203,7 +203,7 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
     else if (k->type == V_NUM && lam_cli_parse_double(text, &num))
       return fail(err, len, "%s: %s=%s is not a finite number", where, key, text);
   }
-  const char *sep = j ? "." : ": ";
+  const char *sep = j ? "." : "";
   const char *kk = j ? key : "";
   lam_smooth_opts *o = &s->o;
   if (!strcmp(key, "iterations")) {
