@@ -538,6 +538,7 @@ int lam_cmd_level(int argc, char **argv) {
   lam_region reg;
   memset(&reg, 0, sizeof reg);
   int have_region = 0;
+  char spec[600]; /* ids_path points into it: it must outlive the option loop */
   lam_stack_write_opts wo = {0, 4};
   lam_cli_common c;
   lam_cli_common_init(&c);
@@ -563,7 +564,6 @@ int lam_cmd_level(int argc, char **argv) {
       if (have_region) return lam_cli_usage_error(cmd, "one region only");
       have_region = 1;
       if (++i >= argc) return lam_cli_usage_error(cmd, "%s needs a value", a);
-      char spec[600];
       double falloff = reg.falloff;
       snprintf(spec, sizeof spec, "%s:%s", a + 2, argv[i]);
       if (strlen(argv[i]) > 512 || lam_cli_parse_region(spec, &reg, &ids_path))
