@@ -58,6 +58,14 @@ else
   echo "skipping the dragon recipe: $CGAL/ChineseDragon-10kv.off missing"
 fi
 
+# recipe paths are relative to the recipe's folder; a base step and a spec
+# string inside a recipe file
+mkdir -p "$T/sub"; cp "$T/x.off" "$T/sub/b.off"
+printf '{"steps": ["implicit:t=2", {"smoother": "base", "file": "b.off", "name": "given base"}]}\n' >"$T/sub/r.json"
+check "relative base file" 0 "$LAMINA" decompose "$T/x.off" -o "$T/r.h5" $D --recipe "$T/sub/r.json"
+grep_in "base level named" "$T/out" "given base"
+roundtrip_ok "base step"
+
 # errors: usage (1) with the message naming the step, nothing written
 check "unknown smoother" 1 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" --step smoth:sigma=1
 grep_in "unknown smoother named" "$T/err" "step 1 'smoth:sigma=1': unknown smoother 'smoth'"
