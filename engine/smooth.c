@@ -120,12 +120,12 @@ static int setup_new(lam_ctx *ctx, sm_setup *s, const lam_mesh *m, const uint8_t
   for (int32_t e = 0; e < t->ne; e++) {
     int32_t a = t->E[2 * (size_t)e], b = t->E[2 * (size_t)e + 1];
     if (ecnt[e] == 1) {
-      if (ncur[a] < 2) s->curve[2 * (size_t)a + ncur[a]] = b;
-      if (ncur[b] < 2) s->curve[2 * (size_t)b + ncur[b]] = a;
+      if (ncur[a] >= 0 && ncur[a] < 2) s->curve[2 * (size_t)a + ncur[a]] = b;
+      if (ncur[b] >= 0 && ncur[b] < 2) s->curve[2 * (size_t)b + ncur[b]] = a;
       ncur[a]++;
       ncur[b]++;
     } else if (ecnt[e] > 2) {
-      ncur[a] = ncur[b] = -1000;
+      ncur[a] = ncur[b] = INT32_MIN / 2; /* stays negative: never a curve */
     }
   }
   for (int32_t v = 0; v < nv; v++) {
