@@ -528,6 +528,36 @@ static void test_decompose_steps(void **state) {
   lam_mesh_free(m);
 }
 
+/* Non-manifold and tiny inputs: every smoother with bdy = 1 either works
+ * or refuses clearly; the vertices of the non-manifold edge stay. */
+static void test_nonmanifold(void **state) {
+  (void)state;
+  lam_ctx *ctx = fx_ctx(LAM_DEVICE_C);
+  lam_mesh *ms[3] = {fx_nm_edge(), fx_nm_vertex(), fx_cone()};
+  for (int i = 0; i < 3; i++) {
+    lam_mesh *m = ms[i];
+    double *Y = malloc(sizeof(double) * 3 * (size_t)m->nv);
+    uint8_t *moved = malloc((size_t)m->nv);
+    for (int k = LAM_SMOOTH_IMPLICIT; k <= LAM_SMOOTH_THINPLATE; k++) {
+      lam_smooth_opts o;
+      lam_smooth_opts_default(&o, (lam_smoother)k);
+      o.bdy = 1;
+      int st = lam_smooth(ctx, m, &o, Y, moved);
+      if (st < 0) {
+        assert_int_equal(st, LAM_EINVAL); /* thin plate: nothing left to solve */
+        continue;
+      }
+      for (int32_t v = 0; v < m->nv; v++)
+        if (!moved[v]) assert_memory_equal(Y + 3 * v, m->V + 3 * v, 3 * sizeof(double));
+      if (i == 0) assert_false(moved[0] || moved[1]); /* the edge of three triangles */
+    }
+    free(Y);
+    free(moved);
+    lam_mesh_free(m);
+  }
+  lam_ctx_free(ctx);
+}
+
 /* The poisson and bilateral smoothers give the same surface on the OpenCL
  * device and on the C twins (the kernels agree to rounding; the solve is
  * shared). */
@@ -562,6 +592,7 @@ int main(void) {
       cmocka_unit_test_prestate(test_thinplate_quadratic, &su_dev_c),
       cmocka_unit_test(test_refusals),
       cmocka_unit_test(test_devices_agree),
+      cmocka_unit_test(test_nonmanifold),
       SU_BOTH(test_bdy),
       cmocka_unit_test_prestate(test_geodesic, &su_dev_c),
       SU_BOTH(test_decompose_steps),
