@@ -557,6 +557,15 @@ static int cm_status(lam_ctx *ctx, cholmod_common *cm, const char *what) {
                            cm->status == CHOLMOD_NOT_POSDEF ? ", not positive definite" : "");
 }
 
+/* A FREE vertex next to the mesh boundary: the thin plate holds that first
+ * ring (positions and slopes at the boundary). */
+static int plate_ring(const sm_setup *s, int32_t v) {
+  if (s->mode[v] != SM_FREE) return 0;
+  for (int32_t i = s->aoff[v]; i < s->aoff[v + 1]; i++)
+    if (s->mbdy[s->adj[i]]) return 1;
+  return 0;
+}
+
 static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
                            const lam_smooth_opts *o, double *Y) {
   int st = LAM_OK;
@@ -585,11 +594,7 @@ static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  /* the first ring inside the mesh boundary is held */
-  for (int32_t v = 0; v < nv; v++)
-    if (s->mode[v] == SM_FREE)
-      for (int32_t i = s->aoff[v]; i < s->aoff[v + 1]; i++)
-        if (s->mbdy[s->adj[i]]) hold[v] = 1;
+  for (int32_t v = 0; v < nv; v++) hold[v] = (uint8_t)plate_ring(s, v);
   int32_t np = solve_pins(s, d, hold, Y, pins, pin_pos, nofix);
   LAM_TRY(st = check_fixed(ctx, d, nofix, o));
   mixed_mass(s, d, Y, mass);
@@ -815,7 +820,7 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
       return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu has a coordinate that is not finite",
                        k / 3);
   sm_setup s;
-  LAM_TRY(st = setup_new(ctx, &s, m, inside, o->bdy));
+  if ((st = setup_new(ctx, &s, m, inside, o->bdy)) < 0) return st;
   int32_t nv = m->nv, dropped_max = 0;
   int wst = LAM_OK;
   lam_domain *d = NULL;
@@ -852,11 +857,9 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
   }
   if (moved) {
     for (int32_t v = 0; v < nv; v++) moved[v] = s.mode[v] != SM_FIXED;
-    if (o->kind == LAM_SMOOTH_THINPLATE) /* the held ring */
+    if (o->kind == LAM_SMOOTH_THINPLATE)
       for (int32_t v = 0; v < nv; v++)
-        if (s.mode[v] == SM_FREE)
-          for (int32_t i = s.aoff[v]; i < s.aoff[v + 1]; i++)
-            if (s.mbdy[s.adj[i]]) moved[v] = 0;
+        if (plate_ring(&s, v)) moved[v] = 0;
   }
   st = LAM_OK;
   if (dropped_max)
@@ -869,8 +872,6 @@ done:
   free(Z);
   setup_free(&s);
   return st < 0 ? st : wst;
-cleanup:
-  return st;
 }
 
 int lam_smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, double *Y,
