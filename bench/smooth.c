@@ -34,12 +34,17 @@ int main(int argc, char **argv) {
   int reps = 5, max_level = 8, pass_level = 7;
   double sigma = 1.0;
   for (int i = 1; i < argc; i++) {
-    if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
-    else if (!strcmp(argv[i], "--max-level") && i + 1 < argc) max_level = atoi(argv[++i]);
-    else if (!strcmp(argv[i], "--pass-level") && i + 1 < argc) pass_level = atoi(argv[++i]);
-    else if (!strcmp(argv[i], "--sigma") && i + 1 < argc) sigma = atof(argv[++i]);
+    if (!strcmp(argv[i], "--reps") && i + 1 < argc)
+      reps = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--max-level") && i + 1 < argc)
+      max_level = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--pass-level") && i + 1 < argc)
+      pass_level = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--sigma") && i + 1 < argc)
+      sigma = atof(argv[++i]);
     else {
-      fprintf(stderr, "usage: bench_smooth [--reps N] [--max-level L] [--pass-level P] [--sigma S]\n");
+      fprintf(stderr,
+              "usage: bench_smooth [--reps N] [--max-level L] [--pass-level P] [--sigma S]\n");
       return 1;
     }
   }
@@ -62,8 +67,8 @@ int main(int argc, char **argv) {
   printf("normal filter, sigma = %g mean edges (support 2 sigma); device %s; threads %d; "
          "program build %.0f ms\n",
          sigma, lam_ctx_cl_device_name(cl), lam_ctx_threads(cc), build_ms);
-  printf("%6s %9s %9s %10s %10s %10s %7s %10s %12s\n", "level", "faces", "nbrs/tri",
-         "hash ns/t", "C ns/t", "CL ns/t", "C/CL", "pass ns/t", "pass ms");
+  printf("%6s %9s %9s %10s %10s %10s %7s %10s %12s\n", "level", "faces", "nbrs/tri", "hash ns/t",
+         "C ns/t", "CL ns/t", "C/CL", "pass ns/t", "pass ms");
   for (int level = 3; level <= max_level; level++) {
     lam_mesh *m = NULL;
     if (lam_mesh_sphere(cc, &m, level, 1.0)) return 1;
@@ -72,7 +77,8 @@ int main(int argc, char **argv) {
     for (int32_t v = 0; v < m->nv; v++) {
       seed = seed * 1103515245u + 12345u;
       double r = 1 + 0.15 * h * ((double)(seed >> 8) / (1 << 24) - 0.5);
-      for (int k = 0; k < 3; k++) m->V[3 * v + k] *= r;
+      for (int k = 0; k < 3; k++)
+        m->V[3 * v + k] *= r;
     }
     lam_domain *d = NULL;
     if (lam_domain_new(cc, &d, m, NULL) < 0) return 1;
@@ -83,7 +89,8 @@ int main(int argc, char **argv) {
     for (size_t f = 0; f < nf; f++) {
       for (int k = 0; k < 3; k++)
         cen[3 * f + k] = (m->V[3 * m->F[3 * f] + k] + m->V[3 * m->F[3 * f + 1] + k] +
-                          m->V[3 * m->F[3 * f + 2] + k]) / 3;
+                          m->V[3 * m->F[3 * f + 2] + k]) /
+                         3;
       comp[f] = 0;
       sig[f] = sigma * h;
     }
@@ -96,10 +103,19 @@ int main(int argc, char **argv) {
       th[r] = bench_now_ms() - t0;
       if (r + 1 < reps) lam__phash_free(&ph);
     }
-    lam__nfilter_in in = {m->nf,       cen,    lam_domain_normals(d), lam_domain_areas(d),
-                          comp,        sig,    0.0,                   2.0,
-                          ph.nbuckets, ph.off, ph.ids,                ph.cell,
-                          {ph.lo[0], ph.lo[1], ph.lo[2]}};
+    lam__nfilter_in in = {.nf = m->nf,
+                          .c = cen,
+                          .n = lam_domain_normals(d),
+                          .area = lam_domain_areas(d),
+                          .comp = comp,
+                          .sigma = sig,
+                          .sigma_n = 0.0,
+                          .support = 2.0,
+                          .nbuckets = ph.nbuckets,
+                          .off = ph.off,
+                          .tri = ph.ids,
+                          .cell = ph.cell,
+                          .lo = {ph.lo[0], ph.lo[1], ph.lo[2]}};
     /* warm-up of both devices, then alternate */
     if (lam__k_nfilter(cc, &in, out) || lam__k_nfilter(cl, &in, out)) {
       fprintf(stderr, "bench_smooth: %s%s\n", lam_errmsg(cc), lam_errmsg(cl));
@@ -127,7 +143,8 @@ int main(int argc, char **argv) {
             for (int32_t i = ph.off[b]; i < ph.off[b + 1]; i++) {
               const double *c = cen + 3 * (size_t)ph.ids[i];
               double q = 0;
-              for (int k = 0; k < 3; k++) q += (c[k] - cen[3 * f + k]) * (c[k] - cen[3 * f + k]);
+              for (int k = 0; k < 3; k++)
+                q += (c[k] - cen[3 * f + k]) * (c[k] - cen[3 * f + k]);
               int32_t cx = (int32_t)floor((c[0] - ph.lo[0]) / ph.cell),
                       cy = (int32_t)floor((c[1] - ph.lo[1]) / ph.cell),
                       cz = (int32_t)floor((c[2] - ph.lo[2]) / ph.cell);

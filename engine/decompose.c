@@ -30,8 +30,8 @@
 static int check_base(lam_ctx *ctx, const lam_mesh *m, const lam_mesh *b, int p) {
   if (b->nv != m->nv || b->nf != m->nf)
     return LAM_ERROR(ctx, LAM_EMISMATCH,
-                     "step %d: base has %d vertices / %d faces, the mesh %d / %d: not compatible", p,
-                     (int)b->nv, (int)b->nf, (int)m->nv, (int)m->nf);
+                     "step %d: base has %d vertices / %d faces, the mesh %d / %d: not compatible",
+                     p, (int)b->nv, (int)b->nf, (int)m->nv, (int)m->nf);
   for (int32_t f = 0; f < m->nf; f++)
     if (memcmp(b->F + 3 * (size_t)f, m->F + 3 * (size_t)f, 3 * sizeof(int32_t)))
       return LAM_ERROR(ctx, LAM_EMISMATCH, "step %d: face %d of the base differs from the mesh's",
@@ -42,8 +42,8 @@ static int check_base(lam_ctx *ctx, const lam_mesh *m, const lam_mesh *b, int p)
   return LAM_OK;
 }
 
-int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
-                  const lam_decompose_step *steps, int nsteps) {
+int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m, const lam_decompose_step *steps,
+                  int nsteps) {
   *out = NULL;
   if (!m || !steps) return LAM_ERROR(ctx, LAM_EINVAL, "decomposition needs a mesh and steps");
   if (nsteps < 1 || nsteps > LAM__MAX_STEPS)
@@ -93,7 +93,8 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
       lam_region hard = *r;
       hard.falloff = 0;
       LAM_TRY(st = lam_region_weights(ctx, d0, &hard, w));
-      for (int32_t f = 0; f < nf; f++) inside[f] = w[f] >= 1;
+      for (int32_t f = 0; f < nf; f++)
+        inside[f] = w[f] >= 1;
     }
     memcpy(Yp, Yp - n3, n3 * sizeof(double));
     LAM_TRY(st = lam__smooth(ctx, m, &sp->smooth, regional ? inside : NULL, Yp, moved));
@@ -103,8 +104,10 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m,
     }
     if (regional) {
       int32_t nmoved = 0, nin = 0;
-      for (int32_t v = 0; v < nv; v++) nmoved += moved[v];
-      for (int32_t f = 0; f < nf; f++) nin += inside[f];
+      for (int32_t v = 0; v < nv; v++)
+        nmoved += moved[v];
+      for (int32_t f = 0; f < nf; f++)
+        nin += inside[f];
       if (!nmoved) {
         st = LAM_ERROR(ctx, LAM_EINVAL,
                        "step %d (%s): its region holds %d of %d triangles and no vertex that "

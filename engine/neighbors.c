@@ -27,7 +27,8 @@ int lam__vertex_adjacency(lam_ctx *ctx, const lam_topology *t, int32_t **off_out
     off[t->E[2 * (size_t)e] + 1]++;
     off[t->E[2 * (size_t)e + 1] + 1]++;
   }
-  for (int32_t v = 0; v < nv; v++) off[v + 1] += off[v];
+  for (int32_t v = 0; v < nv; v++)
+    off[v + 1] += off[v];
   memcpy(cur, off, sizeof *cur * (size_t)nv);
   /* edges are sorted (a < b, increasing): each list comes out increasing */
   for (int32_t e = 0; e < t->ne; e++) {
@@ -66,17 +67,21 @@ int lam__phash_build(lam_ctx *ctx, lam__phash *h, int32_t n, const double *P, do
   if (!(cell > 0) || !isfinite(cell))
     return LAM_ERROR(ctx, LAM_EINVAL, "spatial hash cell %g must be finite and > 0", cell);
   uint32_t nb = 1;
-  while (nb < (uint32_t)n && nb < (1u << 30)) nb <<= 1;
+  while (nb < (uint32_t)n && nb < (1u << 30))
+    nb <<= 1;
   h->nbuckets = nb;
   h->cell = cell;
-  for (int k = 0; k < 3; k++) h->lo[k] = INFINITY;
+  for (int k = 0; k < 3; k++)
+    h->lo[k] = INFINITY;
   for (int32_t i = 0; i < n; i++)
-    for (int k = 0; k < 3; k++) h->lo[k] = fmin(h->lo[k], P[3 * (size_t)i + k]);
+    for (int k = 0; k < 3; k++)
+      h->lo[k] = fmin(h->lo[k], P[3 * (size_t)i + k]);
   if (n == 0) h->lo[0] = h->lo[1] = h->lo[2] = 0;
   /* cell coordinates must fit int32 (the kernels' int) */
   double hi = 0;
   for (int32_t i = 0; i < n; i++)
-    for (int k = 0; k < 3; k++) hi = fmax(hi, (P[3 * (size_t)i + k] - h->lo[k]) / cell);
+    for (int k = 0; k < 3; k++)
+      hi = fmax(hi, (P[3 * (size_t)i + k] - h->lo[k]) / cell);
   if (hi > 1e9)
     return LAM_ERROR(ctx, LAM_EINVAL,
                      "spatial hash: the points span %.3g cells of side %g (at most 1e9)", hi, cell);
@@ -95,10 +100,13 @@ int lam__phash_build(lam_ctx *ctx, lam__phash *h, int32_t n, const double *P, do
                             (int32_t)floor((p[2] - h->lo[2]) / cell), nb);
     h->off[key[i] + 1]++;
   }
-  for (uint32_t b = 0; b < nb; b++) h->off[b + 1] += h->off[b];
+  for (uint32_t b = 0; b < nb; b++)
+    h->off[b + 1] += h->off[b];
   /* counting sort; ids within a bucket stay increasing (stable) */
-  for (int32_t i = 0; i < n; i++) h->ids[h->off[key[i]]++] = i;
-  for (uint32_t b = nb; b > 0; b--) h->off[b] = h->off[b - 1];
+  for (int32_t i = 0; i < n; i++)
+    h->ids[h->off[key[i]]++] = i;
+  for (uint32_t b = nb; b > 0; b--)
+    h->off[b] = h->off[b - 1];
   h->off[0] = 0;
   free(key);
   return LAM_OK;

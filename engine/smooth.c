@@ -61,11 +61,11 @@ enum { SM_FIXED = 0, SM_FREE = 1, SM_CURVE = 2 };
 typedef struct sm_setup {
   int32_t nv, nf;
   const int32_t *F;
-  lam_topology *topo;   /* all faces of the mesh */
-  int32_t *aoff, *adj;  /* vertex adjacency */
-  uint8_t *mode;        /* SM_* */
-  uint8_t *mbdy;        /* on the mesh boundary */
-  int32_t *curve;       /* #V by 2: curve neighbours of CURVE vertices */
+  lam_topology *topo;  /* all faces of the mesh */
+  int32_t *aoff, *adj; /* vertex adjacency */
+  uint8_t *mode;       /* SM_* */
+  uint8_t *mbdy;       /* on the mesh boundary */
+  int32_t *curve;      /* #V by 2: curve neighbours of CURVE vertices */
 } sm_setup;
 
 static void setup_free(sm_setup *s) {
@@ -151,7 +151,8 @@ static void curve_step(const sm_setup *s, double *Y, double *Z, double lam) {
     if (s->mode[v] != SM_CURVE) continue;
     const double *a = Y + 3 * (size_t)s->curve[2 * (size_t)v],
                  *b = Y + 3 * (size_t)s->curve[2 * (size_t)v + 1], *y = Y + 3 * (size_t)v;
-    for (int k = 0; k < 3; k++) Z[3 * (size_t)v + k] = y[k] + lam * (0.5 * (a[k] + b[k]) - y[k]);
+    for (int k = 0; k < 3; k++)
+      Z[3 * (size_t)v + k] = y[k] + lam * (0.5 * (a[k] + b[k]) - y[k]);
   }
   for (int32_t v = 0; v < s->nv; v++)
     if (s->mode[v] == SM_CURVE) memcpy(Y + 3 * (size_t)v, Z + 3 * (size_t)v, 3 * sizeof(double));
@@ -164,7 +165,8 @@ static int comp_mean_edge(lam_ctx *ctx, const lam_topology *t, const int32_t *F,
   int32_t nc = t->ncomp;
   int64_t *cnt = lam__calloc(ctx, (size_t)nc + 1, sizeof *cnt, "component edge counts");
   if (!cnt) return LAM_ENOMEM;
-  for (int32_t c = 0; c < nc; c++) h[c] = 0;
+  for (int32_t c = 0; c < nc; c++)
+    h[c] = 0;
   for (int32_t f = 0; f < nf; f++) {
     if (keep && !keep[f]) continue;
     const int32_t *tri = F + 3 * (size_t)f;
@@ -177,7 +179,8 @@ static int comp_mean_edge(lam_ctx *ctx, const lam_topology *t, const int32_t *F,
     }
     cnt[c] += 3;
   }
-  for (int32_t c = 0; c < nc; c++) h[c] = cnt[c] ? h[c] / (double)cnt[c] : 0;
+  for (int32_t c = 0; c < nc; c++)
+    h[c] = cnt[c] ? h[c] / (double)cnt[c] : 0;
   free(cnt);
   return LAM_OK;
 }
@@ -192,7 +195,8 @@ static int32_t solve_pins(const sm_setup *s, const lam_domain *d, const uint8_t 
   int32_t ndp, np = 0;
   const int32_t *dp = lam_domain_pins(d, &ndp);
   if (nofix)
-    for (int32_t c = 0; c < t->ncomp; c++) nofix[c] = 1;
+    for (int32_t c = 0; c < t->ncomp; c++)
+      nofix[c] = 1;
   for (int32_t v = 0; v < s->nv; v++)
     if ((s->mode[v] != SM_FREE || (hold && hold[v])) && t->comp[v] >= 0 && nofix)
       nofix[t->comp[v]] = 0;
@@ -201,7 +205,8 @@ static int32_t solve_pins(const sm_setup *s, const lam_domain *d, const uint8_t 
   int32_t i = 0;
   for (int32_t v = 0; v < s->nv; v++) {
     int fixed = s->mode[v] != SM_FREE || (hold && hold[v]);
-    while (i < ndp && dp[i] < v) i++;
+    while (i < ndp && dp[i] < v)
+      i++;
     int gauge = i < ndp && dp[i] == v && (t->comp[v] < 0 || (nofix && nofix[t->comp[v]]));
     if (fixed || gauge) pins[np++] = v;
   }
@@ -235,7 +240,8 @@ static int implicit_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d, d
   LAM_TRY(st = comp_mean_edge(ctx, t, s->F, nf, kept, Y, h));
   for (int32_t f = 0; f < nf; f++) {
     if (!kept[f]) continue;
-    for (int k = 0; k < 3; k++) mass[s->F[3 * (size_t)f + k]] += area[f] / 3;
+    for (int k = 0; k < 3; k++)
+      mass[s->F[3 * (size_t)f + k]] += area[f] / 3;
   }
   /* islands (components the domain pins whole) stay where they are: every
    * one of their vertices is a default pin, a normal component has one */
@@ -257,7 +263,8 @@ static int implicit_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d, d
     } else {
       mass[v] /= t_rel * h[c] * h[c];
     }
-    for (int k = 0; k < 3; k++) b[3 * (size_t)v + k] = mass[v] * Y[3 * (size_t)v + k];
+    for (int k = 0; k < 3; k++)
+      b[3 * (size_t)v + k] = mass[v] * Y[3 * (size_t)v + k];
   }
   lam_solver_opts so;
   lam_solver_opts_default(&so);
@@ -313,10 +320,19 @@ static int filter_normals(lam_ctx *ctx, const sm_setup *s, const lam_domain *d, 
   }
   if (!(smax > 0)) smax = 1;
   LAM_TRY(st = lam__phash_build(ctx, &ph, nf, cen, SM_SUPPORT * smax));
-  lam__nfilter_in fi = {nf,          cen,    nrm,    lam_domain_areas(d),
-                        comp,        sig,    sigma_n, SM_SUPPORT,
-                        ph.nbuckets, ph.off, ph.ids, ph.cell,
-                        {ph.lo[0], ph.lo[1], ph.lo[2]}};
+  lam__nfilter_in fi = {.nf = nf,
+                        .c = cen,
+                        .n = nrm,
+                        .area = lam_domain_areas(d),
+                        .comp = comp,
+                        .sigma = sig,
+                        .sigma_n = sigma_n,
+                        .support = SM_SUPPORT,
+                        .nbuckets = ph.nbuckets,
+                        .off = ph.off,
+                        .tri = ph.ids,
+                        .cell = ph.cell,
+                        .lo = {ph.lo[0], ph.lo[1], ph.lo[2]}};
   LAM_TRY(st = lam__k_nfilter(ctx, &fi, out));
   if (inside)
     for (int32_t f = 0; f < nf; f++)
@@ -372,9 +388,8 @@ static int poisson_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
   for (int32_t v = 0; v < nv; v++) {
     int32_t c = t->comp[v];
     for (int k = 0; k < 3; k++) {
-      double sh = c >= 0 && nofix[c]
-                      ? (mean[6 * (size_t)c + k] - mean[6 * (size_t)c + 3 + k]) / cnt[c]
-                      : 0;
+      double sh =
+          c >= 0 && nofix[c] ? (mean[6 * (size_t)c + k] - mean[6 * (size_t)c + 3 + k]) / cnt[c] : 0;
       Y[3 * (size_t)v + k] = Z[3 * (size_t)v + k] + sh;
     }
   }
@@ -407,8 +422,10 @@ static void umbrella_step(const sm_setup *s, double *Y, double *Z, double lam) {
     }
     double m[3] = {0, 0, 0};
     for (int32_t i = a; i < e; i++)
-      for (int k = 0; k < 3; k++) m[k] += Y[3 * (size_t)s->adj[i] + k];
-    for (int k = 0; k < 3; k++) z[k] = y[k] + lam * (m[k] / (e - a) - y[k]);
+      for (int k = 0; k < 3; k++)
+        m[k] += Y[3 * (size_t)s->adj[i] + k];
+    for (int k = 0; k < 3; k++)
+      z[k] = y[k] + lam * (m[k] / (e - a) - y[k]);
   }
   memcpy(Y, Z, 3 * sizeof(double) * (size_t)nv);
 }
@@ -442,12 +459,17 @@ static int bilateral_pass(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
         const double *n = nf3 + 3 * (size_t)f;
         double dd = 0;
         for (int k = 0; k < 3; k++)
-          dd += n[k] * ((Y[3 * (size_t)tri[0] + k] + Y[3 * (size_t)tri[1] + k] +
-                         Y[3 * (size_t)tri[2] + k]) / 3 - y[k]);
-        for (int k = 0; k < 3; k++) acc[k] += n[k] * dd;
+          dd +=
+              n[k] *
+              ((Y[3 * (size_t)tri[0] + k] + Y[3 * (size_t)tri[1] + k] + Y[3 * (size_t)tri[2] + k]) /
+                   3 -
+               y[k]);
+        for (int k = 0; k < 3; k++)
+          acc[k] += n[k] * dd;
         cnt++;
       }
-      for (int k = 0; k < 3; k++) z[k] = y[k] + (cnt ? acc[k] / cnt : 0);
+      for (int k = 0; k < 3; k++)
+        z[k] = y[k] + (cnt ? acc[k] / cnt : 0);
     }
     memcpy(Y, Z, 3 * sizeof(double) * (size_t)nv);
   }
@@ -469,8 +491,10 @@ static int check_fixed(lam_ctx *ctx, const lam_domain *d, const uint8_t *nofix,
   for (int32_t c = 0; c < t->ncomp; c++) {
     if (!nofix[c]) continue;
     int32_t pinned = 0, size = 0;
-    for (int32_t i = 0; i < ndp; i++) pinned += t->comp[dp[i]] == c;
-    for (int32_t v = 0; v < t->nv; v++) size += t->comp[v] == c;
+    for (int32_t i = 0; i < ndp; i++)
+      pinned += t->comp[dp[i]] == c;
+    for (int32_t v = 0; v < t->nv; v++)
+      size += t->comp[v] == c;
     if (pinned < size)
       return LAM_ERROR(ctx, LAM_EINVAL,
                        "%s: connected component %d (%d vertices) has no fixed vertex (a closed "
@@ -517,14 +541,16 @@ cleanup:
 static void mixed_mass(const sm_setup *s, const lam_domain *d, const double *Y, double *mass) {
   const uint8_t *kept = lam_domain_kept(d);
   const double *area = lam_domain_areas(d);
-  for (int32_t v = 0; v < s->nv; v++) mass[v] = 0;
+  for (int32_t v = 0; v < s->nv; v++)
+    mass[v] = 0;
   for (int32_t f = 0; f < s->nf; f++) {
     if (!kept[f]) continue;
     const int32_t *tri = s->F + 3 * (size_t)f;
     double e[3][3], l2[3], dt[3]; /* e[c] = edge opposite corner c; dt[c] = dot at corner c */
     for (int c = 0; c < 3; c++) {
       const double *a = Y + 3 * (size_t)tri[(c + 1) % 3], *b = Y + 3 * (size_t)tri[(c + 2) % 3];
-      for (int k = 0; k < 3; k++) e[c][k] = b[k] - a[k];
+      for (int k = 0; k < 3; k++)
+        e[c][k] = b[k] - a[k];
       l2[c] = e[c][0] * e[c][0] + e[c][1] * e[c][1] + e[c][2] * e[c][2];
     }
     for (int c = 0; c < 3; c++) { /* angle at c between edges e[c+2] (c->c+1) and -e[c+1] */
@@ -594,7 +620,8 @@ static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  for (int32_t v = 0; v < nv; v++) hold[v] = (uint8_t)plate_ring(s, v);
+  for (int32_t v = 0; v < nv; v++)
+    hold[v] = (uint8_t)plate_ring(s, v);
   int32_t np = solve_pins(s, d, hold, Y, pins, pin_pos, nofix);
   LAM_TRY(st = check_fixed(ctx, d, nofix, o));
   mixed_mass(s, d, Y, mass);
@@ -606,7 +633,8 @@ static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
       roff[Li[k] + 1]++;
       if (Li[k] != j) roff[j + 1]++;
     }
-  for (int32_t v = 0; v < nv; v++) roff[v + 1] += roff[v];
+  for (int32_t v = 0; v < nv; v++)
+    roff[v + 1] += roff[v];
   ri = lam__alloc(ctx, (size_t)roff[nv] + 1, sizeof *ri, "stiffness columns");
   rx = lam__alloc(ctx, (size_t)roff[nv] + 1, sizeof *rx, "stiffness values");
   if (!ri || !rx) {
@@ -730,7 +758,8 @@ static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
   const double *xx = X->x;
   for (int32_t v = 0; v < nv; v++)
     if (fid[v] >= 0)
-      for (int c = 0; c < 3; c++) Y[3 * (size_t)v + c] = xx[fid[v] + c * nfree];
+      for (int c = 0; c < 3; c++)
+        Y[3 * (size_t)v + c] = xx[fid[v] + c * nfree];
 cleanup:
   cholmod_l_free_dense(&X, &cm);
   cholmod_l_free_dense(&B, &cm);
@@ -760,12 +789,18 @@ cleanup:
 
 const char *lam_smoother_name(lam_smoother kind) {
   switch (kind) {
-  case LAM_SMOOTH_IMPLICIT: return "implicit";
-  case LAM_SMOOTH_POISSON: return "poisson";
-  case LAM_SMOOTH_TAUBIN: return "taubin";
-  case LAM_SMOOTH_BILATERAL: return "bilateral";
-  case LAM_SMOOTH_MEMBRANE: return "membrane";
-  case LAM_SMOOTH_THINPLATE: return "thinplate";
+  case LAM_SMOOTH_IMPLICIT:
+    return "implicit";
+  case LAM_SMOOTH_POISSON:
+    return "poisson";
+  case LAM_SMOOTH_TAUBIN:
+    return "taubin";
+  case LAM_SMOOTH_BILATERAL:
+    return "bilateral";
+  case LAM_SMOOTH_MEMBRANE:
+    return "membrane";
+  case LAM_SMOOTH_THINPLATE:
+    return "thinplate";
   }
   return "?";
 }
@@ -845,18 +880,29 @@ int lam__smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, const
     lam_domain_get_info(d, &di);
     if (di.dropped > dropped_max) dropped_max = di.dropped;
     switch (o->kind) {
-    case LAM_SMOOTH_IMPLICIT: st = implicit_pass(ctx, &s, d, o->t, Y, Z); break;
-    case LAM_SMOOTH_POISSON: st = poisson_pass(ctx, &s, d, o, inside, Y, Z); break;
-    case LAM_SMOOTH_BILATERAL: st = bilateral_pass(ctx, &s, d, o, inside, Y, Z); break;
-    case LAM_SMOOTH_MEMBRANE: st = membrane_solve(ctx, &s, d, o, Y, Z); break;
-    default: st = thinplate_solve(ctx, &s, d, o, Y); break;
+    case LAM_SMOOTH_IMPLICIT:
+      st = implicit_pass(ctx, &s, d, o->t, Y, Z);
+      break;
+    case LAM_SMOOTH_POISSON:
+      st = poisson_pass(ctx, &s, d, o, inside, Y, Z);
+      break;
+    case LAM_SMOOTH_BILATERAL:
+      st = bilateral_pass(ctx, &s, d, o, inside, Y, Z);
+      break;
+    case LAM_SMOOTH_MEMBRANE:
+      st = membrane_solve(ctx, &s, d, o, Y, Z);
+      break;
+    default:
+      st = thinplate_solve(ctx, &s, d, o, Y);
+      break;
     }
     lam_domain_free(d);
     d = NULL;
     if (st < 0) goto done;
   }
   if (moved) {
-    for (int32_t v = 0; v < nv; v++) moved[v] = s.mode[v] != SM_FIXED;
+    for (int32_t v = 0; v < nv; v++)
+      moved[v] = s.mode[v] != SM_FIXED;
     if (o->kind == LAM_SMOOTH_THINPLATE)
       for (int32_t v = 0; v < nv; v++)
         if (plate_ring(&s, v)) moved[v] = 0;
@@ -892,7 +938,8 @@ int lam_smooth(lam_ctx *ctx, const lam_mesh *m, const lam_smooth_opts *o, double
     }
     LAM_TRY(st = lam_domain_new(ctx, &d, m, NULL));
     LAM_TRY(st = lam_region_weights(ctx, d, &hard, w));
-    for (int32_t f = 0; f < m->nf; f++) inside[f] = w[f] >= 1;
+    for (int32_t f = 0; f < m->nf; f++)
+      inside[f] = w[f] >= 1;
   }
   if (Y != m->V) memcpy(Y, m->V, 3 * sizeof(double) * (size_t)m->nv);
   st = lam__smooth(ctx, m, o, inside, Y, moved);

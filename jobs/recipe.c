@@ -24,12 +24,12 @@
 #define KIND_BASE 100
 
 typedef struct rstep {
-  int kind;                /* lam_smoother or KIND_BASE */
+  int kind; /* lam_smoother or KIND_BASE */
   lam_smooth_opts o;
   int has_region;
   lam_region region;
-  char *ids_path;          /* faces / vertices list (resolved path) */
-  char *base_path;         /* base step's mesh (resolved path) */
+  char *ids_path;  /* faces / vertices list (resolved path) */
+  char *base_path; /* base step's mesh (resolved path) */
   char *name;
 } rstep;
 
@@ -40,7 +40,8 @@ struct lam_recipe {
 
 /* keys, and which kinds take them (bit per kind) */
 #define B(k) (1u << (k))
-#define K_ITER (B(LAM_SMOOTH_IMPLICIT) | B(LAM_SMOOTH_POISSON) | B(LAM_SMOOTH_TAUBIN) | B(LAM_SMOOTH_BILATERAL))
+#define K_ITER                                                                                     \
+  (B(LAM_SMOOTH_IMPLICIT) | B(LAM_SMOOTH_POISSON) | B(LAM_SMOOTH_TAUBIN) | B(LAM_SMOOTH_BILATERAL))
 #define K_SMOOTH (K_ITER | B(LAM_SMOOTH_MEMBRANE) | B(LAM_SMOOTH_THINPLATE))
 #define K_BASE (1u << 20)
 
@@ -65,7 +66,7 @@ static const struct rkey {
 };
 #define NKEYS ((int)(sizeof rkeys / sizeof rkeys[0]))
 
-static const char *const kind_names[] = {"implicit", "poisson", "taubin",
+static const char *const kind_names[] = {"implicit",  "poisson",  "taubin",
                                          "bilateral", "membrane", "thinplate"};
 
 const char lam_recipe_help[] =
@@ -114,11 +115,14 @@ static void rstep_clear(rstep *s) {
 
 void lam_recipe_free(lam_recipe *r) {
   if (!r) return;
-  for (int i = 0; i < r->n; i++) rstep_clear(&r->st[i]);
+  for (int i = 0; i < r->n; i++)
+    rstep_clear(&r->st[i]);
   free(r);
 }
 
-int lam_recipe_nsteps(const lam_recipe *r) { return r->n; }
+int lam_recipe_nsteps(const lam_recipe *r) {
+  return r->n;
+}
 
 static int fail(char *err, size_t len, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 static int fail(char *err, size_t len, const char *fmt, ...) {
@@ -150,9 +154,13 @@ static int kind_of(const char *name, size_t len) {
   return -1;
 }
 
-static const char *kind_name(int kind) { return kind == KIND_BASE ? "base" : kind_names[kind]; }
+static const char *kind_name(int kind) {
+  return kind == KIND_BASE ? "base" : kind_names[kind];
+}
 
-static unsigned kind_bit(int kind) { return kind == KIND_BASE ? K_BASE : B(kind); }
+static unsigned kind_bit(int kind) {
+  return kind == KIND_BASE ? K_BASE : B(kind);
+}
 
 /* the keys a kind takes, for messages */
 static void key_list(int kind, char *buf, size_t len) {
@@ -207,27 +215,34 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
   const char *kk = j ? key : "";
   lam_smooth_opts *o = &s->o;
   if (!strcmp(key, "iterations")) {
-    if (lv < 1 || lv > 1000) return fail(err, len, "%s%s%s: iterations %ld outside [1, 1000]", where, sep, kk, lv);
+    if (lv < 1 || lv > 1000)
+      return fail(err, len, "%s%s%s: iterations %ld outside [1, 1000]", where, sep, kk, lv);
     o->iterations = (int)lv;
   } else if (!strcmp(key, "bdy")) {
-    if (lv != 0 && lv != 1) return fail(err, len, "%s%s%s: bdy must be 0 or 1 (got %ld)", where, sep, kk, lv);
+    if (lv != 0 && lv != 1)
+      return fail(err, len, "%s%s%s: bdy must be 0 or 1 (got %ld)", where, sep, kk, lv);
     o->bdy = (int)lv;
   } else if (!strcmp(key, "t") || !strcmp(key, "sigma")) {
     if (!(num > 0) || !isfinite(num) || num > 1e4)
       return fail(err, len, "%s%s%s: %s %g must be in (0, 1e4]", where, sep, kk, key, num);
-    if (key[0] == 't') o->t = num;
-    else o->sigma = num;
+    if (key[0] == 't')
+      o->t = num;
+    else
+      o->sigma = num;
   } else if (!strcmp(key, "sigma_n") || !strcmp(key, "falloff")) {
     if (!(num >= 0) || !isfinite(num))
       return fail(err, len, "%s%s%s: %s %g must be finite and >= 0", where, sep, kk, key, num);
-    if (key[0] == 'f') s->region.falloff = num;
-    else o->sigma_n = num;
+    if (key[0] == 'f')
+      s->region.falloff = num;
+    else
+      o->sigma_n = num;
   } else if (!strcmp(key, "lambda")) {
     o->lambda = num;
   } else if (!strcmp(key, "mu")) {
     o->mu = num;
   } else if (!strcmp(key, "name")) {
-    if (strlen(str) > 127) return fail(err, len, "%s%s%s: name longer than 127 bytes", where, sep, kk);
+    if (strlen(str) > 127)
+      return fail(err, len, "%s%s%s: name longer than 127 bytes", where, sep, kk);
     free(s->name);
     s->name = resolve(NULL, str);
     if (!s->name) return fail(err, len, "%s: out of memory", where);
@@ -359,8 +374,8 @@ int lam_recipe_add_spec(lam_recipe *r, const char *spec, char *err, size_t errle
   return add_spec(r, spec, NULL, NULL, err, errlen);
 }
 
-int lam_recipe_add_json(lam_recipe *r, const json_t *step, const char *where,
-                        const char *base_dir, char *err, size_t errlen) {
+int lam_recipe_add_json(lam_recipe *r, const json_t *step, const char *where, const char *base_dir,
+                        char *err, size_t errlen) {
   if (!where) where = "step";
   if (json_is_string(step))
     return add_spec(r, json_string_value(step), base_dir, where, err, errlen);

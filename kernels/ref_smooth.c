@@ -24,7 +24,8 @@ static void nfilter_one(const lam__nfilter_in *in, double *out, size_t t) {
       for (int dx = -1; dx <= 1; dx++) {
         uint32_t b = lam__cell_hash(ix + dx, iy + dy, iz + dz, in->nbuckets);
         int dup = 0;
-        for (int k = 0; k < nseen; k++) dup |= seen[k] == b;
+        for (int k = 0; k < nseen; k++)
+          dup |= seen[k] == b;
         if (dup) continue;
         seen[nseen++] = b;
         int32_t end = in->off[b + 1];
@@ -53,7 +54,8 @@ static void nfilter_one(const lam__nfilter_in *in, double *out, size_t t) {
 void lam__ref_nfilter(const lam__nfilter_in *in, double *out, int threads) {
   int64_t nf = in->nf;
 #pragma omp parallel for schedule(dynamic, 256) num_threads(threads > 0 ? threads : 1)
-  for (int64_t t = 0; t < nf; t++) nfilter_one(in, out, (size_t)t);
+  for (int64_t t = 0; t < nf; t++)
+    nfilter_one(in, out, (size_t)t);
 }
 
 static void rotate_one(const double *n, const double *m, double *W, size_t t) {
@@ -71,9 +73,9 @@ static void rotate_one(const double *n, const double *m, double *W, size_t t) {
   u[0] = u[0] * us;
   u[1] = u[1] * us;
   u[2] = u[2] * us;
-  double R[9] = {cs + q * k[0] * k[0],  -k[2] + q * k[0] * k[1], k[1] + q * k[0] * k[2],
-                 k[2] + q * k[1] * k[0], cs + q * k[1] * k[1],   -k[0] + q * k[1] * k[2],
-                 -k[1] + q * k[2] * k[0], k[0] + q * k[2] * k[1], cs + q * k[2] * k[2]};
+  double R[9] = {cs + q * k[0] * k[0],    -k[2] + q * k[0] * k[1], k[1] + q * k[0] * k[2],
+                 k[2] + q * k[1] * k[0],  cs + q * k[1] * k[1],    -k[0] + q * k[1] * k[2],
+                 -k[1] + q * k[2] * k[0], k[0] + q * k[2] * k[1],  cs + q * k[2] * k[2]};
   for (int r = 0; r < 3; r++)
     for (int c = 0; c < 3; c++) {
       double h = 2.0 * u[r] * u[c] - (r == c ? 1.0 : 0.0);
@@ -81,7 +83,8 @@ static void rotate_one(const double *n, const double *m, double *W, size_t t) {
     }
   double P[9];
   for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++) P[3 * r + c] = (r == c ? 1.0 : 0.0) - a[r] * a[c];
+    for (int c = 0; c < 3; c++)
+      P[3 * r + c] = (r == c ? 1.0 : 0.0) - a[r] * a[c];
   int dropped = !(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] > 0.0);
   for (int r = 0; r < 3; r++)
     for (int c = 0; c < 3; c++) {
@@ -92,5 +95,6 @@ static void rotate_one(const double *n, const double *m, double *W, size_t t) {
 
 void lam__ref_rotate(int32_t nf, const double *n, const double *m, double *W, int threads) {
 #pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
-  for (int64_t t = 0; t < nf; t++) rotate_one(n, m, W, (size_t)t);
+  for (int64_t t = 0; t < nf; t++)
+    rotate_one(n, m, W, (size_t)t);
 }

@@ -17,8 +17,7 @@
 /* The hash of cell (ix, iy, iz) into nbuckets (a power of two) buckets;
  * kernels/smooth.cl has the same function. */
 static inline uint32_t lam__cell_hash(int32_t ix, int32_t iy, int32_t iz, uint32_t nbuckets) {
-  uint32_t h = ((uint32_t)ix * 73856093u) ^ ((uint32_t)iy * 19349663u) ^
-               ((uint32_t)iz * 83492791u);
+  uint32_t h = ((uint32_t)ix * 73856093u) ^ ((uint32_t)iy * 19349663u) ^ ((uint32_t)iz * 83492791u);
   return h & (nbuckets - 1u);
 }
 
@@ -27,16 +26,16 @@ static inline uint32_t lam__cell_hash(int32_t ix, int32_t iy, int32_t iz, uint32
  * cell)); bucket b holds tri[off[b] .. off[b+1]) in increasing order. */
 typedef struct lam__nfilter_in {
   int32_t nf;
-  const double *c;          /* #F by 3 centroids */
-  const double *n;          /* #F by 3 unit normals (0 on dropped triangles) */
-  const double *area;       /* #F */
-  const int32_t *comp;      /* #F component; -1: not filtered (n' = n) */
-  const double *sigma;      /* #F spatial sigma of the triangle */
-  double sigma_n;           /* normal-space sigma; 0 = off */
-  double support;           /* gather radius / sigma (<= cell / sigma) */
-  uint32_t nbuckets;        /* power of two */
-  const int32_t *off;       /* nbuckets + 1 */
-  const int32_t *tri;       /* #F */
+  const double *c;     /* #F by 3 centroids */
+  const double *n;     /* #F by 3 unit normals (0 on dropped triangles) */
+  const double *area;  /* #F */
+  const int32_t *comp; /* #F component; -1: not filtered (n' = n) */
+  const double *sigma; /* #F spatial sigma of the triangle */
+  double sigma_n;      /* normal-space sigma; 0 = off */
+  double support;      /* gather radius / sigma (<= cell / sigma) */
+  uint32_t nbuckets;   /* power of two */
+  const int32_t *off;  /* nbuckets + 1 */
+  const int32_t *tri;  /* #F */
   double cell, lo[3];
 } lam__nfilter_in;
 

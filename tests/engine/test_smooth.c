@@ -11,7 +11,9 @@
 
 #define TWO_PI 6.283185307179586
 
-static lam_ctx *ctx_of(void **state) { return su_ctx(state); }
+static lam_ctx *ctx_of(void **state) {
+  return su_ctx(state);
+}
 
 /* a unit sphere (level 3: 1280 faces) with radial noise of amp * mean edge */
 static lam_mesh *noisy_sphere(lam_ctx *ctx, int level, double amp) {
@@ -21,7 +23,8 @@ static lam_mesh *noisy_sphere(lam_ctx *ctx, int level, double amp) {
   unsigned seed = 7;
   for (int32_t v = 0; v < m->nv; v++) {
     double r = 1 + amp * h * fx_urand(&seed);
-    for (int k = 0; k < 3; k++) m->V[3 * v + k] *= r;
+    for (int k = 0; k < 3; k++)
+      m->V[3 * v + k] *= r;
   }
   return m;
 }
@@ -41,7 +44,8 @@ static double angle(const double *a, const double *b, const double *c) { /* at a
  * defect / (area / 3) over the vertices with sel[v] (NULL = all) */
 static double curv_var(const lam_mesh *m, const double *V, const uint8_t *sel, int defect2) {
   double *def = calloc((size_t)m->nv, sizeof *def), *ar = calloc((size_t)m->nv, sizeof *ar);
-  for (int32_t v = 0; v < m->nv; v++) def[v] = TWO_PI;
+  for (int32_t v = 0; v < m->nv; v++)
+    def[v] = TWO_PI;
   for (int32_t f = 0; f < m->nf; f++) {
     const int32_t *t = m->F + 3 * f;
     const double *p[3] = {V + 3 * t[0], V + 3 * t[1], V + 3 * t[2]};
@@ -76,9 +80,11 @@ static double curv_var(const lam_mesh *m, const double *V, const uint8_t *sel, i
 static double volume(const lam_mesh *m, const double *V) {
   double vol = 0;
   for (int32_t f = 0; f < m->nf; f++) {
-    const double *a = V + 3 * m->F[3 * f], *b = V + 3 * m->F[3 * f + 1], *c = V + 3 * m->F[3 * f + 2];
+    const double *a = V + 3 * m->F[3 * f], *b = V + 3 * m->F[3 * f + 1],
+                 *c = V + 3 * m->F[3 * f + 2];
     vol += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
-            a[2] * (b[0] * c[1] - b[1] * c[0])) / 6;
+            a[2] * (b[0] * c[1] - b[1] * c[0])) /
+           6;
   }
   return vol;
 }
@@ -121,7 +127,8 @@ static void test_sphere_smoother(void **state) {
     if (regional) o.region = &cap;
     double *Y = smooth(ctx, m, &o, moved);
     int nmoved = 0;
-    for (int32_t v = 0; v < m->nv; v++) nmoved += moved[v];
+    for (int32_t v = 0; v < m->nv; v++)
+      nmoved += moved[v];
     /* inside a region a membrane is flat (K = 0, where var / mean^2 means
      * nothing): there the sum of squared angle defects of the moved
      * vertices measures the roughness */
@@ -162,12 +169,14 @@ static void test_taubin_volume(void **state) {
 
 static void tri_normal(const double *V, const int32_t *t, double n[3]) {
   const double *a = V + 3 * t[0], *b = V + 3 * t[1], *c = V + 3 * t[2];
-  double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+  double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]},
+         w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
   n[0] = u[1] * w[2] - u[2] * w[1];
   n[1] = u[2] * w[0] - u[0] * w[2];
   n[2] = u[0] * w[1] - u[1] * w[0];
   double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-  for (int k = 0; k < 3; k++) n[k] /= l;
+  for (int k = 0; k < 3; k++)
+    n[k] /= l;
 }
 
 /* Angles (degrees) between the normals of the two faces of every interior
@@ -177,7 +186,8 @@ static int edge_pairs(const lam_mesh *m, int32_t **pairs) {
   lam_topology *t;
   su_ok(ctx, lam_topology_new(ctx, &t, m, NULL));
   int32_t *fa = malloc(sizeof *fa * 2 * (size_t)t->ne);
-  for (int32_t e = 0; e < 2 * t->ne; e++) fa[e] = -1;
+  for (int32_t e = 0; e < 2 * t->ne; e++)
+    fa[e] = -1;
   for (int32_t f = 0; f < m->nf; f++)
     for (int c = 0; c < 3; c++) {
       int32_t e = t->FE[3 * f + c];
@@ -325,7 +335,8 @@ static void test_thinplate_quadratic(void **state) {
   double e1 = plate_error(ctx, 1e-1, &em1), e2 = plate_error(ctx, 1e-2, &em2),
          e3 = plate_error(ctx, 1e-5, &em3);
   print_message("thin plate: relative height error %.3e (amp 0.1), %.3e (0.01), %.3e (1e-5); "
-                "membrane %.3e\n", e1 / 1e-1, e2 / 1e-2, e3 / 1e-5, em3 / 1e-5);
+                "membrane %.3e\n",
+                e1 / 1e-1, e2 / 1e-2, e3 / 1e-5, em3 / 1e-5);
   assert_true(e3 / 1e-5 < 1e-10);
   assert_true(e2 / 1e-2 < 0.03 * (e1 / 1e-1)); /* ~ amp^2 */
   assert_true(em3 / 1e-5 > 1e-3);
@@ -372,7 +383,8 @@ static void test_bdy(void **state) {
   su_ok(ctx, lam_mesh_grid(ctx, &m, 13, 0.1));
   int n = 13;
   /* the bottom row (y = 0) zig-zags in y */
-  for (int j = 1; j + 1 < n; j++) m->V[3 * j + 1] = (j % 2) ? 0.02 : -0.02;
+  for (int j = 1; j + 1 < n; j++)
+    m->V[3 * j + 1] = (j % 2) ? 0.02 : -0.02;
   lam_smooth_opts o;
   lam_smooth_opts_default(&o, LAM_SMOOTH_POISSON);
   double *Y0 = smooth(ctx, m, &o, NULL);
@@ -414,7 +426,8 @@ static void test_geodesic(void **state) {
   for (int32_t f = 0; f < m->nf; f++) {
     double c[2] = {0, 0};
     for (int k = 0; k < 3; k++)
-      for (int j = 0; j < 2; j++) c[j] += m->V[3 * m->F[3 * f + k] + j] / 3;
+      for (int j = 0; j < 2; j++)
+        c[j] += m->V[3 * m->F[3 * f + k] + j] / 3;
     double dist = hypot(c[0] - 0.5, c[1] - 0.5);
     in += w[f] == 1;
     if (w[f] == 1 && dist > r.radius) bad_out++;
@@ -428,7 +441,8 @@ static void test_geodesic(void **state) {
   r.falloff = 0.1;
   su_ok(ctx, lam_region_weights(ctx, d, &r, w));
   int band = 0;
-  for (int32_t f = 0; f < m->nf; f++) band += w[f] > 0 && w[f] < 1;
+  for (int32_t f = 0; f < m->nf; f++)
+    band += w[f] > 0 && w[f] < 1;
   assert_true(band > 0);
   r.seed = m->nv;
   assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINVAL);
@@ -457,10 +471,11 @@ static void test_decompose_steps(void **state) {
   geo.radius = 0.8;
   lam_decompose_step st[9];
   memset(st, 0, sizeof st);
-  lam_smoother kinds[9] = {LAM_SMOOTH_POISSON, LAM_SMOOTH_MEMBRANE, LAM_SMOOTH_TAUBIN,
+  lam_smoother kinds[9] = {LAM_SMOOTH_POISSON,   LAM_SMOOTH_MEMBRANE,  LAM_SMOOTH_TAUBIN,
                            LAM_SMOOTH_THINPLATE, LAM_SMOOTH_BILATERAL, LAM_SMOOTH_IMPLICIT,
-                           LAM_SMOOTH_POISSON, LAM_SMOOTH_IMPLICIT, LAM_SMOOTH_IMPLICIT};
-  for (int i = 0; i < 9; i++) lam_smooth_opts_default(&st[i].smooth, kinds[i]);
+                           LAM_SMOOTH_POISSON,   LAM_SMOOTH_IMPLICIT,  LAM_SMOOTH_IMPLICIT};
+  for (int i = 0; i < 9; i++)
+    lam_smooth_opts_default(&st[i].smooth, kinds[i]);
   st[1].smooth.region = &cap;
   st[3].smooth.region = &geo;
   st[6].smooth.sigma = 3;

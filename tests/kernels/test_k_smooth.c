@@ -34,17 +34,27 @@ static fin *fin_new(const lam_mesh *m, const kf_geom *G, double s, double sigma_
   for (size_t f = 0; f < nf; f++) {
     for (int k = 0; k < 3; k++)
       x->cen[3 * f + k] = (m->V[3 * m->F[3 * f] + k] + m->V[3 * m->F[3 * f + 1] + k] +
-                           m->V[3 * m->F[3 * f + 2] + k]) / 3;
+                           m->V[3 * m->F[3 * f + 2] + k]) /
+                          3;
     x->comp[f] = (G->o.flags[f] & LAM_TRI_KEPT) ? 0 : -1;
     x->sig[f] = s * (1 + 0.5 * (double)(f % 3));
     smax = fmax(smax, x->sig[f]);
   }
   lam_ctx *ctx = kf_ctx(LAM_DEVICE_C);
   assert_int_equal(lam__phash_build(ctx, &x->ph, m->nf, x->cen, 2 * smax), LAM_OK);
-  lam__nfilter_in in = {m->nf,          x->cen,   G->o.normal, G->o.area,
-                        x->comp,        x->sig,   sigma_n,     2.0,
-                        x->ph.nbuckets, x->ph.off, x->ph.ids,  x->ph.cell,
-                        {x->ph.lo[0], x->ph.lo[1], x->ph.lo[2]}};
+  lam__nfilter_in in = {.nf = m->nf,
+                        .c = x->cen,
+                        .n = G->o.normal,
+                        .area = G->o.area,
+                        .comp = x->comp,
+                        .sigma = x->sig,
+                        .sigma_n = sigma_n,
+                        .support = 2.0,
+                        .nbuckets = x->ph.nbuckets,
+                        .off = x->ph.off,
+                        .tri = x->ph.ids,
+                        .cell = x->ph.cell,
+                        .lo = {x->ph.lo[0], x->ph.lo[1], x->ph.lo[2]}};
   x->in = in;
   return x;
 }
@@ -59,7 +69,8 @@ static void fin_free(fin *x) {
 
 static double *nfilter(lam_device dev, const fin *x) {
   double *out = malloc(sizeof(double) * 3 * (size_t)x->in.nf + 1);
-  for (size_t i = 0; i < 3 * (size_t)x->in.nf; i++) out[i] = NAN;
+  for (size_t i = 0; i < 3 * (size_t)x->in.nf; i++)
+    out[i] = NAN;
   lam_ctx *ctx = kf_ctx(dev);
   if (lam__k_nfilter(ctx, &x->in, out) != LAM_OK) fail_msg("nfilter: %s", lam_errmsg(ctx));
   return out;
@@ -82,10 +93,12 @@ static void brute(const fin *x, double *out) {
       if (!(d2 < 4 * st * st)) continue;
       double w = in->area[u] * exp(-d2 / (2 * st * st) -
                                    (in->sigma_n > 0 ? dn / (2 * in->sigma_n * in->sigma_n) : 0));
-      for (int k = 0; k < 3; k++) s[k] += w * nu[k];
+      for (int k = 0; k < 3; k++)
+        s[k] += w * nu[k];
     }
     double l = sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
-    for (int k = 0; k < 3; k++) out[3 * t + k] = l > 0 ? s[k] / l : nt[k];
+    for (int k = 0; k < 3; k++)
+      out[3 * t + k] = l > 0 ? s[k] / l : nt[k];
   }
 }
 
@@ -112,7 +125,8 @@ static void test_nfilter(void **state) {
       assert_true(rel <= 1e-12);
       assert_true(rb <= 1e-12);
       for (size_t f = 0; f < nf; f++) {
-        double l = sqrt(a[3 * f] * a[3 * f] + a[3 * f + 1] * a[3 * f + 1] + a[3 * f + 2] * a[3 * f + 2]);
+        double l =
+            sqrt(a[3 * f] * a[3 * f] + a[3 * f + 1] * a[3 * f + 1] + a[3 * f + 2] * a[3 * f + 2]);
         if (G->o.flags[f] & LAM_TRI_KEPT) assert_true(fabs(l - 1) < 1e-12);
       }
       free(a);
@@ -127,7 +141,8 @@ static void test_nfilter(void **state) {
 
 static void unit(double *v) {
   double l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-  for (int k = 0; k < 3; k++) v[k] /= l;
+  for (int k = 0; k < 3; k++)
+    v[k] /= l;
 }
 
 static void test_rotate(void **state) {
@@ -139,10 +154,10 @@ static void test_rotate(void **state) {
     unit(m + 3 * f);
     int c = f % 10;
     for (int k = 0; k < 3; k++) {
-      if (c == 1) m[3 * f + k] = n[3 * f + k];             /* no rotation */
-      if (c == 2) m[3 * f + k] = -n[3 * f + k];            /* half turn */
-      if (c == 3) m[3 * f + k] = n[3 * f + k] + 1e-9 * k;  /* nearly none */
-      if (c == 4) n[3 * f + k] = 0;                        /* dropped */
+      if (c == 1) m[3 * f + k] = n[3 * f + k];            /* no rotation */
+      if (c == 2) m[3 * f + k] = -n[3 * f + k];           /* half turn */
+      if (c == 3) m[3 * f + k] = n[3 * f + k] + 1e-9 * k; /* nearly none */
+      if (c == 4) n[3 * f + k] = 0;                       /* dropped */
     }
     if (c == 3) unit(m + 3 * f);
     if (c == 5) { /* axis-aligned half turn (a zero component) */
@@ -160,7 +175,8 @@ static void test_rotate(void **state) {
   for (int32_t f = 0; f < nf; f++) {
     const double *w = W[0] + 9 * f, *a = n + 3 * f, *b = m + 3 * f;
     if (f % 10 == 4) {
-      for (int k = 0; k < 9; k++) assert_true(w[k] == 0);
+      for (int k = 0; k < 9; k++)
+        assert_true(w[k] == 0);
       continue;
     }
     /* Rodrigues' 1 / (1 + c) amplifies rounding near a half turn (until
@@ -178,8 +194,8 @@ static void test_rotate(void **state) {
       }
     }
   }
-  printf("  rotate: CL vs C %.3g, worst |W n|, |m^T W|, |W^T W - P| %.3g x 1e-15 / (1 + c)\n",
-         rel, worst);
+  printf("  rotate: CL vs C %.3g, worst |W n|, |m^T W|, |W^T W - P| %.3g x 1e-15 / (1 + c)\n", rel,
+         worst);
   assert_true(rel <= 1e-12);
   assert_true(worst < 1000); /* 1e-12 / (1 + c) */
   free(W[0]);
