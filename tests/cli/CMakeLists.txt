@@ -1,18 +1,16 @@
-# tests/cli — the `lamina` command line as a user runs it.
-add_test(NAME test_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.sh $<TARGET_FILE:lamina>)
-set_tests_properties(test_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_cli" TIMEOUT 600)
-add_test(NAME test_stack_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_stack_cli.sh $<TARGET_FILE:lamina>)
-set_tests_properties(test_stack_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_stack_cli" TIMEOUT 600)
-add_test(NAME test_deform_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_deform_cli.sh $<TARGET_FILE:lamina>)
-set_tests_properties(test_deform_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_deform_cli" TIMEOUT 600)
-add_test(NAME test_recipe_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_recipe_cli.sh $<TARGET_FILE:lamina>
-         ${LAM_CGAL_DIR} ${CMAKE_SOURCE_DIR}/jobs/examples)
-set_tests_properties(test_recipe_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_recipe_cli" TIMEOUT 600)
-add_test(NAME test_run_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_run_cli.sh $<TARGET_FILE:lamina>)
-set_tests_properties(test_run_cli PROPERTIES
-  ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/test_run_cli;LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
-  TIMEOUT 600)
+# tests/cli — the `lamina` command line as a user runs it: shell scripts
+# that get the lamina binary (and extra arguments) on their command line.
+# Each has its own PoCL cache, and PoCL/LLVM's leaks on a cold cache are
+# suppressed under ASan as for the cmocka tests.
+function(lam_cli_test name)
+  add_test(NAME ${name} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/${name}.sh $<TARGET_FILE:lamina> ${ARGN})
+  set_tests_properties(${name} PROPERTIES
+    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name};LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
+    TIMEOUT 600)
+endfunction()
+
+lam_cli_test(test_cli)
+lam_cli_test(test_stack_cli)
+lam_cli_test(test_deform_cli)
+lam_cli_test(test_recipe_cli ${LAM_CGAL_DIR} ${CMAKE_SOURCE_DIR}/jobs/examples)
+lam_cli_test(test_run_cli)

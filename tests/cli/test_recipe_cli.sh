@@ -58,6 +58,14 @@ else
   echo "skipping the dragon recipe: $CGAL/ChineseDragon-10kv.off missing"
 fi
 
+# recipe paths are relative to the recipe's folder; a base step and a spec
+# string inside a recipe file
+mkdir -p "$T/sub"; cp "$T/x.off" "$T/sub/b.off"
+printf '{"steps": ["implicit:t=2", {"smoother": "base", "file": "b.off", "name": "given base"}]}\n' >"$T/sub/r.json"
+check "relative base file" 0 "$LAMINA" decompose "$T/x.off" -o "$T/r.h5" $D --recipe "$T/sub/r.json"
+grep_in "base level named" "$T/out" "given base"
+roundtrip_ok "base step"
+
 # errors: usage (1) with the message naming the step, nothing written
 check "unknown smoother" 1 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" --step smoth:sigma=1
 grep_in "unknown smoother named" "$T/err" "step 1 'smoth:sigma=1': unknown smoother 'smoth'"
@@ -100,6 +108,8 @@ grep_in "closed membrane message" "$T/err" "no fixed vertex"
 printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' >"$T/tri.off"
 check "base mismatch" 2 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" $D --step poisson --step "base:file=$T/tri.off"
 grep_in "base mismatch message" "$T/err" "step 2: base has 3 vertices"
+check "empty region" 1 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" $D --step "membrane:region=sphere:9,9,9,0.1"
+grep_in "empty region message" "$T/err" "step 1 (membrane): its region holds 0 of"
 absent "nothing written on errors" "$T/e.h5"
 
 echo "test_recipe_cli: $pass passed, $fail failed"
