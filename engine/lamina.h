@@ -464,7 +464,8 @@ typedef enum lam_deform_mode {
 typedef struct lam_level_info {
   const char *name;     /* lent */
   double weight;        /* scalar influence weight a */
-  int has_weights;      /* a per-triangle weight array overrides `weight` */
+  int has_weights;      /* a per-triangle weight array a_T: the level's weight
+                           at T is weight * a_T */
   int inverted;
   int enabled;          /* 0: skipped by compose */
   int has_mask;         /* a per-triangle visibility mask (else all 1) */
@@ -517,7 +518,8 @@ int lam_stack_extract(lam_ctx *ctx, lam_stack *s, int j, const lam_region *r,
                       int at, const char *name);
 
 /* Attributes of level j. weights / mask / rank arrays are #F (copied; NULL
- * clears). rank: per-triangle logical order key (levels applied in
+ * clears). With a per-triangle weight array w, the level's weight at T is
+ * a * w[T] (a the scalar weight, 1 unless set). rank: per-triangle logical order key (levels applied in
  * increasing rank; negative = omitted on that triangle). */
 int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a);
 int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w);

@@ -639,7 +639,7 @@ int lam_stack_set_sparse(lam_ctx *ctx, lam_stack *s, int j, int sparse, double t
 /* Factor of level l at triangle f for pin offsets: sign, weight, mask and
  * omission by rank. */
 static double level_factor(const lam__level *l, int32_t f) {
-  double a = l->weights ? l->weights[f] : l->weight;
+  double a = l->weights ? l->weight * l->weights[f] : l->weight;
   if (l->mask && !l->mask[f]) a = 0;
   if (l->rank && l->rank[f] < 0) a = 0;
   return l->inverted ? -a : a;
@@ -655,8 +655,20 @@ static int level_H(lam_ctx *ctx, const lam_stack *s, const lam__level *l, double
   double *a = NULL, *Hs = NULL;
   uint8_t *mk = NULL;
   lam__weight w = {l->weight, l->weights, l->inverted, l->mask};
+  /* The scalar weight scales a per-triangle array (enhancing an extracted
+   * level by 2 doubles it inside, keeps 0 outside); the kernel reads a_t
+   * alone, so hand it the product. */
+  int scaled = l->weights && l->weight != 1;
   if (!l->sparse) {
-    LAM_TRY(st = lam__k_polar_weight(ctx, nf, l->K, &w, H, NULL, &nfl));
+    if (scaled) {
+      if (!(a = lam__alloc(ctx, (size_t)nf, sizeof *a, "scaled weights"))) return LAM_ENOMEM;
+      for (int32_t f = 0; f < nf; f++)
+        a[f] = l->weight * l->weights[f];
+      w.a_t = a;
+    }
+    st = lam__k_polar_weight(ctx, nf, l->K, &w, H, NULL, &nfl);
+    free(a);
+    if (st) return st;
     *nflipped += nfl;
     return LAM_OK;
   }
@@ -672,7 +684,7 @@ static int level_H(lam_ctx *ctx, const lam_stack *s, const lam__level *l, double
     goto cleanup;
   }
   for (size_t i = 0; i < n; i++) {
-    if (a) a[i] = l->weights[l->idx[i]];
+    if (a) a[i] = l->weight * l->weights[l->idx[i]];
     if (mk) mk[i] = l->mask[l->idx[i]];
   }
   w.a_t = a;

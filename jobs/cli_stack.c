@@ -25,7 +25,7 @@ static void print_levels(const lam_stack *s) {
     if (lam_stack_level_info(s, j, &li)) continue;
     char w[32];
     if (li.has_weights)
-      snprintf(w, sizeof w, "per-tri");
+      snprintf(w, sizeof w, li.weight == 1 ? "per-tri" : "%g*per-tri", li.weight);
     else
       snprintf(w, sizeof w, "%g", li.weight);
     printf("  %-3d %-24s %-8s %-12s %-8s %-5s %-5s %-7s %10lld %12zu\n", j, li.name,

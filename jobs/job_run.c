@@ -113,20 +113,6 @@ static int check_level(run *r, int j, int nl) {
   return LAM_OK;
 }
 
-/* A level's per-triangle weights (an extracted level) override its scalar
- * weight in the engine: setting the scalar would silently do nothing. */
-static int check_scalar_weight(run *r, const lam_stack *s, int j) {
-  lam_level_info li;
-  int st = check_level(r, j, lam_stack_nlevels(s));
-  if (st) return st;
-  lam_stack_level_info(s, j, &li);
-  if (li.has_weights)
-    return run_err(r, LAM_EINVAL,
-                   "level %d carries per-triangle weights (an extracted level): a scalar weight "
-                   "would have no effect on it", j);
-  return LAM_OK;
-}
-
 /* Sets a variant's weights, inversions and masks on s (undone by
  * attrs_restore) and makes its `use` flags. The stack may be the worker's
  * source stack, shared by every task: what is set here is put back. */
@@ -149,7 +135,7 @@ static int attrs_apply(run *r, lam_stack *s, const job_attrs *a, attr_state *as)
   for (int k = 0; k < a->nlevels; k++)
     if ((st = check_level(r, a->levels[k], nl))) return st;
   for (int k = 0; k < a->nw && st >= 0; k++)
-    if (!(st = check_scalar_weight(r, s, a->wj[k]))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
+    if (!(st = check_level(r, a->wj[k], nl))) st = lam_stack_set_weight(ctx, s, a->wj[k], a->wv[k]);
   for (int k = 0; k < a->ninv && st >= 0; k++)
     if (!(st = check_level(r, a->inv[k], nl)))
       st = lam_stack_set_inverted(ctx, s, a->inv[k], !as->inv[a->inv[k]]);
@@ -225,7 +211,6 @@ static int apply_edit(run *r, lam_stack *s, const job_edit *e) {
   lam_level_info li;
   switch (e->op) {
   case EDIT_WEIGHT:
-    if ((st = check_scalar_weight(r, s, e->level))) return st;
     return lam_stack_set_weight(ctx, s, e->level, e->value);
   case EDIT_INVERT:
     lam_stack_level_info(s, e->level, &li);

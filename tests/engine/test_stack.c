@@ -369,6 +369,26 @@ static void test_extract_sphere(void **state) {
   print_message("extract: bump %.4f, inside %.4f, outside the band %.2e\n", bump, in_max, out_max);
   assert_true(in_max > 0.8 * bump);
   assert_true(out_max < 0.01 * bump);
+
+  /* The scalar weight scales the per-triangle weights: weight 2 on the
+   * extracted level = weight 1 with the region's weights doubled, and it
+   * changes the result (it is not ignored). */
+  su_ok(ctx, lam_stack_set_weight(ctx, s, 1, 2.0));
+  double *X2 = su_compose(ctx, s, NULL);
+  double *w = malloc((size_t)b->nf * sizeof *w);
+  assert_non_null(w);
+  su_ok(ctx, lam_region_weights(ctx, lam_stack_domain(s), &r, w));
+  for (int32_t f = 0; f < b->nf; f++)
+    w[f] *= 2;
+  su_ok(ctx, lam_stack_set_weight(ctx, s, 1, 1.0));
+  su_ok(ctx, lam_stack_set_weights(ctx, s, 1, w));
+  double *X2w = su_compose(ctx, s, NULL);
+  double diag = su_diag(b);
+  assert_true(su_maxdist(X2, X2w, b->nv) < 1e-12 * diag);
+  assert_true(su_maxdist(X2, X, b->nv) > 0.5 * bump);
+  free(w);
+  free(X2);
+  free(X2w);
   free(X);
   lam_stack_free(s);
   lam_mesh_free(b);

@@ -550,16 +550,17 @@ static void test_prepare(void **state) {
   fx_rmdir(d);
 }
 
-/* A prepare phase that fails (a scalar weight on an extracted level, whose
- * per-triangle weights would override it) leaves none of its outputs. */
+/* A prepare phase that fails (an extract edit whose face list turns out
+ * malformed when read) leaves none of its outputs. */
 static void test_prepare_failure(void **state) {
   (void)state;
   const char *d = fx_tmpdir();
   char buf[4096];
+  write_text(d, "ids.txt", "0 1 2\nthree\n");
   snprintf(buf, sizeof buf,
            "{\"inputs\": [\"builtin:sphere:2\"], \"source\": {\"mesh\": \"builtin:bumpy_sphere:2\", "
-           "\"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": "
-           "\"sphere:0,0,1,0.5\"}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}]}, "
+           "\"decompose\": [%s], \"edits\": [{\"op\": \"weight\", \"level\": 1, \"value\": 2}, "
+           "{\"op\": \"extract\", \"level\": 0, \"region\": \"faces:ids.txt\"}]}, "
            "\"output\": {\"dir\": \"out\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
            RECIPE);
   lam_job *j = load_ok(d, buf);
@@ -568,7 +569,8 @@ static void test_prepare_failure(void **state) {
   assert_int_equal(lam_job_worker_new(j, 1, &w, err, sizeof err), LAM_OK);
   lam_task_result res;
   assert_true(lam_job_prepare_run(w, &res) < 0);
-  assert_non_null(strstr(res.error, "builtin:bumpy_sphere:2: source.edits[1]: level 1 carries per-triangle weights"));
+  assert_non_null(strstr(res.error, "builtin:bumpy_sphere:2: source.edits[1]: "));
+  assert_non_null(strstr(res.error, "ids.txt:2: expected a non-negative integer id"));
   const char *const *pre;
   assert_int_equal(lam_job_prepare_outputs(j, &pre), 1);
   assert_int_not_equal(access(pre[0], F_OK), 0);
