@@ -7,13 +7,18 @@
 #   cluster.sh stop DIR    stop the daemons started by `start DIR`
 #   cluster.sh logs DIR    print the daemons' logs (for failure reports)
 #
-# Needs root (slurmd runs jobs as the submitting user and SlurmUser=root) and
+# Needs root or password-less sudo (the daemons run as root) and
 # Debian's slurm-wlm + munge. Settings that work in containers without
 # systemd (NOTES.md): proctrack/linuxproc, task/none, no accounting,
 # select/cons_tres with DefMemPerCPU (else one array task takes the node).
 set -euo pipefail
 
 die() { echo "cluster.sh: $*" >&2; exit 1; }
+
+# The daemons run as root (SlurmUser=root; slurmd starts jobs as their
+# submitter): directly when we are root, else through password-less sudo.
+if [ "$(id -u)" = 0 ]; then SUDO=(); else SUDO=(sudo -n); fi
+as_root() { "${SUDO[@]}" "$@"; }
 
 logs() {
   local d=$1
@@ -36,10 +41,10 @@ start_munge() {
     return 0 # a working munged is already there
   fi
   [ -s /etc/munge/munge.key ] || die "no /etc/munge/munge.key (is the munge package installed?)"
-  install -d -o munge -g munge -m 0755 /run/munge
-  install -d -o munge -g munge -m 0700 /var/lib/munge /var/log/munge
-  install -o munge -g munge -m 0644 /dev/null "$d/munged.log"
-  runuser -u munge -- /usr/sbin/munged --force --log-file="$d/munged.log" \
+  as_root install -d -o munge -g munge -m 0755 /run/munge
+  as_root install -d -o munge -g munge -m 0700 /var/lib/munge /var/log/munge
+  as_root install -o munge -g munge -m 0644 /dev/null "$d/munged.log"
+  as_root runuser -u munge -- /usr/sbin/munged --force --log-file="$d/munged.log" \
     || { logs "$d"; die "munged did not start"; }
   for _ in $(seq 50); do
     munge -n </dev/null 2>/dev/null | unmunge >/dev/null 2>&1 && return 0
@@ -50,7 +55,8 @@ start_munge() {
 
 start() {
   local d; d=$(mkdir -p "$1" && cd "$1" && pwd)
-  [ "$(id -u)" = 0 ] || die "needs root (set LAMINA_SKIP_SLURM=1 to skip the Slurm test)"
+  [ "$(id -u)" = 0 ] || sudo -n true 2>/dev/null ||
+    die "needs root or password-less sudo (set LAMINA_SKIP_SLURM=1 to skip the Slurm test)"
   for b in slurmctld slurmd sinfo sbatch munged; do
     command -v "$b" >/dev/null || [ -x "/usr/sbin/$b" ] || die "$b not found: apt-get install slurm-wlm munge"
   done
@@ -92,8 +98,8 @@ PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 CONF
   export SLURM_CONF=$d/slurm.conf
   start_munge "$d"
-  /usr/sbin/slurmctld -i -f "$SLURM_CONF" || { logs "$d"; die "slurmctld did not start"; }
-  /usr/sbin/slurmd -f "$SLURM_CONF" -N "$host" || { logs "$d"; die "slurmd did not start"; }
+  as_root /usr/sbin/slurmctld -i -f "$SLURM_CONF" || { logs "$d"; die "slurmctld did not start"; }
+  as_root /usr/sbin/slurmd -f "$SLURM_CONF" -N "$host" || { logs "$d"; die "slurmd did not start"; }
   for _ in $(seq 150); do
     if sinfo -h -o '%T' 2>/dev/null | grep -qx 'idle'; then
       echo "export SLURM_CONF=$SLURM_CONF"
@@ -111,10 +117,10 @@ stop() {
   for f in slurmd slurmctld; do
     [ -f "$d/$f.pid" ] || continue
     pid=$(cat "$d/$f.pid")
-    kill "$pid" 2>/dev/null || true
-    for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-    kill -9 "$pid" 2>/dev/null || true
-    rm -f "$d/$f.pid"
+    as_root kill "$pid" 2>/dev/null || true
+    for _ in $(seq 50); do as_root kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+    as_root kill -9 "$pid" 2>/dev/null || true
+    as_root rm -f "$d/$f.pid"
   done
 }
 
