@@ -6,7 +6,9 @@
 #
 #   --array LIST   only these array indices (e.g. 3,7-9: resubmit failed
 #                  blocks; an index always means the same block of tasks)
-#   --wait         wait for the reduce job; exit with its exit code
+#   --wait         wait for the reduce job; exit with its exit code (if array
+#                  elements get requeued, the reduce job resubmits itself
+#                  behind them: then wait with `squeue`)
 #   SBATCH_OPTIONS go to the array job (e.g. --cpus-per-task=4 --time=4:00:00
 #                  --partition=big); they override array.sbatch's defaults
 #
@@ -49,7 +51,8 @@ echo "array $arr"
 red_opts=(--parsable --dependency="afterany:$arr" --output="$outdir/slurm/reduce-%j.out")
 [ "$wait" = 1 ] && red_opts+=(--wait)
 set +e
-red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir")
+export LAMINA_REDUCE_SCRIPT="$here/reduce.sbatch"  # for its own resubmission
+red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr")
 rc=$?
 set -e
 echo "reduce ${red%%;*}"

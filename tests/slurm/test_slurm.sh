@@ -23,7 +23,7 @@ cleanup() {
 trap cleanup EXIT
 fail() {
   echo "test_slurm: FAIL: $*" >&2
-  for f in "$work"/out/slurm/*.out; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 20 "$f" >&2; }; done
+  for f in "$work"/out/slurm/*.out "$work"/rq/out/slurm/*.out; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 20 "$f" >&2; }; done
   "$here/cluster.sh" logs "$work/cluster"
   exit 1
 }
@@ -77,4 +77,41 @@ grep -q '"task": *5' <<<"$again" || fail "index 2 did not report task 5"
 # task 4 lost an output: recomputed; task 5's outputs verify: skipped
 grep '"task": *4' <<<"$again" | grep -q '"skipped": *false' || fail "task 4 was not recomputed"
 grep '"task": *5' <<<"$again" | grep -q '"skipped": *true' || fail "task 5 was recomputed"
-echo "test_slurm: ok (7 tasks in 4 array tasks, merged; index 2 resubmitted)"
+
+# The time-limit warning: --signal=B:USR1 reaches array.sbatch, which forwards
+# it; lamina finishes the task in flight and exits 75; the script requeues its
+# array element, which resumes (skipping the finished tasks) when it runs again.
+mkdir -p "$work/rq"
+# one block of 7 tasks large enough (82k triangles, own factorization each)
+# that the signal comes while tasks remain
+sed -e 's/sphere:3/sphere:6/g' -e 's/"block_size": 2/"block_size": 7/' \
+  -e 's/"steps": .*$/"steps": [{"kind": "retarget", "domain": "target"}],/' \
+  -e 's/{variant}/{step}/' "$work/job.json" >"$work/rq/job.json"
+ids=$("$root/jobs/slurm/submit.sh" "$work/rq/job.json" -- --cpus-per-task=1) || fail "submitting the requeue job"
+arr=$(sed -n 's/^array //p' <<<"$ids")
+red=$(sed -n 's/^reduce //p' <<<"$ids")
+rep0="$work/rq/out/report.array-0.jsonl"
+for _ in $(seq 600); do
+  [ -f "$rep0" ] && [ "$(grep -c '"task": *[0-9]' "$rep0")" -ge 2 ] && break
+  sleep 0.2
+done
+[ "$(grep -c '"task": *[0-9]' "$rep0" 2>/dev/null)" -ge 2 ] || fail "the requeue job did not start its tasks"
+scancel --signal=USR1 --batch "${arr}_0" || fail "scancel --signal=USR1"
+# Requeued elements wait ~2 min before they may start again; let it go now.
+for _ in $(seq 100); do
+  squeue -h -j "$arr" -o '%T' 2>/dev/null | grep -q PENDING && break
+  sleep 0.2
+done
+scontrol update JobId="${arr}_0" StartTime=now 2>/dev/null || true
+# `afterany` may fire when the element is requeued: the reduce job then finds
+# it queued again and resubmits itself behind it (reduce.sbatch); either way
+# the last merge must see every task.
+for _ in $(seq 300); do
+  [ -z "$(squeue -h -o %i 2>/dev/null)" ] && break
+  sleep 1
+done
+grep -q 'no new tasks' "$work/rq/out/slurm/${arr}_0.out" || fail "lamina did not see the forwarded signal"
+scontrol show job "${arr}_0" 2>/dev/null | grep -q 'Restarts=[1-9]' || fail "the array element was not requeued"
+[ "$(grep -c '"status": *"ok"' "$work/rq/out/report.jsonl")" = 7 ] || fail "requeued run: not 7 ok tasks"
+grep -q '"skipped": *true' "$rep0" || fail "the requeued element recomputed every task"
+echo "test_slurm: ok (7 tasks in 4 array tasks, merged; index 2 resubmitted; USR1 -> exit 75 -> requeue -> resume)"
