@@ -2,22 +2,8 @@
 # CLI contract: exit codes (0 ok, 1 usage, 2 bad input, 3 internal), messages
 # on stderr naming the input, nothing written on failure, and the rebuild
 # identity reported below 1e-10.
-set -u
+. "$(dirname "$0")/lib.sh"
 LAMINA=$1
-T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
-pass=0; fail=0
-check() { # name expected-exit cmd...
-  local name=$1 want=$2; shift 2
-  "$@" >"$T/out" 2>"$T/err"; local got=$?
-  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
-  fi
-}
-grep_in() { # name file pattern
-  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -5; fi
-}
-absent() { if [ -e "$2" ]; then fail=$((fail+1)); echo "FAIL $1: $2 was written"; else pass=$((pass+1)); fi; }
 
 check "no args" 1 "$LAMINA"
 check "help" 0 "$LAMINA" --help
@@ -55,5 +41,4 @@ for dev in c cl; do
   grep_in "rebuilt sphere has genus 0 ($dev)" "$T/out" "genus: *0$"
 done
 
-echo "$pass passed, $fail failed"
-[ "$fail" = 0 ]
+finish

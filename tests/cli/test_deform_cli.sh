@@ -4,25 +4,8 @@
 # global rigid maps and a uniform scale giving the rigidly moved / scaled
 # detailed surface, warps, outputs, and bad options (exit 1 or 2, a message
 # naming the option or file, nothing written).
-set -u
+. "$(dirname "$0")/lib.sh"
 LAMINA=$1
-T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
-pass=0; fail=0
-check() { # name expected-exit cmd...
-  local name=$1 want=$2; shift 2
-  "$@" >"$T/out" 2>"$T/err"; local got=$?
-  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
-  fi
-}
-grep_in() { # name file pattern
-  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -8; fi
-}
-absent() { if [ -e "$2" ]; then fail=$((fail+1)); echo "FAIL $1: $2 was written"; else pass=$((pass+1)); fi; }
-ok_if() { # name awk-condition-result ("1" passes)
-  if [ "$2" = 1 ]; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL $1"; fi
-}
 # max |A(b) - a| over vertices of two OFF files with the same connectivity,
 # relative to a's bounding-box diagonal; A = 3x4 matrix (row-major, 12 args)
 off_maxdiff() { # a.off b.off m00 ... m23
@@ -147,7 +130,6 @@ bad "unknown base-out format" 2 "b.xyz" "$S" --bend 10 -o "$Q" --base-out "$T/b.
 absent "nothing written (off)" "$Q"
 absent "nothing written (xyz)" "$T/q.xyz"
 absent "nothing written (base xyz)" "$T/b.xyz"
-[ "$(ls "$T" | grep -c '\.tmp')" = 0 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL temp files left"; }
+ok_if "no temp files left" "$([ "$(ls "$T" | grep -c '\.tmp')" = 0 ] && echo 1)"
 
-echo "$pass passed, $fail failed"
-[ "$fail" = 0 ]
+finish

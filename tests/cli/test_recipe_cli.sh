@@ -5,22 +5,8 @@
 # levels get per-triangle weights, and every class of recipe error gives its
 # message and exit code with nothing written.
 # usage: test_recipe_cli.sh LAMINA CGAL_MESH_DIR RECIPE_DIR
-set -u
+. "$(dirname "$0")/lib.sh"
 LAMINA=$1 CGAL=$2 EX=$3
-T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
-pass=0; fail=0
-check() { # name expected-exit cmd...
-  local name=$1 want=$2; shift 2
-  "$@" >"$T/out" 2>"$T/err"; local got=$?
-  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
-  fi
-}
-grep_in() { # name file pattern
-  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -8; fi
-}
-absent() { if [ -e "$2" ]; then fail=$((fail+1)); echo "FAIL $1: $2 was written"; else pass=$((pass+1)); fi; }
 roundtrip_ok() { # name
   local err; err=$(sed -n 's/^round trip max error \/ bbox diagonal: //p' "$T/out")
   if awk -v e="$err" 'BEGIN{exit !(e != "" && e < 1e-8)}'; then pass=$((pass+1)); else
@@ -112,5 +98,4 @@ check "empty region" 1 "$LAMINA" decompose "$T/x.off" -o "$T/e.h5" $D --step "me
 grep_in "empty region message" "$T/err" "step 1 (membrane): its region holds 0 of"
 absent "nothing written on errors" "$T/e.h5"
 
-echo "test_recipe_cli: $pass passed, $fail failed"
-[ "$fail" = 0 ]
+finish

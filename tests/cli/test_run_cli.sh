@@ -5,38 +5,21 @@
 # a failing task leaves the others' outputs, that a run killed with SIGKILL
 # resumes to outputs identical to an uninterrupted run, shards + merge, and
 # a Slurm array index.
-set -u
+. "$(dirname "$0")/lib.sh"
 LAMINA=$1
-T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
 unset SLURM_ARRAY_TASK_ID SLURM_ARRAY_TASK_MIN SLURM_ARRAY_TASK_COUNT
-pass=0; fail=0
-check() { # name expected-exit cmd...
-  local name=$1 want=$2; shift 2
-  "$@" >"$T/stdout" 2>"$T/stderr"; local got=$?
-  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/stderr" | head -8
-  fi
-}
-ok() { # name test...
-  local name=$1; shift
-  if "$@"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL $name"; fi
-}
-grep_in() { # name file pattern
-  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -5; fi
-}
 lines() { grep -c . "$1" 2>/dev/null || echo 0; }
 count() { grep -c -- "$2" "$1" 2>/dev/null || echo 0; } # file pattern
 
 cd "$T" || exit 1
 check "run --help" 0 "$LAMINA" run --help
-grep_in "help documents the requeue code" "$T/stdout" "75 interrupted"
+grep_in "help documents the requeue code" "$T/out" "75 interrupted"
 check "run without JOB" 1 "$LAMINA" run
 check "run bad --shard" 1 "$LAMINA" run job.json --shard 2/2
 check "report without merge" 1 "$LAMINA" report
 printf '{"inputs": ["a.off"],\n "steps": [}\n' >bad.json
 check "validate bad syntax" 2 "$LAMINA" validate bad.json
-grep_in "syntax error has line:column" "$T/stderr" "bad.json:2:"
+grep_in "syntax error has line:column" "$T/err" "bad.json:2:"
 check "run bad job" 2 "$LAMINA" run bad.json
 
 # The source: a rebuilt bumpy sphere decomposed into two levels.
@@ -53,31 +36,31 @@ cat >job.json <<'EOF'
             "builtin:sphere:3@scale=2", "builtin:sphere:3"],
  "source": {"stack": "src.h5"},
  "steps": [{"kind": "retarget", "variants": [{"name": "full"}, {"name": "coarse", "levels": [0]}]}],
- "output": {"dir": "out", "pattern": "{stem}.{variant}.ply"}, "block_size": 2}
+ "output": {"dir": "res", "pattern": "{stem}.{variant}.ply"}, "block_size": 2}
 EOF
 check "validate" 0 "$LAMINA" validate job.json
-grep_in "validate counts blocks" "$T/stdout" "8 tasks, 4 blocks of 2"
+grep_in "validate counts blocks" "$T/out" "8 tasks, 4 blocks of 2"
 check "dry run" 0 "$LAMINA" run job.json --dry-run --threads 2
-grep_in "dry run shows the pool" "$T/stdout" "2 workers x 1 threads"
-ok "dry run wrote nothing" test ! -e out
+grep_in "dry run shows the pool" "$T/out" "2 workers x 1 threads"
+ok "dry run wrote nothing" test ! -e res
 
 # A full run: 2 failures, 6 ok; the failures don't stop the others.
 check "run: some tasks fail" 4 "$LAMINA" run job.json --workers 2 --threads 2
-R=out/report.jsonl
+R=res/report.jsonl
 ok "one report line per task" [ "$(lines $R)" = 8 ]
 ok "6 ok lines" [ "$(count $R '"status":"ok"')" = 6 ]
 grep_in "corrupt input's error" "$R" 'corrupt.off:6: face 0 uses vertex 7'
 grep_in "incompatible target's error" "$R" 'not compatible with the source stack'
-grep_in "error on stderr" "$T/stderr" 'task 4: builtin:sphere:2'
-grep_in "summary" "$T/stdout" "6 ok, 2 failed"
-ok "the ok tasks' outputs exist" [ "$(ls out/*.ply | wc -l)" = 12 ]
-ok "no output of a failed task" test ! -e out/corrupt.full.ply
-mkdir ref && cp out/*.ply ref/
+grep_in "error on stderr" "$T/err" 'task 4: builtin:sphere:2'
+grep_in "summary" "$T/out" "6 ok, 2 failed"
+ok "the ok tasks' outputs exist" [ "$(ls res/*.ply | wc -l)" = 12 ]
+ok "no output of a failed task" test ! -e res/corrupt.full.ply
+mkdir ref && cp res/*.ply ref/
 
 # Rerun: finished tasks are skipped, only the failed ones run again.
 check "rerun" 4 "$LAMINA" run job.json --workers 2
 ok "rerun skips the 6 finished" [ "$(count $R '"skipped":true')" = 6 ]
-grep_in "rerun summary" "$T/stdout" "0 ok, 2 failed, 6 skipped"
+grep_in "rerun summary" "$T/out" "0 ok, 2 failed, 6 skipped"
 
 # SIGKILL mid-run, then resume: outputs identical to an uninterrupted run
 # (120 small targets on one worker, so the run is still going when killed).
@@ -110,21 +93,20 @@ ok "the killed run's temporary files are gone" [ "$(ls -A kout | grep -c '\.tmp-
 # Shards and merge.
 check "shard 0/2" 4 "$LAMINA" run job.json --shard 0/2 --quiet  # tasks 0-3: 2 fails again
 check "shard 1/2" 4 "$LAMINA" run job.json --shard 1/2 --quiet --force
-ok "shard reports are named" test -e out/report.shard-0-of-2.jsonl -a -e out/report.shard-1-of-2.jsonl
-ok "shard 0 has tasks 0-3" [ "$(lines out/report.shard-0-of-2.jsonl)" = 4 ]
-check "merge" 4 "$LAMINA" report merge merged.jsonl out/report.shard-0-of-2.jsonl out/report.shard-1-of-2.jsonl out/report.jsonl
+ok "shard reports are named" test -e res/report.shard-0-of-2.jsonl -a -e res/report.shard-1-of-2.jsonl
+ok "shard 0 has tasks 0-3" [ "$(lines res/report.shard-0-of-2.jsonl)" = 4 ]
+check "merge" 4 "$LAMINA" report merge merged.jsonl res/report.shard-0-of-2.jsonl res/report.shard-1-of-2.jsonl res/report.jsonl
 ok "merged: one line per task" [ "$(lines merged.jsonl)" = 8 ]
-grep_in "merged summary" "$T/stdout" "of 8"
+grep_in "merged summary" "$T/out" "of 8"
 # Lines of another job are refused.
-sed 's/"job":"[0-9a-f]*"/"job":"00"/' out/report.shard-0-of-2.jsonl >other.jsonl
-check "merge refuses another job's lines" 2 "$LAMINA" report merge m2.jsonl out/report.jsonl other.jsonl
-grep_in "merge names the file and line" "$T/stderr" "other.jsonl:1: comes from another job"
+sed 's/"job":"[0-9a-f]*"/"job":"00"/' res/report.shard-0-of-2.jsonl >other.jsonl
+check "merge refuses another job's lines" 2 "$LAMINA" report merge m2.jsonl res/report.jsonl other.jsonl
+grep_in "merge names the file and line" "$T/err" "other.jsonl:1: comes from another job"
 ok "refused merge wrote nothing" test ! -e m2.jsonl
 
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet
-ok "array report has its block" [ "$(lines out/report.array-3.jsonl)" = 2 ]
-grep_in "array block tasks" out/report.array-3.jsonl '"task":7'
+ok "array report has its block" [ "$(lines res/report.array-3.jsonl)" = 2 ]
+grep_in "array block tasks" res/report.array-3.jsonl '"task":7'
 
-echo "test_run_cli: $pass passed, $fail failed"
-[ "$fail" = 0 ]
+finish

@@ -4,22 +4,8 @@
 # 3 internal), messages naming the file, that a failed command writes nothing
 # and leaves an edited stack byte-identical, and the round trip reported by
 # decompose.
-set -u
+. "$(dirname "$0")/lib.sh"
 LAMINA=$1
-T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
-pass=0; fail=0
-check() { # name expected-exit cmd...
-  local name=$1 want=$2; shift 2
-  "$@" >"$T/out" 2>"$T/err"; local got=$?
-  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $name: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
-  fi
-}
-grep_in() { # name file pattern
-  if grep -q -- "$3" "$2"; then pass=$((pass+1)); else
-    fail=$((fail+1)); echo "FAIL $1: '$3' not in $2:"; sed 's/^/  | /' "$2" | head -8; fi
-}
-absent() { if [ -e "$2" ]; then fail=$((fail+1)); echo "FAIL $1: $2 was written"; else pass=$((pass+1)); fi; }
 same() { # name file checksum-before
   if [ "$(cksum <"$2")" = "$3" ]; then pass=$((pass+1)); else
     fail=$((fail+1)); echo "FAIL $1: $2 changed"; fi
@@ -147,5 +133,4 @@ if awk -v e="$err" 'BEGIN{exit !(e != "" && e < 1e-8)}'; then pass=$((pass+1)); 
   fail=$((fail+1)); echo "FAIL decompose round trip (cl): '$err'"; fi
 check "compose (cl)" 0 "$LAMINA" compose "$T/cl.h5" -o "$T/cl.off" --weight 1=2 --device cl
 
-echo "$pass passed, $fail failed"
-[ "$fail" = 0 ]
+finish
