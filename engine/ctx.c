@@ -92,6 +92,19 @@ void lam_errclear(lam_ctx *ctx) {
 lam_device lam_ctx_device(const lam_ctx *ctx) { return ctx->opts.device; }
 int lam_ctx_threads(const lam_ctx *ctx) { return ctx->threads; }
 
+int lam_ctx_seterror(lam_ctx *ctx, int code, const char *fmt, ...) {
+  if (!ctx) return code;
+  ctx->err_code = code;
+  ctx->err_backend = 0;
+  ctx->err_file = NULL;
+  ctx->err_line = 0;
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(ctx->err_msg, sizeof ctx->err_msg, fmt, ap);
+  va_end(ap);
+  return code;
+}
+
 int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
                const char *fmt, ...) {
   if (!ctx) return code;

@@ -103,6 +103,10 @@ const char *lam_errmsg(const lam_ctx *ctx);
 int lam_errcode(const lam_ctx *ctx);
 int lam_errbackend(const lam_ctx *ctx);
 void lam_errclear(lam_ctx *ctx);
+/* Records an error of a layer built on the engine (the CLI, job steps) in
+ * ctx, as the engine records its own; returns code. */
+int lam_ctx_seterror(lam_ctx *ctx, int code, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
 
 lam_device lam_ctx_device(const lam_ctx *ctx);
 int lam_ctx_threads(const lam_ctx *ctx);

@@ -15,8 +15,6 @@
 #include "deformspec.h"
 
 #include "cli.h"
-/* LAM_ERROR: errors are recorded in the context like the engine's own */
-#include "engine/internal.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -281,13 +279,13 @@ static int region_flags(lam_ctx *ctx, const lam_domain *dom, const char *key, co
     r.nids = n;
   }
   if (!(w = malloc(sizeof *w * ((size_t)m->nf + 1)))) {
-    st = LAM_ERROR(ctx, LAM_ENOMEM, "out of memory for the %s region", key);
+    st = lam_ctx_seterror(ctx, LAM_ENOMEM, "out of memory for the %s region", key);
     goto cleanup;
   }
   if ((st = lam_region_weights(ctx, dom, &r, w)) < 0) {
     char msg[1024];
     snprintf(msg, sizeof msg, "%s", lam_errmsg(ctx));
-    st = LAM_ERROR(ctx, st, "--%s %s: %s", key, spec, msg);
+    st = lam_ctx_seterror(ctx, st, "--%s %s: %s", key, spec, msg);
     goto cleanup;
   }
   int32_t count = 0;
@@ -296,7 +294,7 @@ static int region_flags(lam_ctx *ctx, const lam_domain *dom, const char *key, co
     if (w[f] > 0)
       for (int c = 0; c < 3; c++) flags[m->F[3 * (size_t)f + c]] = 1;
   for (int32_t v = 0; v < m->nv; v++) count += flags[v];
-  if (count == 0) st = LAM_ERROR(ctx, LAM_EINVAL, "--%s %s selects no vertex of the mesh", key, spec);
+  if (count == 0) st = lam_ctx_seterror(ctx, LAM_EINVAL, "--%s %s selects no vertex of the mesh", key, spec);
 cleanup:
   free(ids);
   free(w);
@@ -354,7 +352,7 @@ static int handle_edit(lam_ctx *ctx, const lam_deformspec *d, const lam_mesh *m,
   lam_handle_deformer *h = NULL;
   uint8_t *hd = malloc((size_t)m->nv + 1), *fx = d->region[1] ? malloc((size_t)m->nv + 1) : NULL;
   if (!hd || (d->region[1] && !fx)) {
-    st = LAM_ERROR(ctx, LAM_ENOMEM, "out of memory for the handle flags");
+    st = lam_ctx_seterror(ctx, LAM_ENOMEM, "out of memory for the handle flags");
     goto cleanup;
   }
   if ((st = lam_domain_new(ctx, &dom, m, NULL)) < 0) goto cleanup;
@@ -397,7 +395,7 @@ int lam_deformspec_apply_report(lam_ctx *ctx, const lam_deformspec *d, const lam
     memset(rep, 0, sizeof *rep);
     for (int k = 0; k < 3; k++) rep->warp_axis[k] = -1;
   }
-  if (lam_deformspec_check(d, err, sizeof err)) return LAM_ERROR(ctx, LAM_EINVAL, "%s", err);
+  if (lam_deformspec_check(d, err, sizeof err)) return lam_ctx_seterror(ctx, LAM_EINVAL, "%s", err);
   memcpy(X, m->V, sizeof(double) * 3 * (size_t)m->nv);
   if (d->region[0] && (st = handle_edit(ctx, d, m, X, rep)) < 0) return st;
   for (int k = 0; k < d->nops; k++) {
@@ -421,7 +419,7 @@ int lam_deformspec_apply_report(lam_ctx *ctx, const lam_deformspec *d, const lam
     if (wst < 0) {
       char msg[1024];
       snprintf(msg, sizeof msg, "%s", lam_errmsg(ctx));
-      return LAM_ERROR(ctx, wst, "--%s: %s", op_names[op], msg);
+      return lam_ctx_seterror(ctx, wst, "--%s: %s", op_names[op], msg);
     }
   }
   return st;

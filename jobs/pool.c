@@ -19,7 +19,6 @@
 #define _GNU_SOURCE
 #include "run.h"
 
-#include "engine/internal.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -185,13 +184,13 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     lam_resume_forget(j, t);                  /* a record exists only after a success */
     if (t >= 0) lam_resume_clean_temps(j, t); /* shards may share the prepare's */
     lam__hwm_reset();
-    double t0 = lam__now_ms();
+    double t0 = lam_cli_now_ms();
     if (t < 0)
       lam_job_prepare_run(w, &r);
     else
       lam_job_task_run(w, t, &r);
     lam_run_extra x = {.worker = slot,
-                       .wall_ms = lam__now_ms() - t0,
+                       .wall_ms = lam_cli_now_ms() - t0,
                        .peak_mb = lam__hwm_mb(),
                        .finished = lam__unix_now(),
                        .shard = o->shard};
@@ -237,7 +236,7 @@ static void lam__progress_clear(lam__pool *p) {
 
 static void lam__progress(lam__pool *p, int force) {
   if (p->o->progress != LAM_PROGRESS_AUTO) return;
-  double now = lam__now_ms();
+  double now = lam_cli_now_ms();
   if (!p->tty && !force && now - p->t_last < p->o->progress_s * 1e3) return;
   if (p->tty && !force && now - p->t_last < 200) return;
   p->t_last = now;
@@ -467,7 +466,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
                  .sum = sum,
                  .st = st,
                  .tty = isatty(2),
-                 .t_start = lam__now_ms()};
+                 .t_start = lam_cli_now_ms()};
   p.t_last = p.t_start;
   p.state = calloc(n > 0 ? (size_t)n : 1, 1);
   p.nw = o->workers > 0 ? o->workers : 1;

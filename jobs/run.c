@@ -3,7 +3,6 @@
  * The pool itself is in pool.c; users' documentation in jobs/RUNNING.md. */
 #include "run.h"
 
-#include "engine/internal.h"
 
 #include <errno.h>
 #include <stdlib.h>
@@ -275,7 +274,7 @@ int lam_cmd_run(int argc, char **argv) {
     fprintf(stderr, "lamina run: %lld tasks (%lld done before), %ld workers x %d threads\n",
             (long long)(hi - lo), (long long)ndone, W, per);
   }
-  double t0 = lam__now_ms();
+  double t0 = lam_cli_now_ms();
   lam_pool_stats ps;
   lam_pool_opts po = {.workers = (int)W,
                       .threads = per,
@@ -285,7 +284,7 @@ int lam_cmd_run(int argc, char **argv) {
                       .shard = shard,
                       .prepare = prepare};
   rc = ntodo > 0 || prepare ? lam_pool_run(j, todo, ntodo, &po, rep, &sum, &ps) : LAM_EXIT_OK;
-  double wall = (lam__now_ms() - t0) * 1e-3;
+  double wall = (lam_cli_now_ms() - t0) * 1e-3;
   if (a.progress == LAM_PROGRESS_JSON) {
     json_t *ev = lam_summary_json(&sum, wall);
     json_object_set_new(ev, "exit", json_integer(rc));
