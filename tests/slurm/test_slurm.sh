@@ -97,12 +97,13 @@ for _ in $(seq 600); do
 done
 [ "$(grep -c '"task": *[0-9]' "$rep0" 2>/dev/null)" -ge 2 ] || fail "the requeue job did not start its tasks"
 scancel --signal=USR1 --batch "${arr}_0" || fail "scancel --signal=USR1"
-# Requeued elements wait ~2 min before they may start again; let it go now.
+# Requeued elements wait ~2 min before they may start again; bring that to
+# 5 s (restarting at once can hit the old run's revoked credential).
 for _ in $(seq 100); do
   squeue -h -j "$arr" -o '%T' 2>/dev/null | grep -q PENDING && break
   sleep 0.2
 done
-scontrol update JobId="${arr}_0" StartTime=now 2>/dev/null || true
+scontrol update JobId="${arr}_0" StartTime=now+5 2>/dev/null || true
 # `afterany` may fire when the element is requeued: the reduce job then finds
 # it queued again and resubmits itself behind it (reduce.sbatch); either way
 # the last merge must see every task.
