@@ -15,6 +15,7 @@
 #include <inttypes.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
 #include <glob.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -225,6 +226,29 @@ void lam_resume_clean_temps(const lam_job *j, int64_t t) {
     }
     globfree(&g);
   }
+}
+
+/* The pid in ".<name>.tmp-<pid>-<salt>", or 0 when name is not such a file. */
+static long lam__temp_pid(const char *name) {
+  if (name[0] != '.') return 0;
+  const char *p = strstr(name + 1, ".tmp-");
+  if (!p || p == name + 1) return 0;
+  char *end;
+  long pid = strtol(p + 5, &end, 10);
+  return pid > 0 && *end == '-' && end[1] ? pid : 0;
+}
+
+void lam_resume_sweep_temps(const char *dir) {
+  DIR *d = opendir(dir);
+  if (!d) return;
+  struct dirent *e;
+  while ((e = readdir(d))) {
+    long pid = lam__temp_pid(e->d_name);
+    if (pid <= 0 || !(kill((pid_t)pid, 0) != 0 && errno == ESRCH)) continue;
+    char path[4352];
+    if (snprintf(path, sizeof path, "%s/%s", dir, e->d_name) < (int)sizeof path) unlink(path);
+  }
+  closedir(d);
 }
 
 void lam_resume_forget(const lam_job *j, int64_t t) {

@@ -284,6 +284,7 @@ int lam_cmd_run(int argc, char **argv) {
                       .shard = shard,
                       .prepare = prepare};
   rc = ntodo > 0 || prepare ? lam_pool_run(j, todo, ntodo, &po, rep, &sum, &ps) : LAM_EXIT_OK;
+  lam_resume_sweep_temps(lam_job_output_dir(j));
   double wall = (lam_cli_now_ms() - t0) * 1e-3;
   if (a.progress == LAM_PROGRESS_JSON) {
     json_t *ev = lam_summary_json(&sum, wall);

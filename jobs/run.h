@@ -73,6 +73,10 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
 /* Removes the temporary files that writers of task t's outputs killed
  * before renaming them left behind (those whose process is gone). */
 void lam_resume_clean_temps(const lam_job *j, int64_t t);
+/* The same for a whole output folder in one pass: run at the end of a run,
+ * when writers killed with an earlier run (slow to die under load) are gone
+ * too. */
+void lam_resume_sweep_temps(const char *dir);
 /* Removes the record of task t (forced recomputation, failed task). */
 void lam_resume_forget(const lam_job *j, int64_t t);
 /* mkdir -p; 0 or -1 (errno set). */
