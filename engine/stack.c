@@ -468,6 +468,8 @@ int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
   if (!isfinite(a)) return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of level %d is not finite", a, j);
+  /* unchanged: keep the version, so cached compositions stay valid */
+  if (s->lev[j].weight == a) return LAM_OK;
   s->lev[j].weight = a;
   s->version++;
   return LAM_OK;
@@ -493,6 +495,7 @@ int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w) {
 int lam_stack_set_inverted(lam_ctx *ctx, lam_stack *s, int j, int on) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
+  if (s->lev[j].inverted == (on != 0)) return LAM_OK;
   s->lev[j].inverted = on != 0;
   s->version++;
   return LAM_OK;
@@ -501,6 +504,7 @@ int lam_stack_set_inverted(lam_ctx *ctx, lam_stack *s, int j, int on) {
 int lam_stack_set_enabled(lam_ctx *ctx, lam_stack *s, int j, int on) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
+  if (s->lev[j].enabled == (on != 0)) return LAM_OK;
   s->lev[j].enabled = on != 0;
   s->version++;
   return LAM_OK;

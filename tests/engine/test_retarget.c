@@ -306,6 +306,18 @@ static void test_variants_are_solves(void **state) {
     su_ok(ctx, lam_stack_set_weight(ctx, s, 1, 1.0));
     su_ok(ctx, lam_stack_set_mask(ctx, s, 0, NULL));
     su_ok(ctx, lam_stack_set_inverted(ctx, s, 1, 0));
+    /* setting attributes to the values they have (a batch variant's restore)
+     * keeps the composite: the next targets are solves only, no recompose */
+    free(rt_solve(ctx, r, NULL, NULL, nv));
+    lam_retarget_get_stats(r, &st0);
+    for (int j = 0; j < 2; j++) {
+      su_ok(ctx, lam_stack_set_weight(ctx, s, j, 1.0));
+      su_ok(ctx, lam_stack_set_inverted(ctx, s, j, 0));
+      su_ok(ctx, lam_stack_set_enabled(ctx, s, j, 1));
+    }
+    free(rt_solve(ctx, r, NULL, NULL, nv));
+    lam_retarget_get_stats(r, &st1);
+    assert_int_equal(st1.composes, st0.composes);
     free(X0);
     lam_retarget_free(r);
   }
