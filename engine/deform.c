@@ -214,18 +214,6 @@ static cholmod_sparse *system_matrix(lam_handle_deformer *h, const lam_domain *d
   return A;
 }
 
-/* A simplicial LDL' factor of an indefinite matrix comes without a warning:
- * a pivot D_jj <= 0 means A_ff is not positive definite. */
-static int64_t bad_pivot(const cholmod_factor *L) {
-  if (L->minor < L->n) return (int64_t)L->minor;
-  if (L->is_super || L->is_ll) return -1;
-  const SuiteSparse_long *Lp = L->p;
-  const double *Lx = L->x;
-  for (size_t j = 0; j < L->n; j++)
-    if (!(Lx[Lp[j]] > 0)) return (int64_t)j;
-  return -1;
-}
-
 static int factor_system(lam_ctx *ctx, lam_handle_deformer *h, const lam_domain *d,
                          lam_handle_method method) {
   int st = LAM_OK;
@@ -234,7 +222,7 @@ static int factor_system(lam_ctx *ctx, lam_handle_deformer *h, const lam_domain 
   h->cm_started = 1;
   h->cm.print = 0; /* failures are reported through the status, not stdout */
   if (h->n_free == 0) return LAM_OK; /* everything constrained */
-  h->cm.supernodal = h->n_free < 50000 ? CHOLMOD_SIMPLICIAL : CHOLMOD_SUPERNODAL; /* solver.c */
+  h->cm.supernodal = h->n_free < LAM__SIMPLICIAL_MAX ? CHOLMOD_SIMPLICIAL : CHOLMOD_SUPERNODAL;
   h->cm.final_ll = 0;
   h->cm.nmethods = 1;
   h->cm.method[0].ordering = CHOLMOD_AMD;
@@ -261,7 +249,7 @@ static int factor_system(lam_ctx *ctx, lam_handle_deformer *h, const lam_domain 
     st = cm_error(ctx, h, "factorization");
     goto cleanup;
   }
-  int64_t bad = bad_pivot(h->L);
+  int64_t bad = lam__cholmod_bad_pivot(h->L);
   if (bad >= 0) {
     const SuiteSparse_long *perm = h->L->Perm;
     st = LAM_ERROR_BACKEND(ctx, LAM_ESOLVER, CHOLMOD_NOT_POSDEF,

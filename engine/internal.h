@@ -58,5 +58,13 @@ static inline int lam__mul(size_t a, size_t b, size_t *out) {
 double lam__now_ms(void);   /* monotonic clock in milliseconds */
 /* English name of a CHOLMOD status code (engine/solver.c). */
 const char *lam__cholmod_status(int status);
+/* First column where a CHOLMOD factor shows its matrix is not positive
+ * definite, or -1: the minor CHOLMOD reports, else (simplicial LDL', which
+ * CHOLMOD computes without a warning) a pivot D_jj <= 0. engine/solver.c. */
+struct cholmod_factor_struct;
+int64_t lam__cholmod_bad_pivot(const struct cholmod_factor_struct *L);
+/* Below this many unknowns a simplicial factorization beats a supernodal
+ * one (bench/solver; the table in engine/solver.c). */
+#define LAM__SIMPLICIAL_MAX 50000
 
 #endif

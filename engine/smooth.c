@@ -745,7 +745,7 @@ static int thinplate_solve(lam_ctx *ctx, const sm_setup *s, const lam_domain *d,
     goto cleanup;
   }
   cholmod_l_factorize(A, Lf, &cm);
-  if (cm.status != CHOLMOD_OK || Lf->minor < (size_t)nfree) {
+  if (cm.status != CHOLMOD_OK || lam__cholmod_bad_pivot(Lf) >= 0) {
     if (cm.status == CHOLMOD_OK) cm.status = CHOLMOD_NOT_POSDEF;
     st = cm_status(ctx, &cm, "factorization");
     goto cleanup;

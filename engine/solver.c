@@ -52,8 +52,8 @@
  * vs 4.2 s at 2.41M), so one factorization is always cheaper with AMD. When
  * the analysis serves several factorizations (opts->reuse: lam_solver_
  * refactor over meshes of one connectivity) METIS pays back after ~2
- * refactorizations at 603k and ~6 at 2.41M, ~11 at 151k: METIS from 300k. */
-#define LAM__SIMPLICIAL_MAX 50000
+ * refactorizations at 603k and ~6 at 2.41M, ~11 at 151k: METIS from 300k.
+ * (LAM__SIMPLICIAL_MAX, in internal.h, is shared with the other factors.) */
 #define LAM__METIS_MIN_REUSE 300000
 
 /* A solve is rejected when its residual is not finite, or when it is above
@@ -312,9 +312,8 @@ static void fill_system(lam_solver *s, const lam_domain *d, int pattern) {
     }
 }
 
-/* A simplicial LDL' factor of an indefinite matrix is computed without a
- * warning: a pivot D_jj <= 0 means L_ff is not positive definite. */
-static int64_t ldl_bad_pivot(const cholmod_factor *L) {
+int64_t lam__cholmod_bad_pivot(const cholmod_factor *L) {
+  if (L->minor < L->n) return (int64_t)L->minor;
   if (L->is_super || L->is_ll || L->xtype != CHOLMOD_REAL) return -1;
   const SuiteSparse_long *Lp = L->p;
   const double *Lx = L->x;
@@ -332,10 +331,8 @@ static int factorize(lam_ctx *ctx, lam_solver *s) {
   CM_DONE();
   threads_end(ts);
   s->st.factor_ms = lam__now_ms() - t0;
-  int64_t bad = -1;
-  if (s->cm.status == CHOLMOD_NOT_POSDEF || s->L->minor < s->L->n) bad = (int64_t)s->L->minor;
-  else if (s->cm.status < 0) return cm_fail(ctx, s, &cap, "factorization");
-  else bad = ldl_bad_pivot(s->L);
+  if (s->cm.status < 0 && s->L->minor >= s->L->n) return cm_fail(ctx, s, &cap, "factorization");
+  int64_t bad = lam__cholmod_bad_pivot(s->L);
   if (bad >= 0) {
     int64_t col = bad;
     /* the minor is in the permuted order; name the vertex too */
