@@ -269,12 +269,25 @@ cleanup:
 int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_mesh *m,
                             const uint8_t *handle, const uint8_t *fixed,
                             lam_handle_method method) {
-  int st = LAM_OK, dst = LAM_OK;
   lam_domain *d = NULL;
+  *out = NULL;
+  if (!m || !handle) return LAM_ERROR(ctx, LAM_EINVAL, "handle deformer needs a mesh and handle flags");
+  int dst = lam_domain_new(ctx, &d, m, NULL);
+  if (dst < 0) return dst;
+  int st = lam_handle_deformer_new_on(ctx, out, d, handle, fixed, method);
+  lam_domain_free(d);
+  return st < 0 ? st : dst;
+}
+
+int lam_handle_deformer_new_on(lam_ctx *ctx, lam_handle_deformer **out, const lam_domain *d,
+                               const uint8_t *handle, const uint8_t *fixed,
+                               lam_handle_method method) {
+  int st = LAM_OK;
   lam_handle_deformer *h = NULL;
   double t0 = lam__now_ms();
   *out = NULL;
-  if (!m || !handle) return LAM_ERROR(ctx, LAM_EINVAL, "handle deformer needs a mesh and handle flags");
+  if (!d || !handle) return LAM_ERROR(ctx, LAM_EINVAL, "handle deformer needs a domain and handle flags");
+  const lam_mesh *m = lam_domain_mesh(d);
   if (method != LAM_HANDLE_HARMONIC && method != LAM_HANDLE_BIHARMONIC)
     return LAM_ERROR(ctx, LAM_EINVAL, "unknown handle method %d", (int)method);
   int32_t nh = 0, nfix = 0;
@@ -286,7 +299,6 @@ int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_m
     nfix += fixed && fixed[v];
   }
   if (nh == 0) return LAM_ERROR(ctx, LAM_EINVAL, "the handle selects no vertex");
-  if ((dst = lam_domain_new(ctx, &d, m, NULL)) < 0) return dst;
 
   if (!(h = calloc(1, sizeof *h))) {
     st = LAM_ERROR(ctx, LAM_ENOMEM, "out of memory allocating a handle deformer");
@@ -313,8 +325,7 @@ int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_m
   h = NULL;
 cleanup:
   lam_handle_deformer_free(h);
-  lam_domain_free(d);
-  return st < 0 ? st : dst;
+  return st;
 }
 
 void lam_handle_deformer_get_info(const lam_handle_deformer *h, lam_handle_deformer_info *info) {

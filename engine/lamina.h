@@ -759,6 +759,11 @@ typedef struct lam_handle_deformer lam_handle_deformer;
 int lam_handle_deformer_new(lam_ctx *ctx, lam_handle_deformer **out, const lam_mesh *m,
                             const uint8_t *handle, const uint8_t *fixed,
                             lam_handle_method method);
+/* The same on a domain the caller already has (for example the one its
+ * regions were selected on): no second domain is built. d is only read. */
+int lam_handle_deformer_new_on(lam_ctx *ctx, lam_handle_deformer **out, const lam_domain *d,
+                               const uint8_t *handle, const uint8_t *fixed,
+                               lam_handle_method method);
 void lam_handle_deformer_free(lam_handle_deformer *h);
 /* X (#V by 3): the deformed positions for handle transform M (3x4, as
  * lam_affine_apply): handle vertices are exactly M applied to their rest

@@ -355,7 +355,11 @@ static int handle_edit(lam_ctx *ctx, const lam_deformspec *d, const lam_mesh *m,
     st = lam_ctx_seterror(ctx, LAM_ENOMEM, "out of memory for the handle flags");
     goto cleanup;
   }
-  if ((st = lam_domain_new(ctx, &dom, m, NULL)) < 0) goto cleanup;
+  /* a warning of the domain (degenerate triangles) is the edit's warning */
+  if ((wst = lam_domain_new(ctx, &dom, m, NULL)) < 0) {
+    st = wst;
+    goto cleanup;
+  }
   if ((st = region_flags(ctx, dom, "handle", d->region[0], hd)) < 0) goto cleanup;
   if (fx && (st = region_flags(ctx, dom, "fixed", d->region[1], fx)) < 0) goto cleanup;
   double c[3] = {0, 0, 0}, M[12];
@@ -368,10 +372,7 @@ static int handle_edit(lam_ctx *ctx, const lam_deformspec *d, const lam_mesh *m,
   }
   for (int k = 0; k < 3; k++) c[k] /= nh;
   handle_transform(d, c, M);
-  if ((wst = lam_handle_deformer_new(ctx, &h, m, hd, fx, d->method)) < 0) {
-    st = wst;
-    goto cleanup;
-  }
+  if ((st = lam_handle_deformer_new_on(ctx, &h, dom, hd, fx, d->method)) < 0) goto cleanup;
   if ((st = lam_handle_deformer_apply(ctx, h, M, X)) < 0) goto cleanup;
   if (rep) {
     lam_handle_deformer_get_info(h, &rep->handle);
