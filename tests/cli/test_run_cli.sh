@@ -80,6 +80,9 @@ for _ in $(seq 1 3000); do
   sleep 0.01
 done
 kill -KILL $pid; wait $pid 2>/dev/null
+# its worker dies with it (PR_SET_PDEATHSIG) but may finish a system call
+# first: count the records once no process of that run is left
+for _ in $(seq 1 500); do pgrep -f "run kill.json --workers 1" >/dev/null || break; sleep 0.01; done
 done_before=$(ls kout/.lamina/tasks/*.json 2>/dev/null | wc -l)
 ok "killed before the end ($done_before of 120 done)" [ "$done_before" -ge 3 -a "$done_before" -lt 120 ]
 check "resume after SIGKILL" 0 "$LAMINA" run kill.json --workers 2 --threads 2

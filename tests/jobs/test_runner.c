@@ -302,10 +302,12 @@ static void test_fail_and_crash(void **state) {
   assert_non_null(strstr(str(line_of(r, 3), "error"), "corrupt face"));
   assert_non_null(strstr(str(line_of(r, 5), "error"), "signal 6"));
   assert_non_null(strstr(str(line_of(r, 6), "error"), "signal 6"));
-  /* Two crashes: two workers replaced, 2 + 2 processes in all. */
+  /* Two crashes: a crashed worker is replaced when tasks remain to hand out,
+   * so 2 + 2 processes, or 2 + 1 when the last crash came after the other
+   * worker had taken the remaining tasks (it depends on the schedule). */
   int counts[12] = {0}, pids[64], npids;
   assert_int_equal(log_starts(log, counts, 12, pids, &npids), 12);
-  assert_int_equal(npids, 4);
+  assert_true(npids == 3 || npids == 4);
   char p[1024];
   PATHF(p, sizeof p, "%s/err.txt", d);
   char *err = slurp(p);
