@@ -8,7 +8,10 @@
  * analyze, factor, solve (3 right-hand sides) in ms — median of --reps runs
  * with min-max — nnz(L_ff), nnz(factor), and the solve time over the
  * memory-bandwidth bound nnz(factor) * 12 B / (STREAM triad bandwidth measured
- * in the same run). Every figure is a ratio measured side by side in one run.
+ * in the same run). The solve is lamina's back-substitution (engine/
+ * backsolve.c); the "cholmod" column is cholmod_l_solve on the same factor,
+ * timed alternately with it. Every figure is a ratio measured side by side in
+ * one run.
  *
  * usage: bench_solver [--reps N] [--max-faces N] [--no-eigen] [--only NAME]
  *                     [--threads N] [--big-reps N]
@@ -83,8 +86,8 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
   lam_domain_get_info(d, &di);
   printf("\n%s: #V %d  #F %d  nnz(L) %lld  assemble %.1f ms (domain total %.1f ms)\n", label,
          di.nv, di.nf, (long long)di.nnz_L, di.assemble_ms, t_dom);
-  printf("  %-26s %-22s %-22s %-20s %12s %9s %9s\n", "solver", "analyze ms", "factor ms",
-         "solve(3) ms", "nnz(factor)", "solve/bw", "a+f+s");
+  printf("  %-26s %-22s %-22s %-20s %9s %12s %9s %9s\n", "solver", "analyze ms", "factor ms",
+         "solve(3) ms", "cholmod", "nnz(factor)", "solve/bw", "a+f+s");
 
   /* The reduced system and a right-hand side with a known solution. */
   double best_total = 1e300, engine_total = 0, llt_total = 0;
@@ -106,7 +109,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
    * page faults that the first factorization after another solver's freed
    * memory pays (several ms at 200k factor entries on these VMs) fall on one
    * configuration only. */
-  double TA[NCONF][64], TF[NCONF][64], TS[NCONF][64], NNZF[NCONF] = {0};
+  double TA[NCONF][64], TF[NCONF][64], TS[NCONF][64], TC[NCONF][64], NNZF[NCONF] = {0};
   int NOK[NCONF] = {0};
   for (int r = 0; r < reps && r < 64; r++)
     for (int k = 0; k < NCONF; k++) {
@@ -132,12 +135,16 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         /* the first solve after a factorization pays page faults: warm it */
         double res;
         st = lam_solver_solve(ctx, s, b, pp, X, &res);
-        double best_solve = 1e300;
-        for (int k = 0; st >= 0 && k < 3; k++) {
+        /* lamina's back-substitution and cholmod_l_solve on the same
+         * factor, alternating, best of 3 each */
+        double best_solve = 1e300, best_cm = 1e300;
+        for (int k = 0; st >= 0 && k < 6; k++) {
+          lam_solver_set_backsolve(s, k & 1 ? LAM_BACKSOLVE_CHOLMOD : LAM_BACKSOLVE_AUTO);
           st = lam_solver_solve(ctx, s, b, pp, X, &res);
           lam_solver_stats ss;
           lam_solver_get_stats(s, &ss);
-          if (ss.solve_ms < best_solve) best_solve = ss.solve_ms;
+          double *best = k & 1 ? &best_cm : &best_solve;
+          if (ss.solve_ms < *best) *best = ss.solve_ms;
         }
         free(pp);
         lam_solver_stats ss;
@@ -147,6 +154,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         ta[n_ok] = ss.analyze_ms;
         tf[n_ok] = ss.factor_ms;
         ts[n_ok] = best_solve;
+        TC[c][n_ok] = best_cm;
         NNZF[c] = ss.nnz_factor;
         NOK[c]++;
       } else {
@@ -186,6 +194,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
         ta[n_ok] = t[0];
         tf[n_ok] = t[1];
         ts[n_ok] = t[2];
+        TC[c][n_ok] = 0;
         NNZF[c] = t[3];
         NOK[c]++;
 #endif
@@ -197,6 +206,7 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     double nnzf = NNZF[c], *ta = TA[c], *tf = TF[c], *ts = TS[c];
     if (!n_ok) continue;
     bench_stats a = bench_summarize(ta, n_ok), f = bench_summarize(tf, n_ok), s = bench_summarize(ts, n_ok);
+    double cm_med = cf->engine ? bench_summarize(TC[c], n_ok).med : 0;
     double total = a.med + f.med + s.med;
     if (total < best_total) best_total = total;
     if (c == 0) engine_total = total;
@@ -206,12 +216,14 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     snprintf(ab, sizeof ab, "%8.1f [%.1f-%.1f]", a.med, a.lo, a.hi);
     snprintf(fb, sizeof fb, "%8.1f [%.1f-%.1f]", f.med, f.lo, f.hi);
     snprintf(sb, sizeof sb, "%7.2f [%.2f-%.2f]", s.med, s.lo, s.hi);
-    printf("  %-26s %-22s %-22s %-20s %12.0f %9.2f %9.1f\n", cf->name, ab, fb, sb, nnzf,
+    char cb[32] = "-";
+    if (cm_med > 0) snprintf(cb, sizeof cb, "%9.2f", cm_med);
+    printf("  %-26s %-22s %-22s %-20s %9s %12.0f %9.2f %9.1f\n", cf->name, ab, fb, sb, cb, nnzf,
            bound_ms > 0 ? s.med / bound_ms : 0, total);
     if (csv)
-      fprintf(csv, "%s,%d,%d,%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%lld,%.0f,%.3f\n", label,
+      fprintf(csv, "%s,%d,%d,%s,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%lld,%.0f,%.3f,%.3f\n", label,
               di.nv, di.nf, cf->name, di.assemble_ms, a.med, a.lo, a.hi, f.med, f.lo, f.hi, s.med,
-              bound_ms, (long long)di.nnz_L, nnzf, total);
+              bound_ms, (long long)di.nnz_L, nnzf, total, cm_med);
   }
   printf("  => lamina auto / fastest alternative: %.2fx", engine_total / best_total);
   if (llt_total > 0) printf("   Eigen SimplicialLLT / lamina: %.2fx", llt_total / engine_total);
@@ -260,7 +272,8 @@ int main(int argc, char **argv) {
   FILE *csv = csv_path ? fopen(csv_path, "w") : NULL;
   if (csv)
     fprintf(csv, "mesh,nv,nf,solver,assemble_ms,analyze_ms,analyze_min,analyze_max,factor_ms,"
-                 "factor_min,factor_max,solve_ms,solve_bound_ms,nnz_L,nnz_factor,total_ms\n");
+                 "factor_min,factor_max,solve_ms,solve_bound_ms,nnz_L,nnz_factor,total_ms,"
+                 "cholmod_solve_ms\n");
 
   static const char *const cgal[] = {"fandisk.off", "bunny00.off", "armadillo.off",
                                      "refined_elephant.off"};

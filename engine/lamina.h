@@ -388,6 +388,19 @@ int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2);
 int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b,
                      const double *pin_pos, double *X, double *residual);
 
+/* The back-substitution lam_solver_solve uses. AUTO: lamina's own forward /
+ * backward substitution over CHOLMOD's factor, the three columns interleaved
+ * so each factor entry is read once (engine/backsolve.c), with
+ * cholmod_l_solve for any factor form it does not handle; CHOLMOD: always
+ * cholmod_l_solve (for comparisons). Both give the same solution to rounding.
+ * Kept across refactorizations. Returns LAM_OK, or LAM_EINVAL for an unknown
+ * value (the setting is then unchanged). */
+typedef enum lam_backsolve {
+  LAM_BACKSOLVE_AUTO = 0,
+  LAM_BACKSOLVE_CHOLMOD
+} lam_backsolve;
+int lam_solver_set_backsolve(lam_solver *s, lam_backsolve which);
+
 const int32_t *lam_solver_pins(const lam_solver *s, int32_t *npins);
 /* The reduced stiffness L_ff that was factorized, lent, in compressed-column
  * form, upper triangle (row <= col): *n columns, Ap[*n+1], Ai/Ax[Ap[*n]].

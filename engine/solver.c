@@ -25,6 +25,7 @@
  */
 #define _GNU_SOURCE /* RTLD_DEFAULT */
 #include "domain_priv.h"
+#include "backsolve.h"
 
 #include <cholmod.h>
 #include <dlfcn.h>
@@ -89,6 +90,8 @@ struct lam_solver {
   int32_t *cpl_p;
   double *cpl_x;
   void (*blas_threads)(int);/* openblas_set_num_threads when present */
+  lam_backsolve backsolve;
+  double *ws_R, *ws_Y, *ws_X, *ws_work; /* solve work space (solve_workspace) */
   lam_solver_stats st;
 };
 
@@ -211,6 +214,10 @@ void lam_solver_free(lam_solver *s) {
   free(s->cpl_f);
   free(s->cpl_p);
   free(s->cpl_x);
+  free(s->ws_R);
+  free(s->ws_Y);
+  free(s->ws_X);
+  free(s->ws_work);
   free(s);
 }
 
@@ -535,86 +542,122 @@ int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) {
 
 /* ---- solve ------------------------------------------------------------------ */
 
+/* Work space of the solve, allocated at the first solve and kept (a solve
+ * allocates nothing): rhs / residual, the permuted columns, the solution in
+ * free order (each n by 3 interleaved) and the supernodal block buffer. */
+static int solve_workspace(lam_ctx *ctx, lam_solver *s) {
+  if (s->ws_R) return LAM_OK;
+  size_t n = (size_t)s->n_free;
+  size_t nw = lam__backsolve3_handles(s->L) ? lam__backsolve3_work(s->L) : 0;
+  s->ws_R = lam__alloc(ctx, n, 3 * sizeof(double), "solve right-hand side");
+  s->ws_Y = lam__alloc(ctx, n, 3 * sizeof(double), "solve columns");
+  s->ws_X = lam__alloc(ctx, n, 3 * sizeof(double), "solve solution");
+  s->ws_work = lam__alloc(ctx, nw ? nw : 1, sizeof(double), "solve block buffer");
+  if (s->ws_R && s->ws_Y && s->ws_X && s->ws_work) return LAM_OK;
+  free(s->ws_R), free(s->ws_Y), free(s->ws_X), free(s->ws_work);
+  s->ws_R = s->ws_Y = s->ws_X = s->ws_work = NULL;
+  return LAM_ENOMEM;
+}
+
+/* Y (n by 3 interleaved, factor order) := A^{-1} Y with cholmod_l_solve:
+ * the fallback for factor forms lam__backsolve3 does not handle, and the
+ * reference it is compared with. Uses X as column-major scratch. */
+static int cholmod_solve3(lam_ctx *ctx, lam_solver *s, double *Y, double *X) {
+  cm_capture cap;
+  size_t n = (size_t)s->n_free;
+  /* cholmod_l_solve applies the permutation itself: hand it free order */
+  const SuiteSparse_long *perm = s->L->Perm;
+  for (size_t k = 0; k < n; k++)
+    for (int c = 0; c < 3; c++) X[(size_t)(perm ? perm[k] : (SuiteSparse_long)k) + c * n] = Y[3 * k + c];
+  cholmod_dense B = {.nrow = n, .ncol = 3, .nzmax = 3 * n, .d = n, .x = X,
+                     .xtype = CHOLMOD_REAL, .dtype = CHOLMOD_DOUBLE};
+  cholmod_dense *Z;
+  CM_CALL(&cap, Z = cholmod_l_solve(CHOLMOD_A, s->L, &B, &s->cm));
+  CM_DONE();
+  if (!Z) return cm_fail(ctx, s, &cap, "solve");
+  const double *Zx = Z->x;
+  for (size_t k = 0; k < n; k++)
+    for (int c = 0; c < 3; c++) Y[3 * k + c] = Zx[(size_t)(perm ? perm[k] : (SuiteSparse_long)k) + c * n];
+  cholmod_l_free_dense(&Z, &s->cm);
+  return LAM_OK;
+}
+
+int lam_solver_set_backsolve(lam_solver *s, lam_backsolve which) {
+  if (which != LAM_BACKSOLVE_AUTO && which != LAM_BACKSOLVE_CHOLMOD) return LAM_EINVAL;
+  s->backsolve = which;
+  return LAM_OK;
+}
+
 int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double *pin_pos,
                      double *X, double *residual) {
   int st = LAM_OK;
-  cm_capture cap;
-  cholmod_dense *B = NULL, *Xf = NULL, *R = NULL;
   int64_t n = s->n_free;
   double t0 = lam__now_ms();
   if (residual) *residual = 0;
   if (n > 0 && !s->factored)
     return LAM_ERROR(ctx, LAM_ESOLVER, "the last factorization failed: refactor before solving");
   if (n > 0) {
-    CM_CALL(&cap, B = cholmod_l_allocate_dense((size_t)n, 3, (size_t)n, CHOLMOD_REAL, &s->cm));
-    CM_DONE();
-    if (!B) {
-      st = cm_fail(ctx, s, &cap, "allocation of the right-hand side");
-      goto cleanup;
-    }
-    /* unknowns x - x_ref, x_ref = the component's first pin */
-    double *Bx = B->x;
-    for (int64_t i = 0; i < n; i++)
-      for (int k = 0; k < 3; k++) Bx[i + k * n] = b[3 * (size_t)s->vfree[i] + k];
+    if ((st = solve_workspace(ctx, s)) < 0) return st;
+    double *R = s->ws_R, *Y = s->ws_Y, *Xf = s->ws_X;
+    /* rhs of the unknowns x - x_ref, x_ref = the component's first pin */
+    for (int64_t i = 0; i < n; i++) memcpy(R + 3 * i, b + 3 * (size_t)s->vfree[i], 3 * sizeof *R);
     static const double origin[3] = {0, 0, 0};
     for (int64_t q = 0; q < s->ncpl; q++) {
       const double *xp = pin_pos + 3 * (size_t)s->cpl_p[q];
       const double *xr = s->shift ? pin_pos + 3 * (size_t)s->ref[s->cpl_f[q]] : origin;
-      for (int k = 0; k < 3; k++) Bx[s->cpl_f[q] + k * n] -= s->cpl_x[q] * (xp[k] - xr[k]);
+      for (int k = 0; k < 3; k++) R[3 * s->cpl_f[q] + k] -= s->cpl_x[q] * (xp[k] - xr[k]);
     }
+    /* the permutation, once on the way in and once on the way out */
+    const SuiteSparse_long *perm = s->L->Perm;
+    for (int64_t k = 0; k < n; k++) memcpy(Y + 3 * k, R + 3 * (perm ? perm[k] : k), 3 * sizeof *Y);
+    if (s->backsolve == LAM_BACKSOLVE_AUTO && lam__backsolve3_handles(s->L)) {
+      lam__backsolve3(s->L, Y, s->ws_work);
+    } else {
+      thr_save ts = threads_begin(ctx, s);
+      st = cholmod_solve3(ctx, s, Y, Xf);
+      threads_end(ts);
+      if (st < 0) return st;
+    }
+    for (int64_t k = 0; k < n; k++) memcpy(Xf + 3 * (perm ? perm[k] : k), Y + 3 * k, 3 * sizeof *Xf);
 
-    thr_save ts = threads_begin(ctx, s);
-    CM_CALL(&cap, Xf = cholmod_l_solve(CHOLMOD_A, s->L, B, &s->cm));
-    CM_DONE();
-    threads_end(ts);
-    if (!Xf) {
-      st = cm_fail(ctx, s, &cap, "solve");
-      goto cleanup;
+    /* residual R := rhs - A Xf in one pass over A's upper triangle, each
+     * entry used for both triangles */
+    const SuiteSparse_long *Ap = s->A->p, *Ai = s->A->i;
+    const double *Ax = s->A->x;
+    double bb = 0, xx = 0, rr = 0;
+    for (int64_t i = 0; i < 3 * n; i++) bb += R[i] * R[i], xx += Xf[i] * Xf[i];
+    for (int64_t j = 0; j < n; j++) {
+      const double *xj = Xf + 3 * j;
+      double a0 = 0, a1 = 0, a2 = 0;
+      for (int64_t p = Ap[j]; p < Ap[j + 1]; p++) {
+        int64_t i = Ai[p];
+        double a = Ax[p];
+        double *ri = R + 3 * i;
+        ri[0] -= a * xj[0], ri[1] -= a * xj[1], ri[2] -= a * xj[2];
+        if (i != j) {
+          const double *xi = Xf + 3 * i;
+          a0 += a * xi[0], a1 += a * xi[1], a2 += a * xi[2];
+        }
+      }
+      double *rj = R + 3 * j;
+      rj[0] -= a0, rj[1] -= a1, rj[2] -= a2;
     }
-    /* R = L_ff X_f - rhs */
-    CM_CALL(&cap, R = cholmod_l_copy_dense(B, &s->cm));
-    CM_DONE();
-    double one[2] = {1, 0}, mone[2] = {-1, 0};
-    int ok = 0;
-    if (R) {
-      CM_CALL(&cap, ok = cholmod_l_sdmult(s->A, 0, one, mone, Xf, R, &s->cm));
-      CM_DONE();
-    }
-    if (!ok) {
-      st = cm_fail(ctx, s, &cap, "residual product");
-      goto cleanup;
-    }
-    double rr = 0, bb = 0, xx = 0;
-    const double *Rx = R->x, *Xx = Xf->x;
-    for (int64_t i = 0; i < 3 * n; i++) {
-      rr += Rx[i] * Rx[i];
-      bb += Bx[i] * Bx[i];
-      xx += Xx[i] * Xx[i];
-    }
+    for (int64_t i = 0; i < 3 * n; i++) rr += R[i] * R[i];
     double res = bb > 0 ? sqrt(rr / bb) : sqrt(rr);
     double berr = sqrt(rr) / (s->normA * sqrt(xx) + sqrt(bb));
     if (residual) *residual = res;
-    if (!isfinite(res) || !(berr <= LAM__BACKWARD_MAX || res <= LAM__RESIDUAL_MAX)) {
-      st = LAM_ERROR(ctx, LAM_ESOLVER,
-                     "solution rejected: relative residual %g (backward error %g) over %"
-                     PRId64 " unknowns", res, berr, n);
-      goto cleanup;
-    }
+    if (!isfinite(res) || !(berr <= LAM__BACKWARD_MAX || res <= LAM__RESIDUAL_MAX))
+      return LAM_ERROR(ctx, LAM_ESOLVER,
+                       "solution rejected: relative residual %g (backward error %g) over %" PRId64
+                       " unknowns", res, berr, n);
     for (int64_t i = 0; i < n; i++)
       for (int k = 0; k < 3; k++)
         X[3 * (size_t)s->vfree[i] + k] =
-            Xx[i + k * n] + (s->shift ? pin_pos[3 * (size_t)s->ref[i] + k] : 0);
+            Xf[3 * i + k] + (s->shift ? pin_pos[3 * (size_t)s->ref[i] + k] : 0);
   }
   for (int32_t i = 0; i < s->npins; i++)
     for (int k = 0; k < 3; k++) X[3 * (size_t)s->pins[i] + k] = pin_pos[3 * (size_t)i + k];
   s->st.solve_ms = lam__now_ms() - t0;
-
-cleanup:
-  if (s->cm_started) {
-    cholmod_l_free_dense(&B, &s->cm);
-    cholmod_l_free_dense(&Xf, &s->cm);
-    cholmod_l_free_dense(&R, &s->cm);
-  }
   return st;
 }
 

@@ -585,6 +585,58 @@ static void test_screened(void **state) {
   lam_ctx_free(ctx);
 }
 
+/* lamina's interleaved back-substitution (engine/backsolve.c) against
+ * cholmod_l_solve on the same factor, for both factor kinds, with several
+ * components (one pin each) and an off-centre right-hand side. */
+static void test_backsolve(void **state) {
+  lam_ctx *ctx = fx_ctx_state(state);
+  lam_mesh *a = NULL, *b = NULL, *m = NULL;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &a, 4, 0.3), LAM_OK);
+  assert_int_equal(lam_mesh_torus(ctx, &b, 48, 24, 1.0, 0.3), LAM_OK);
+  assert_int_equal(lam_mesh_concat(ctx, &m, a, b), LAM_OK);
+  lam_domain *d = fx_domain(ctx, m, NULL);
+  size_t nv = (size_t)m->nv;
+  double *B = malloc(sizeof(double) * 3 * nv), *X0 = malloc(sizeof(double) * 3 * nv),
+         *X1 = malloc(sizeof(double) * 3 * nv);
+  uint64_t r = 12345;
+  for (size_t i = 0; i < 3 * nv; i++) {
+    r = r * 6364136223846793005ull + 1442695040888963407ull;
+    B[i] = (double)(r >> 11) / 9007199254740992.0 - 0.3 + (i % 3);
+  }
+  const lam_factor_kind kinds[] = {LAM_FACTOR_SIMPLICIAL, LAM_FACTOR_SUPERNODAL};
+  for (int k = 0; k < 2; k++) {
+    lam_solver_opts so;
+    lam_solver_opts_default(&so);
+    so.kind = kinds[k];
+    lam_solver *s = solver_of(ctx, d, NULL, 0, &so);
+    int32_t np;
+    lam_solver_pins(s, &np);
+    double *pp = calloc(3 * (size_t)np + 1, sizeof(double));
+    for (int32_t i = 0; i < 3 * np; i++) pp[i] = 0.25 * i - 1;
+    double r0 = -1, r1 = -1;
+    assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_CHOLMOD), LAM_OK);
+    assert_int_equal(lam_solver_solve(ctx, s, B, pp, X0, &r0), LAM_OK);
+    assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_AUTO), LAM_OK);
+    assert_int_equal(lam_solver_solve(ctx, s, B, pp, X1, &r1), LAM_OK);
+    double e = fx_maxrel(X1, X0, 3 * nv);
+    print_message("  %s: |lamina - cholmod| %.1e (rel), residuals %.1e / %.1e\n",
+                  k ? "supernodal" : "simplicial", e, r1, r0);
+    assert_true(e <= 1e-12);
+    assert_true(r1 >= 0 && r1 < 1e-10 && r0 >= 0 && r0 < 1e-10);
+    assert_int_equal(lam_solver_set_backsolve(s, (lam_backsolve)7), LAM_EINVAL);
+    free(pp);
+    lam_solver_free(s);
+  }
+  free(B);
+  free(X0);
+  free(X1);
+  lam_domain_free(d);
+  lam_mesh_free(m);
+  lam_mesh_free(a);
+  lam_mesh_free(b);
+  lam_ctx_free(ctx);
+}
+
 #define BOTH(fn) \
   {#fn "/C", fn, NULL, NULL, (void *)&dev_c}, {#fn "/CL", fn, NULL, NULL, (void *)&dev_cl}
 
@@ -596,6 +648,7 @@ int main(void) {
       BOTH(test_island),
       BOTH(test_columns_together),
       BOTH(test_kinds_orderings),
+      BOTH(test_backsolve),
       BOTH(test_refactor),
       BOTH(test_refactor_mismatch),
       BOTH(test_bad_pins),
