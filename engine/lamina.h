@@ -363,6 +363,8 @@ typedef struct lam_solver_stats {
   double nnz_factor;          /* entries of the Cholesky factor */
   double flops;               /* factorization flop count (CHOLMOD's) */
   double assemble_ms, analyze_ms, factor_ms, solve_ms; /* last of each */
+  int solve_threads;          /* threads of the last back-substitution (0: it was
+                                 cholmod_l_solve's) */
 } lam_solver_stats;
 
 /* Analyzes and factorizes L_ff of domain d with the given pins (#pins

@@ -91,7 +91,9 @@ struct lam_solver {
   double *cpl_x;
   void (*blas_threads)(int);/* openblas_set_num_threads when present */
   lam_backsolve backsolve;
-  double *ws_R, *ws_Y, *ws_X, *ws_work; /* solve work space (solve_workspace) */
+  double *ws_R, *ws_Y, *ws_X;  /* solve work space (solve_workspace) */
+  lam__bsplan *bsplan;        /* schedule of lam__backsolve3, for bsplan_threads */
+  int bsplan_threads;
   lam_solver_stats st;
 };
 
@@ -217,7 +219,7 @@ void lam_solver_free(lam_solver *s) {
   free(s->ws_R);
   free(s->ws_Y);
   free(s->ws_X);
-  free(s->ws_work);
+  lam__backsolve3_plan_free(s->bsplan);
   free(s);
 }
 
@@ -544,19 +546,28 @@ int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) {
 
 /* Work space of the solve, allocated at the first solve and kept (a solve
  * allocates nothing): rhs / residual, the permuted columns, the solution in
- * free order (each n by 3 interleaved) and the supernodal block buffer. */
+ * free order (each n by 3 interleaved), and the back-substitution's plan for
+ * the context's thread count (made again only when that count changes). */
 static int solve_workspace(lam_ctx *ctx, lam_solver *s) {
-  if (s->ws_R) return LAM_OK;
   size_t n = (size_t)s->n_free;
-  size_t nw = lam__backsolve3_handles(s->L) ? lam__backsolve3_work(s->L) : 0;
-  s->ws_R = lam__alloc(ctx, n, 3 * sizeof(double), "solve right-hand side");
-  s->ws_Y = lam__alloc(ctx, n, 3 * sizeof(double), "solve columns");
-  s->ws_X = lam__alloc(ctx, n, 3 * sizeof(double), "solve solution");
-  s->ws_work = lam__alloc(ctx, nw ? nw : 1, sizeof(double), "solve block buffer");
-  if (s->ws_R && s->ws_Y && s->ws_X && s->ws_work) return LAM_OK;
-  free(s->ws_R), free(s->ws_Y), free(s->ws_X), free(s->ws_work);
-  s->ws_R = s->ws_Y = s->ws_X = s->ws_work = NULL;
-  return LAM_ENOMEM;
+  int T = lam_ctx_threads(ctx);
+  if (!s->ws_R) {
+    s->ws_R = lam__alloc(ctx, n, 3 * sizeof(double), "solve right-hand side");
+    s->ws_Y = lam__alloc(ctx, n, 3 * sizeof(double), "solve columns");
+    s->ws_X = lam__alloc(ctx, n, 3 * sizeof(double), "solve solution");
+    if (!s->ws_R || !s->ws_Y || !s->ws_X) {
+      free(s->ws_R), free(s->ws_Y), free(s->ws_X);
+      s->ws_R = s->ws_Y = s->ws_X = NULL;
+      return LAM_ENOMEM;
+    }
+  }
+  if (lam__backsolve3_handles(s->L) && (!s->bsplan || s->bsplan_threads != T)) {
+    lam__backsolve3_plan_free(s->bsplan);
+    s->bsplan = lam__backsolve3_plan(s->L, T);
+    s->bsplan_threads = T;
+    if (!s->bsplan) return LAM_ERROR(ctx, LAM_ENOMEM, "out of memory for the solve's schedule");
+  }
+  return LAM_OK;
 }
 
 /* Y (n by 3 interleaved, factor order) := A^{-1} Y with cholmod_l_solve:
@@ -610,13 +621,15 @@ int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double 
     /* the permutation, once on the way in and once on the way out */
     const SuiteSparse_long *perm = s->L->Perm;
     for (int64_t k = 0; k < n; k++) memcpy(Y + 3 * k, R + 3 * (perm ? perm[k] : k), 3 * sizeof *Y);
-    if (s->backsolve == LAM_BACKSOLVE_AUTO && lam__backsolve3_handles(s->L)) {
-      lam__backsolve3(s->L, Y, s->ws_work);
+    if (s->backsolve == LAM_BACKSOLVE_AUTO && s->bsplan) {
+      lam__backsolve3(s->L, s->bsplan, Y);
+      s->st.solve_threads = lam__backsolve3_plan_threads(s->bsplan);
     } else {
       thr_save ts = threads_begin(ctx, s);
       st = cholmod_solve3(ctx, s, Y, Xf);
       threads_end(ts);
       if (st < 0) return st;
+      s->st.solve_threads = 0;
     }
     for (int64_t k = 0; k < n; k++) memcpy(Xf + 3 * (perm ? perm[k] : k), Y + 3 * k, 3 * sizeof *Xf);
 

@@ -586,47 +586,67 @@ static void test_screened(void **state) {
 }
 
 /* lamina's interleaved back-substitution (engine/backsolve.c) against
- * cholmod_l_solve on the same factor, for both factor kinds, with several
- * components (one pin each) and an off-centre right-hand side. */
+ * cholmod_l_solve on the same factor, for both factor kinds and 1, 2 and 3
+ * threads (the elimination tree cut into subtrees), with several components
+ * (one pin each) and an off-centre right-hand side. */
 static void test_backsolve(void **state) {
-  lam_ctx *ctx = fx_ctx_state(state);
+  const lam_device *dev = *state;
+  lam_ctx *ctx0 = fx_ctx(*dev);
   lam_mesh *a = NULL, *b = NULL, *m = NULL;
-  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &a, 4, 0.3), LAM_OK);
-  assert_int_equal(lam_mesh_torus(ctx, &b, 48, 24, 1.0, 0.3), LAM_OK);
-  assert_int_equal(lam_mesh_concat(ctx, &m, a, b), LAM_OK);
-  lam_domain *d = fx_domain(ctx, m, NULL);
+  /* above LAM__BS_PAR_MIN factor entries, so that threads are used */
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx0, &a, 6, 0.3), LAM_OK);
+  assert_int_equal(lam_mesh_torus(ctx0, &b, 96, 48, 1.0, 0.3), LAM_OK);
+  assert_int_equal(lam_mesh_concat(ctx0, &m, a, b), LAM_OK);
+  lam_domain *d = fx_domain(ctx0, m, NULL);
   size_t nv = (size_t)m->nv;
   double *B = malloc(sizeof(double) * 3 * nv), *X0 = malloc(sizeof(double) * 3 * nv),
          *X1 = malloc(sizeof(double) * 3 * nv);
   uint64_t r = 12345;
   for (size_t i = 0; i < 3 * nv; i++) {
     r = r * 6364136223846793005ull + 1442695040888963407ull;
-    B[i] = (double)(r >> 11) / 9007199254740992.0 - 0.3 + (i % 3);
+    B[i] = (double)(r >> 11) / 9007199254740992.0 - 0.3 + (double)(i % 3);
   }
   const lam_factor_kind kinds[] = {LAM_FACTOR_SIMPLICIAL, LAM_FACTOR_SUPERNODAL};
-  for (int k = 0; k < 2; k++) {
-    lam_solver_opts so;
-    lam_solver_opts_default(&so);
-    so.kind = kinds[k];
-    lam_solver *s = solver_of(ctx, d, NULL, 0, &so);
-    int32_t np;
-    lam_solver_pins(s, &np);
-    double *pp = calloc(3 * (size_t)np + 1, sizeof(double));
-    for (int32_t i = 0; i < 3 * np; i++) pp[i] = 0.25 * i - 1;
-    double r0 = -1, r1 = -1;
-    assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_CHOLMOD), LAM_OK);
-    assert_int_equal(lam_solver_solve(ctx, s, B, pp, X0, &r0), LAM_OK);
-    assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_AUTO), LAM_OK);
-    assert_int_equal(lam_solver_solve(ctx, s, B, pp, X1, &r1), LAM_OK);
-    double e = fx_maxrel(X1, X0, 3 * nv);
-    print_message("  %s: |lamina - cholmod| %.1e (rel), residuals %.1e / %.1e\n",
-                  k ? "supernodal" : "simplicial", e, r1, r0);
-    assert_true(e <= 1e-12);
-    assert_true(r1 >= 0 && r1 < 1e-10 && r0 >= 0 && r0 < 1e-10);
-    assert_int_equal(lam_solver_set_backsolve(s, (lam_backsolve)7), LAM_EINVAL);
-    free(pp);
-    lam_solver_free(s);
-  }
+  for (int k = 0; k < 2; k++)
+    for (int T = 1; T <= 3; T++) {
+      lam_ctx_opts o;
+      lam_ctx_opts_default(&o);
+      o.device = *dev;
+      o.threads = T;
+      lam_ctx *ctx = NULL;
+      assert_int_equal(lam_ctx_new(&ctx, &o), LAM_OK);
+      lam_solver_opts so;
+      lam_solver_opts_default(&so);
+      so.kind = kinds[k];
+      lam_solver *s = solver_of(ctx, d, NULL, 0, &so);
+      int32_t np;
+      lam_solver_pins(s, &np);
+      double *pp = calloc(3 * (size_t)np + 1, sizeof(double));
+      for (int32_t i = 0; i < 3 * np; i++) pp[i] = 0.25 * i - 1;
+      double r0 = -1, r1 = -1;
+      lam_solver_stats st;
+      assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_CHOLMOD), LAM_OK);
+      assert_int_equal(lam_solver_solve(ctx, s, B, pp, X0, &r0), LAM_OK);
+      lam_solver_get_stats(s, &st);
+      assert_int_equal(st.solve_threads, 0);
+      assert_int_equal(lam_solver_set_backsolve(s, LAM_BACKSOLVE_AUTO), LAM_OK);
+      assert_int_equal(lam_solver_solve(ctx, s, B, pp, X1, &r1), LAM_OK);
+      lam_solver_get_stats(s, &st);
+      assert_int_equal(st.solve_threads, T);
+      double e = fx_maxrel(X1, X0, 3 * nv);
+      print_message("  %s, %d thread(s): |lamina - cholmod| %.1e (rel), residuals %.1e / %.1e\n",
+                    k ? "supernodal" : "simplicial", T, e, r1, r0);
+      assert_true(e <= 1e-12);
+      assert_true(r1 >= 0 && r1 < 1e-10 && r0 >= 0 && r0 < 1e-10);
+      /* a second solve gives the same bits (the summation order is fixed) */
+      memcpy(X0, X1, sizeof(double) * 3 * nv);
+      assert_int_equal(lam_solver_solve(ctx, s, B, pp, X1, &r1), LAM_OK);
+      assert_memory_equal(X0, X1, sizeof(double) * 3 * nv);
+      assert_int_equal(lam_solver_set_backsolve(s, (lam_backsolve)7), LAM_EINVAL);
+      free(pp);
+      lam_solver_free(s);
+      lam_ctx_free(ctx);
+    }
   free(B);
   free(X0);
   free(X1);
@@ -634,7 +654,7 @@ static void test_backsolve(void **state) {
   lam_mesh_free(m);
   lam_mesh_free(a);
   lam_mesh_free(b);
-  lam_ctx_free(ctx);
+  lam_ctx_free(ctx0);
 }
 
 #define BOTH(fn) \
@@ -648,7 +668,7 @@ int main(void) {
       BOTH(test_island),
       BOTH(test_columns_together),
       BOTH(test_kinds_orderings),
-      BOTH(test_backsolve),
+      {"test_backsolve", test_backsolve, NULL, NULL, (void *)&dev_c}, /* device-free */
       BOTH(test_refactor),
       BOTH(test_refactor_mismatch),
       BOTH(test_bad_pins),
