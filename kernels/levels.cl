@@ -27,9 +27,10 @@
  */
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 
-/* must equal LAM_LV_SWEEPS, LAM_LV_CHUNK and the LAM_LV_* flags of
- * kernels/levels.h */
+/* must equal LAM_LV_SWEEPS, LAM_LV_NEAR3_GAP, LAM_LV_CHUNK and the LAM_LV_*
+ * flags of kernels/levels.h */
 #define LAM_LV_NSWEEPS 5
+#define LAM_LV_NNEAR3 1e-2
 #define LAM_LV_NCHUNK 8
 /* the triangles [CHUNK gid, min(CHUNK (gid + 1), n)) of this work-item,
  * one 8-wide vector iteration (AVX-512 lanes; LLVM would pick 4-wide ymm:
@@ -40,8 +41,13 @@
   size_t i##_hi = min(i##_lo + LAM_LV_NCHUNK, (size_t)(n));              \
   _Pragma("clang loop vectorize_width(8) interleave_count(1)")           \
   for (size_t i = i##_lo; i < i##_hi; i++)
+/* every helper inlined: one call left in a kernel keeps it scalar ("call
+ * instruction cannot be vectorized"), and LLVM's inliner gives up on the
+ * fused polar+weight kernel without this */
+#define LAM_LV_FN static inline __attribute__((always_inline))
 #define LAM_LV_DEGENERATE 1u
 #define LAM_LV_FLIPPED 2u
+#define LAM_LV_NEAR3 4u
 
 typedef struct lam_lv_v3 {
   double x, y, z;
@@ -56,28 +62,28 @@ typedef struct lam_lv_q {
   double w, x, y, z;
 } lam_lv_q;
 
-static inline lam_lv_v3 lam_lv_v3_load(__global const double *restrict p, size_t i) {
+LAM_LV_FN lam_lv_v3 lam_lv_v3_load(__global const double *restrict p, size_t i) {
   lam_lv_v3 r = {p[3 * i], p[3 * i + 1], p[3 * i + 2]};
   return r;
 }
-static inline lam_lv_v3 lam_lv_sub(lam_lv_v3 a, lam_lv_v3 b) {
+LAM_LV_FN lam_lv_v3 lam_lv_sub(lam_lv_v3 a, lam_lv_v3 b) {
   lam_lv_v3 r = {a.x - b.x, a.y - b.y, a.z - b.z};
   return r;
 }
-static inline double lam_lv_dot(lam_lv_v3 a, lam_lv_v3 b) {
+LAM_LV_FN double lam_lv_dot(lam_lv_v3 a, lam_lv_v3 b) {
   return a.x * b.x + a.y * b.y + a.z * b.z;
 }
-static inline lam_lv_v3 lam_lv_cross(lam_lv_v3 a, lam_lv_v3 b) {
+LAM_LV_FN lam_lv_v3 lam_lv_cross(lam_lv_v3 a, lam_lv_v3 b) {
   lam_lv_v3 r = {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
   return r;
 }
-static inline lam_lv_m3 lam_lv_m3_load(__global const double *restrict p, size_t i) {
+LAM_LV_FN lam_lv_m3 lam_lv_m3_load(__global const double *restrict p, size_t i) {
   size_t o = 9 * i;
   lam_lv_m3 m = {p[o],     p[o + 1], p[o + 2], p[o + 3], p[o + 4],
                  p[o + 5], p[o + 6], p[o + 7], p[o + 8]};
   return m;
 }
-static inline void lam_lv_m3_store(lam_lv_m3 m, __global double *restrict p, size_t i) {
+LAM_LV_FN void lam_lv_m3_store(lam_lv_m3 m, __global double *restrict p, size_t i) {
   size_t o = 9 * i;
   p[o] = m.m00;
   p[o + 1] = m.m01;
@@ -89,12 +95,12 @@ static inline void lam_lv_m3_store(lam_lv_m3 m, __global double *restrict p, siz
   p[o + 7] = m.m21;
   p[o + 8] = m.m22;
 }
-static inline lam_lv_m3 lam_lv_m3_ident(void) {
+LAM_LV_FN lam_lv_m3 lam_lv_m3_ident(void) {
   lam_lv_m3 m = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   return m;
 }
 /* c ? a : b entrywise */
-static inline lam_lv_m3 lam_lv_m3_pick(int c, lam_lv_m3 a, lam_lv_m3 b) {
+LAM_LV_FN lam_lv_m3 lam_lv_m3_pick(int c, lam_lv_m3 a, lam_lv_m3 b) {
   lam_lv_m3 m = {c ? a.m00 : b.m00, c ? a.m01 : b.m01, c ? a.m02 : b.m02,
                  c ? a.m10 : b.m10, c ? a.m11 : b.m11, c ? a.m12 : b.m12,
                  c ? a.m20 : b.m20, c ? a.m21 : b.m21, c ? a.m22 : b.m22};
@@ -104,19 +110,19 @@ static inline lam_lv_m3 lam_lv_m3_pick(int c, lam_lv_m3 a, lam_lv_m3 b) {
 #define LAM_LV_AB(A, B, r, c) (A.m##r##0 * B.m0##c + A.m##r##1 * B.m1##c + A.m##r##2 * B.m2##c)
 /* (A^T B)[r][c] = A[0][r] B[0][c] + A[1][r] B[1][c] + A[2][r] B[2][c] */
 #define LAM_LV_AtB(A, B, r, c) (A.m0##r * B.m0##c + A.m1##r * B.m1##c + A.m2##r * B.m2##c)
-static inline lam_lv_m3 lam_lv_m3_mul(lam_lv_m3 A, lam_lv_m3 B) {
+LAM_LV_FN lam_lv_m3 lam_lv_m3_mul(lam_lv_m3 A, lam_lv_m3 B) {
   lam_lv_m3 m = {LAM_LV_AB(A, B, 0, 0), LAM_LV_AB(A, B, 0, 1), LAM_LV_AB(A, B, 0, 2),
                  LAM_LV_AB(A, B, 1, 0), LAM_LV_AB(A, B, 1, 1), LAM_LV_AB(A, B, 1, 2),
                  LAM_LV_AB(A, B, 2, 0), LAM_LV_AB(A, B, 2, 1), LAM_LV_AB(A, B, 2, 2)};
   return m;
 }
-static inline lam_lv_m3 lam_lv_m3_multn(lam_lv_m3 A, lam_lv_m3 B) {
+LAM_LV_FN lam_lv_m3 lam_lv_m3_multn(lam_lv_m3 A, lam_lv_m3 B) {
   lam_lv_m3 m = {LAM_LV_AtB(A, B, 0, 0), LAM_LV_AtB(A, B, 0, 1), LAM_LV_AtB(A, B, 0, 2),
                  LAM_LV_AtB(A, B, 1, 0), LAM_LV_AtB(A, B, 1, 1), LAM_LV_AtB(A, B, 1, 2),
                  LAM_LV_AtB(A, B, 2, 0), LAM_LV_AtB(A, B, 2, 1), LAM_LV_AtB(A, B, 2, 2)};
   return m;
 }
-static inline lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
+LAM_LV_FN lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
   double w = q.w, x = q.x, y = q.y, z = q.z;
   lam_lv_m3 R = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
                  2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
@@ -160,7 +166,7 @@ static inline lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
 #define LAM_LV_PIO2_1T 6.07710050650619224932e-11
 
 /* atan2(y, x) for y >= 0, in [0, pi] */
-static inline double lam_lv_atan2p(double y, double x) {
+LAM_LV_FN double lam_lv_atan2p(double y, double x) {
   double ax = fabs(x), mx = fmax(y, ax), mn = fmin(y, ax);
   double r = mx > 0 ? mn / mx : 0.0;
   int big = r > 0.41421356237309503;
@@ -180,7 +186,7 @@ typedef struct lam_lv_sc {
 } lam_lv_sc;
 
 /* (sin x, cos x) */
-static inline lam_lv_sc lam_lv_sincos(double x) {
+LAM_LV_FN lam_lv_sc lam_lv_sincos(double x) {
   x = fmin(fmax(x, -1e8), 1e8);
   double fn = rint(x * LAM_LV_2OPI);
   double r = (x - fn * LAM_LV_PIO2_1) - fn * LAM_LV_PIO2_1T;
@@ -193,7 +199,7 @@ static inline lam_lv_sc lam_lv_sincos(double x) {
   return sc;
 }
 
-static inline double lam_lv_sinc_of(double x, double sinx) {
+LAM_LV_FN double lam_lv_sinc_of(double x, double sinx) {
   double r = sinx / (x != 0 ? x : 1.0);
   return x != 0 ? r : 1.0;
 }
@@ -231,7 +237,7 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
   }
 }
 
-/* ---- polar: Horn's 4x4 matrix, fixed cyclic Jacobi sweeps ---------------- */
+/* ---- polar: Horn's 4x4 matrix, closed form (Jacobi sweeps as fallback) --- */
 
 /* symmetric 4x4 in full storage (kept symmetric, as the twin's array) */
 typedef struct lam_lv_s4 {
@@ -279,7 +285,7 @@ typedef struct lam_lv_v4x4 {
     LAM_LV_JV(V, p, q, 3, c, s)                                          \
   }
 
-static inline lam_lv_s4 lam_lv_horn(lam_lv_m3 k) {
+LAM_LV_FN lam_lv_s4 lam_lv_horn(lam_lv_m3 k) {
   lam_lv_s4 A;
   A.a00 = k.m00 + k.m11 + k.m22;
   A.a11 = k.m00 - k.m11 - k.m22;
@@ -294,7 +300,7 @@ static inline lam_lv_s4 lam_lv_horn(lam_lv_m3 k) {
   return A;
 }
 
-static inline lam_lv_q lam_lv_quat_mul(lam_lv_q a, lam_lv_q b) {
+LAM_LV_FN lam_lv_q lam_lv_quat_mul(lam_lv_q a, lam_lv_q b) {
   lam_lv_q r = {a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
                 a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
                 a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
@@ -302,9 +308,10 @@ static inline lam_lv_q lam_lv_quat_mul(lam_lv_q a, lam_lv_q b) {
   return r;
 }
 
-/* polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K); *flip =
- * det K <= 0. The twin's polar_one, step by step. */
-static inline lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
+/* Jacobi polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K);
+ * *flip = det K <= 0. The twin's polar_jacobi, step by step (the fallback
+ * of the closed form below for a near-triple top eigenvalue). */
+LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
   double m = 0;
   m = fmax(m, fabs(K.m00));
   m = fmax(m, fabs(K.m01));
@@ -395,24 +402,267 @@ static inline lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
   return q;
 }
 
+/* Spectrum of Horn's N(k) in closed form (the twin's horn_spectrum):
+ * eigenvalues s1 +- rt, -s1 +- ru. */
+typedef struct lam_lv_spec {
+  double s1, rt, ru;
+} lam_lv_spec;
+
+LAM_LV_FN lam_lv_spec lam_lv_horn_spectrum(lam_lv_m3 k, lam_lv_m3 cof, double det) {
+  double c00 = k.m00 * k.m00 + k.m10 * k.m10 + k.m20 * k.m20;
+  double c11 = k.m01 * k.m01 + k.m11 * k.m11 + k.m21 * k.m21;
+  double c22 = k.m02 * k.m02 + k.m12 * k.m12 + k.m22 * k.m22;
+  double c01 = k.m00 * k.m01 + k.m10 * k.m11 + k.m20 * k.m21;
+  double c02 = k.m00 * k.m02 + k.m10 * k.m12 + k.m20 * k.m22;
+  double c12 = k.m01 * k.m02 + k.m11 * k.m12 + k.m21 * k.m22;
+  double m = (c00 + c11 + c22) * (1.0 / 3.0);
+  double b00 = c00 - m, b11 = c11 - m, b22 = c22 - m;
+  double p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2 * (c01 * c01 + c02 * c02 + c12 * c12)) *
+              (1.0 / 6.0);
+  double p = sqrt(p2);
+  double db = b00 * (b11 * b22 - c12 * c12) - c01 * (c01 * b22 - c12 * c02) +
+              c02 * (c01 * c12 - b11 * c02);
+  double ip = p > 1e-30 ? 1.0 / p : 0.0;
+  double r = fmin(fmax(0.5 * db * (ip * ip * ip), -1.0), 1.0);
+  double ph = lam_lv_atan2p(sqrt((1 - r) * (1 + r)), r) * (1.0 / 3.0);
+  lam_lv_sc sc = lam_lv_sincos(ph);
+  double e1 = m + 2 * p * sc.c;
+  double f2 = cof.m00 * cof.m00 + cof.m01 * cof.m01 + cof.m02 * cof.m02 + cof.m10 * cof.m10 +
+              cof.m11 * cof.m11 + cof.m12 * cof.m12 + cof.m20 * cof.m20 + cof.m21 * cof.m21 +
+              cof.m22 * cof.m22;
+  int z = !(e1 > 1e-300);
+  double ie1 = z ? 0.0 : 1.0 / e1;
+  lam_lv_spec o;
+  o.s1 = sqrt(e1);
+  double is1 = z ? 0.0 : 1.0 / o.s1;
+  double sq = (f2 - det * det * ie1) * ie1, pr = 2 * det * is1;
+  o.rt = sqrt(fmax(sq + pr, 0.0));
+  o.ru = sqrt(fmax(sq - pr, 0.0));
+  return o;
+}
+
+/* adj(B) of a symmetric 4x4 (the twin's adj4; row-major) */
+LAM_LV_FN lam_lv_s4 lam_lv_adj4(lam_lv_s4 a) {
+  double s0 = a.a00 * a.a11 - a.a10 * a.a01, s1 = a.a00 * a.a12 - a.a10 * a.a02;
+  double s2 = a.a00 * a.a13 - a.a10 * a.a03, s3 = a.a01 * a.a12 - a.a11 * a.a02;
+  double s4 = a.a01 * a.a13 - a.a11 * a.a03, s5 = a.a02 * a.a13 - a.a12 * a.a03;
+  double c5 = a.a22 * a.a33 - a.a32 * a.a23, c4 = a.a21 * a.a33 - a.a31 * a.a23;
+  double c3 = a.a21 * a.a32 - a.a31 * a.a22, c2 = a.a20 * a.a33 - a.a30 * a.a23;
+  double c1 = a.a20 * a.a32 - a.a30 * a.a22, c0 = a.a20 * a.a31 - a.a30 * a.a21;
+  lam_lv_s4 J;
+  J.a00 = a.a11 * c5 - a.a12 * c4 + a.a13 * c3;
+  J.a01 = -a.a01 * c5 + a.a02 * c4 - a.a03 * c3;
+  J.a02 = a.a31 * s5 - a.a32 * s4 + a.a33 * s3;
+  J.a03 = -a.a21 * s5 + a.a22 * s4 - a.a23 * s3;
+  J.a10 = -a.a10 * c5 + a.a12 * c2 - a.a13 * c1;
+  J.a11 = a.a00 * c5 - a.a02 * c2 + a.a03 * c1;
+  J.a12 = -a.a30 * s5 + a.a32 * s2 - a.a33 * s1;
+  J.a13 = a.a20 * s5 - a.a22 * s2 + a.a23 * s1;
+  J.a20 = a.a10 * c4 - a.a11 * c2 + a.a13 * c0;
+  J.a21 = -a.a00 * c4 + a.a01 * c2 - a.a03 * c0;
+  J.a22 = a.a30 * s4 - a.a31 * s2 + a.a33 * s0;
+  J.a23 = -a.a20 * s4 + a.a21 * s2 - a.a23 * s0;
+  J.a30 = -a.a10 * c3 + a.a11 * c1 - a.a12 * c0;
+  J.a31 = a.a00 * c3 - a.a01 * c1 + a.a02 * c0;
+  J.a32 = -a.a30 * s3 + a.a31 * s1 - a.a32 * s0;
+  J.a33 = a.a20 * s3 - a.a21 * s1 + a.a22 * s0;
+  return J;
+}
+
+/* (B B)[r][c] minus u on the diagonal */
+#define LAM_LV_BB(B, r, c) \
+  (B.a##r##0 * B.a0##c + B.a##r##1 * B.a1##c + B.a##r##2 * B.a2##c + B.a##r##3 * B.a3##c)
+/* row j of J as a 4-vector */
+#define LAM_LV_ROW(J, j) {J.a##j##0, J.a##j##1, J.a##j##2, J.a##j##3}
+#define LAM_LV_Q4DOT(a, b) (a.w * b.w + a.x * b.x + a.y * b.y + a.z * b.z)
+/* row r of N times v */
+#define LAM_LV_NROW(N, r, v) (N.a##r##0 * v.w + N.a##r##1 * v.x + N.a##r##2 * v.y + N.a##r##3 * v.z)
+
+/* e <- row j when its squared norm beats *best (the twin's selection) */
+LAM_LV_FN lam_lv_q lam_lv_take_row(lam_lv_q e, lam_lv_q c, double *best) {
+  double n = c.w * c.w + c.x * c.x + c.y * c.y + c.z * c.z;
+  int take = n > *best;
+  *best = take ? n : *best;
+  lam_lv_q r = {take ? c.w : e.w, take ? c.x : e.x, take ? c.y : e.y, take ? c.z : e.z};
+  return r;
+}
+/* f <- c minus its e component, when that is longer than *bf */
+LAM_LV_FN lam_lv_q lam_lv_take_orth(lam_lv_q f, lam_lv_q c, lam_lv_q e, double *bf) {
+  double pe = c.w * e.w + c.x * e.x + c.y * e.y + c.z * e.z;
+  lam_lv_q o = {c.w - pe * e.w, c.x - pe * e.x, c.y - pe * e.y, c.z - pe * e.z};
+  double n = o.w * o.w + o.x * o.x + o.y * o.y + o.z * o.z;
+  int take = n > *bf;
+  *bf = take ? n : *bf;
+  lam_lv_q r = {take ? o.w : f.w, take ? o.x : f.x, take ? o.y : f.y, take ? o.z : f.z};
+  return r;
+}
+
+/* q (w >= 0, tie-break at w == 0) and S = sym(R^T K) of R = R(p), p unit */
+LAM_LV_FN lam_lv_q lam_lv_polar_finish(lam_lv_q p, lam_lv_m3 K, double g, lam_lv_m3 *S) {
+  lam_lv_q q = {p.w * g + 0.0, p.x * g, p.y * g, p.z * g};
+  lam_lv_m3 T = lam_lv_m3_multn(lam_lv_quat_to_rot(q), K);
+  lam_lv_m3 Sy = {0.5 * (T.m00 + T.m00), 0.5 * (T.m01 + T.m10), 0.5 * (T.m02 + T.m20),
+                  0.5 * (T.m10 + T.m01), 0.5 * (T.m11 + T.m11), 0.5 * (T.m12 + T.m21),
+                  0.5 * (T.m20 + T.m02), 0.5 * (T.m21 + T.m12), 0.5 * (T.m22 + T.m22)};
+  *S = Sy;
+  return q;
+}
+
+/* closed-form polar of K (the twin's polar_closed); *near3: the caller
+ * redoes this triangle by lam_lv_polar_jacobi_one */
+LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *near3) {
+  double m = 0;
+  m = fmax(m, fabs(K.m00));
+  m = fmax(m, fabs(K.m01));
+  m = fmax(m, fabs(K.m02));
+  m = fmax(m, fabs(K.m10));
+  m = fmax(m, fabs(K.m11));
+  m = fmax(m, fabs(K.m12));
+  m = fmax(m, fabs(K.m20));
+  m = fmax(m, fabs(K.m21));
+  m = fmax(m, fabs(K.m22));
+  double sc = m > 1e-300 ? 1.0 / m : 1.0;
+  lam_lv_m3 k = {K.m00 * sc, K.m01 * sc, K.m02 * sc, K.m10 * sc, K.m11 * sc,
+                 K.m12 * sc, K.m20 * sc, K.m21 * sc, K.m22 * sc};
+  lam_lv_m3 cof = {k.m11 * k.m22 - k.m12 * k.m21, k.m12 * k.m20 - k.m10 * k.m22,
+                   k.m10 * k.m21 - k.m11 * k.m20, k.m02 * k.m21 - k.m01 * k.m22,
+                   k.m00 * k.m22 - k.m02 * k.m20, k.m01 * k.m20 - k.m00 * k.m21,
+                   k.m01 * k.m12 - k.m02 * k.m11, k.m02 * k.m10 - k.m00 * k.m12,
+                   k.m00 * k.m11 - k.m01 * k.m10};
+  double det = k.m00 * cof.m00 + k.m01 * cof.m01 + k.m02 * cof.m02;
+  lam_lv_spec sp = lam_lv_horn_spectrum(k, cof, det);
+  double gp = sp.s1 - 0.5 * (sp.rt + sp.ru);
+  int pair = gp > sp.rt;
+  *near3 = sp.rt + gp < LAM_LV_NNEAR3;
+  lam_lv_s4 N = lam_lv_horn(k), B = N;
+  double l1 = sp.s1 + sp.rt;
+  B.a00 = N.a00 - l1;
+  B.a11 = N.a11 - l1;
+  B.a22 = N.a22 - l1;
+  B.a33 = N.a33 - l1;
+  lam_lv_s4 J = lam_lv_adj4(B);
+  B.a00 = N.a00 + sp.s1;
+  B.a11 = N.a11 + sp.s1;
+  B.a22 = N.a22 + sp.s1;
+  B.a33 = N.a33 + sp.s1;
+  double u = sp.ru * sp.ru;
+  lam_lv_s4 P;
+  P.a00 = LAM_LV_BB(B, 0, 0) - u;
+  P.a01 = LAM_LV_BB(B, 0, 1);
+  P.a02 = LAM_LV_BB(B, 0, 2);
+  P.a03 = LAM_LV_BB(B, 0, 3);
+  P.a10 = LAM_LV_BB(B, 1, 0);
+  P.a11 = LAM_LV_BB(B, 1, 1) - u;
+  P.a12 = LAM_LV_BB(B, 1, 2);
+  P.a13 = LAM_LV_BB(B, 1, 3);
+  P.a20 = LAM_LV_BB(B, 2, 0);
+  P.a21 = LAM_LV_BB(B, 2, 1);
+  P.a22 = LAM_LV_BB(B, 2, 2) - u;
+  P.a23 = LAM_LV_BB(B, 2, 3);
+  P.a30 = LAM_LV_BB(B, 3, 0);
+  P.a31 = LAM_LV_BB(B, 3, 1);
+  P.a32 = LAM_LV_BB(B, 3, 2);
+  P.a33 = LAM_LV_BB(B, 3, 3) - u;
+  J.a00 = pair ? P.a00 : J.a00;
+  J.a01 = pair ? P.a01 : J.a01;
+  J.a02 = pair ? P.a02 : J.a02;
+  J.a03 = pair ? P.a03 : J.a03;
+  J.a10 = pair ? P.a10 : J.a10;
+  J.a11 = pair ? P.a11 : J.a11;
+  J.a12 = pair ? P.a12 : J.a12;
+  J.a13 = pair ? P.a13 : J.a13;
+  J.a20 = pair ? P.a20 : J.a20;
+  J.a21 = pair ? P.a21 : J.a21;
+  J.a22 = pair ? P.a22 : J.a22;
+  J.a23 = pair ? P.a23 : J.a23;
+  J.a30 = pair ? P.a30 : J.a30;
+  J.a31 = pair ? P.a31 : J.a31;
+  J.a32 = pair ? P.a32 : J.a32;
+  J.a33 = pair ? P.a33 : J.a33;
+  lam_lv_q c0 = LAM_LV_ROW(J, 0), c1 = LAM_LV_ROW(J, 1), c2 = LAM_LV_ROW(J, 2),
+           c3 = LAM_LV_ROW(J, 3);
+  double best = c0.w * c0.w + c0.x * c0.x + c0.y * c0.y + c0.z * c0.z;
+  lam_lv_q e = c0;
+  e = lam_lv_take_row(e, c1, &best);
+  e = lam_lv_take_row(e, c2, &best);
+  e = lam_lv_take_row(e, c3, &best);
+  int z0 = !(best > 1e-300);
+  double i0 = z0 ? 0.0 : 1.0 / sqrt(best);
+  e.w = z0 ? 1.0 : e.w * i0;
+  e.x = z0 ? 0.0 : e.x * i0;
+  e.y = z0 ? 0.0 : e.y * i0;
+  e.z = z0 ? 0.0 : e.z * i0;
+  lam_lv_q f = {0, 0, 0, 0};
+  double bf = 0;
+  f = lam_lv_take_orth(f, c0, e, &bf);
+  f = lam_lv_take_orth(f, c1, e, &bf);
+  f = lam_lv_take_orth(f, c2, e, &bf);
+  f = lam_lv_take_orth(f, c3, e, &bf);
+  int two = pair & (bf > 1e-24 * best);
+  double jf = two ? 1.0 / sqrt(bf) : 0.0;
+  f.w *= jf;
+  f.x *= jf;
+  f.y *= jf;
+  f.z *= jf;
+  lam_lv_q Ne = {LAM_LV_NROW(N, 0, e), LAM_LV_NROW(N, 1, e), LAM_LV_NROW(N, 2, e),
+                 LAM_LV_NROW(N, 3, e)};
+  lam_lv_q Nf = {LAM_LV_NROW(N, 0, f), LAM_LV_NROW(N, 1, f), LAM_LV_NROW(N, 2, f),
+                 LAM_LV_NROW(N, 3, f)};
+  double ra = LAM_LV_Q4DOT(e, Ne), rb = LAM_LV_Q4DOT(f, Ne), rc = LAM_LV_Q4DOT(f, Nf);
+  double rd = 0.5 * (ra - rc), rh = sqrt(rd * rd + rb * rb);
+  int up = rd >= 0;
+  double x = up ? rh + rd : rb, y = up ? rb : rh - rd;
+  two &= (x != 0) | (y != 0);
+  x = two ? x : 1.0;
+  y = two ? y : 0.0;
+  lam_lv_q p = {x * e.w + y * f.w, x * e.x + y * f.x, x * e.y + y * f.y, x * e.z + y * f.z};
+  double n0 = 1.0 / sqrt(p.w * p.w + p.x * p.x + p.y * p.y + p.z * p.z);
+  p.w *= n0;
+  p.x *= n0;
+  p.y *= n0;
+  p.z *= n0;
+  double key = p.w != 0 ? p.w : (p.x != 0 ? p.x : (p.y != 0 ? p.y : p.z));
+  *flip = !(det > 0);
+  return lam_lv_polar_finish(p, K, copysign(1.0, key), S);
+}
+
+LAM_LV_FN void lam_lv_q_store(lam_lv_q v, __global double *restrict p, size_t i) {
+  p[4 * i] = v.w;
+  p[4 * i + 1] = v.x;
+  p[4 * i + 2] = v.y;
+  p[4 * i + 3] = v.z;
+}
+
+/* polar flags of one triangle: LAM_LV_NEAR3 asks the host for the redo */
+#define LAM_LV_POLAR_FLAGS(fl, n3) (uchar)((fl ? LAM_LV_FLIPPED : 0u) | (n3 ? LAM_LV_NEAR3 : 0u))
+
 __kernel void lam_lv_polar(__global const double *restrict K, __global double *restrict q,
                            __global double *restrict S, __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_LOOP(i, n) {
     lam_lv_m3 Sp;
-    int fl;
-    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl);
-    q[4 * i] = qp.w;
-    q[4 * i + 1] = qp.x;
-    q[4 * i + 2] = qp.y;
-    q[4 * i + 3] = qp.z;
+    int fl, n3;
+    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl, &n3);
+    lam_lv_q_store(qp, q, i);
     lam_lv_m3_store(Sp, S, i);
-    flags[i] = (uchar)(fl ? LAM_LV_FLIPPED : 0u);
+    flags[i] = LAM_LV_POLAR_FLAGS(fl, n3);
+  }
+}
+
+/* the Jacobi polar of every triangle (the host's redo of LAM_LV_NEAR3 ones) */
+__kernel void lam_lv_polar_jacobi(__global const double *restrict K, __global double *restrict q,
+                                  __global double *restrict S, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_m3 Sp;
+    int fl;
+    lam_lv_q qp = lam_lv_polar_jacobi_one(lam_lv_m3_load(K, i), &Sp, &fl);
+    lam_lv_q_store(qp, q, i);
+    lam_lv_m3_store(Sp, S, i);
   }
 }
 
 /* ---- weight: H = delta R^a ((1-a) I + a S) + (1 - delta) I --------------- */
 
-static inline lam_lv_m3 lam_lv_weight_one(lam_lv_q q, lam_lv_m3 S, double a, int invert,
+LAM_LV_FN lam_lv_m3 lam_lv_weight_one(lam_lv_q q, lam_lv_m3 S, double a, int invert,
                                           int delta) {
   double sw = q.w < 0 ? -1.0 : 1.0, sg = invert ? -sw : sw;
   double w = q.w * sw, x = q.x * sg, y = q.y * sg, z = q.z * sg;
@@ -449,12 +699,12 @@ __kernel void lam_lv_polar_weight(__global const double *restrict K, const doubl
                                   __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_LOOP(i, n) {
     lam_lv_m3 Sp;
-    int fl;
-    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl);
+    int fl, n3;
+    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl, &n3);
     double ai = has_at ? a_t[has_at ? i : 0] : a;
     int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
     lam_lv_m3_store(lam_lv_weight_one(qp, Sp, ai, invert != 0, delta), H, i);
-    flags[i] = (uchar)(fl ? LAM_LV_FLIPPED : 0u);
+    flags[i] = LAM_LV_POLAR_FLAGS(fl, n3);
   }
 }
 
@@ -483,7 +733,7 @@ typedef struct lam_lv_deform_res {
   uint flags;
 } lam_lv_deform_res;
 
-static inline lam_lv_deform_res lam_lv_deform_one(
+LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(
     __global const double *restrict Pp, __global const int *restrict F,
     __global const double *restrict nrm, __global const double *restrict Q0g,
     __global const double *restrict grad, __global const double *restrict Kg, int mode,

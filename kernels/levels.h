@@ -5,9 +5,10 @@
  *
  * Each lam__k_* runs its OpenCL kernel (kernels/levels.cl) or, on a
  * LAM_DEVICE_C context, its plain-C twin lam__ref_* (kernels/ref_levels.c,
- * OpenMP). Both are branch-free with fixed trip counts and the same order of
- * operations without contraction, so they agree to rounding (measured:
- * bitwise); tests compare them.
+ * OpenMP). Both are branch-free with fixed trip counts (but for the polar's
+ * rare fallback, levels.h below) and the same order of operations without
+ * contraction, so they agree to rounding (measured: bitwise); tests compare
+ * them.
  *
  * Arrays as in lamina.h: V #V by 3, F #F by 3, per-triangle 3x3 matrices
  * #F by 9 row-major (M[3*r+c]); quaternions #F by 4 as (w, x, y, z).
@@ -28,13 +29,22 @@
                                 deform: zero-area deformed triangle (its
                                 normal replaced by the domain's) */
 #define LAM_LV_FLIPPED    2u /* polar: det K <= 0; deform: det G <= 0 */
+#define LAM_LV_NEAR3      4u /* internal to the polar dispatchers (never
+                                returned): the CL kernel's closed form asks
+                                for the Jacobi redo of this triangle */
 
-/* Fixed number of cyclic Jacobi sweeps of the polar decomposition (6
- * rotations each on Horn's 4x4 matrix, after a warm start). Chosen with
- * tests/kernels/test_levels_polar.c: 4 sweeps leave |RS - K| up to 3e-4
- * |K| on random stretches (1-2% of them above 1e-12), 5 give <= 8e-14 on
- * all 10^6 random and adversarial matrices (a cold start needs 6). */
+/* Polar decomposition (ref_levels.c says how): closed form, except where
+ * the top eigenvalue of Horn's matrix is near triple (K ~ -c R: its two
+ * gaps 2 (s2 + d s3) and 2 (s1 - s2), in units of max |K_ij|, sum below
+ * 2 LAM_LV_NEAR3_GAP), which take the Jacobi method: a warm start, then
+ * LAM_LV_SWEEPS cyclic sweeps (6 rotations each on Horn's 4x4 matrix). The
+ * sweep count was chosen with tests/kernels/test_levels_polar.c: 4 sweeps
+ * leave |RS - K| up to 3e-4 |K| on random stretches, 5 give <= 8e-14 on all
+ * 10^6 random and adversarial matrices (a cold start needs 6). The gap
+ * threshold: closed-form residuals on near-triple matrices grow like
+ * eps/gap (1e-2 leaves <= 7e-14 on the tests' classes). */
 #define LAM_LV_SWEEPS 5
+#define LAM_LV_NEAR3_GAP 1e-2
 
 /* Triangles per OpenCL work-item (an explicit loop the vectorizer turns
  * into SIMD code across triangles; kernels/levels.cl says why). */
@@ -59,13 +69,16 @@ int32_t lam__ref_encode(int32_t nv, const double *A, const double *B,
  * S = sym(R^T K). R is returned as a unit quaternion q = (w, x, y, z) with
  * w >= 0; at w == 0 (theta = pi exactly) the sign makes the first nonzero of
  * (x, y, z) positive (this fixes the axis direction R^a rotates about).
- * Method: dominant eigenvector of Horn's symmetric 4x4 matrix
- * N(K) (q^T N q = tr(R(q)^T K)) of K scaled by its largest entry: warm
- * start q0 = the column of N + (|K|_F / sqrt 3) I at N's largest diagonal
- * entry (exact for a scaled rotation), then LAM_LV_SWEEPS cyclic Jacobi
- * sweeps on N(R(q0)^T K), q = q0 p. R S = K to ~1e-13 |K| also for det K
- * <= 0 away from ties. Zero / rank-deficient K give some rotation, never
- * NaN. det K <= 0 marks LAM_LV_FLIPPED, counted in *nflipped.
+ * Method: the dominant eigenvector of Horn's symmetric 4x4 matrix N(K)
+ * (q^T N q = tr(R(q)^T K)) of K scaled by its largest entry, in closed
+ * form: N's eigenvalues from the singular values of K, the eigenvector from
+ * adj(N - l1 I), or for a close top pair from Rayleigh-Ritz on the range of
+ * (N - l3 I)(N - l4 I) (ref_levels.c); a near-triple top eigenvalue (K ~ -c
+ * R, rare) takes the former Jacobi method (warm start + LAM_LV_SWEEPS
+ * sweeps; the CL dispatcher redoes those triangles with a second kernel).
+ * R S = K to ~1e-13 |K| also for det K <= 0 and at ties. Zero /
+ * rank-deficient K give some rotation, never NaN. det K <= 0 marks
+ * LAM_LV_FLIPPED, counted in *nflipped.
  * q: #F by 4, S: #F by 9 outputs. */
 int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
                  double *S, uint8_t *flags, int32_t *nflipped);

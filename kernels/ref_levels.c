@@ -12,12 +12,18 @@
  *       [ .         .             K11-K00-K22   K12+K21     ]
  *       [ .         .             .             K22-K00-K11 ]
  * (B. K. P. Horn, JOSA A 4(4) 1987; I. Y. Bar-Itzhack, J. Guidance 23(6)
- * 2000), found with fixed cyclic Jacobi sweeps (Golub & Van Loan §8.5)
- * after a warm start (polar_one).
- * Its eigenvalues are +-s1 +- s2 +- d s3 (d = sign det K), so the gap to the
- * next one is 2 (s2 + d s3): R is well determined except for rank <= 1 or a
+ * 2000). Its eigenvalues are s1 +- (s2 + d s3) and -s1 +- (s2 - d s3) (s_i
+ * the singular values, d = sign det K), so the gap to the next one is
+ * 2 (s2 + d s3): R is well determined except for rank <= 1 or a
  * reflection-like K, where any maximizer is as good. At any maximizer R^T K
  * is symmetric, so R S = K holds for det K <= 0 too (S then indefinite).
+ * polar_closed finds the eigenvector in closed form (spectrum from the
+ * invariants of K, then an adjugate or a projector onto the top pair); what
+ * decides its accuracy is that the rounding noise of the chosen matrix stays
+ * small against the gaps that matter, which fails only for a near-triple
+ * top eigenvalue (K ~ -c R); those few take polar_jacobi, fixed cyclic
+ * Jacobi sweeps (Golub & Van Loan §8.5) after a warm start (the former
+ * method, 2.3x slower in OpenCL: bench/levels.c).
  */
 #include "levels.h"
 
@@ -239,12 +245,14 @@ static inline void quat_mul(double r[4], const double a[4], const double b[4]) {
   r[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
 }
 
-/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns det K <= 0.
+/* The Jacobi polar (the fallback of polar_one for a top eigenvalue of N
+ * near triple): q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns
+ * det K <= 0.
  * Warm start: v0 = the column of N + cI (c = |K|_F / sqrt 3) at N's largest
  * diagonal entry, exact for K = scaled rotation (N + cI = 4c q q^T) and
  * close for moderate stretch; then Jacobi on N(R(v0)^T K) and q = v0 p.
  * The warm start saves one sweep for the same worst-case accuracy. */
-static int polar_one(const double *K, double q[4], double S[9]) {
+static int polar_jacobi(const double *K, double q[4], double S[9]) {
   double m = 0;
   for (int i = 0; i < 9; i++) m = fmax(m, fabs(K[i]));
   /* scale to the largest entry: no overflow in N, same R */
@@ -307,6 +315,183 @@ static int polar_one(const double *K, double q[4], double S[9]) {
   double det = k[0] * (k[4] * k[8] - k[5] * k[7]) - k[1] * (k[3] * k[8] - k[5] * k[6]) +
                k[2] * (k[3] * k[7] - k[4] * k[6]);
   return !(det > 0);
+}
+
+/* Spectrum of Horn's N(k) in closed form: its eigenvalues are s1 +- rt and
+ * -s1 +- ru with s_i the singular values of k, d = sgn det k, rt = s2 + d s3,
+ * ru = s2 - d s3 (both >= 0). s1^2 is the largest eigenvalue of k^T k, from
+ * the trigonometric solution of its characteristic cubic (accurate for the
+ * largest root); rt^2 and ru^2 = s2^2 + s3^2 +- 2 det/s1 come from the
+ * invariants |cof k|_F^2 = s1^2 (s2^2 + s3^2) + (s2 s3)^2 and s2 s3 =
+ * |det|/s1, which stay accurate for small s2, s3 (the root of the cubic's
+ * small eigenvalue would lose half the digits). */
+static inline void horn_spectrum(const double k[9], const double cof[9], double det,
+                                 double *s1, double *rt, double *ru) {
+  double c00 = k[0] * k[0] + k[3] * k[3] + k[6] * k[6];
+  double c11 = k[1] * k[1] + k[4] * k[4] + k[7] * k[7];
+  double c22 = k[2] * k[2] + k[5] * k[5] + k[8] * k[8];
+  double c01 = k[0] * k[1] + k[3] * k[4] + k[6] * k[7];
+  double c02 = k[0] * k[2] + k[3] * k[5] + k[6] * k[8];
+  double c12 = k[1] * k[2] + k[4] * k[5] + k[7] * k[8];
+  double m = (c00 + c11 + c22) * (1.0 / 3.0);
+  double b00 = c00 - m, b11 = c11 - m, b22 = c22 - m;
+  double p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2 * (c01 * c01 + c02 * c02 + c12 * c12)) *
+              (1.0 / 6.0);
+  double p = sqrt(p2);
+  double db = b00 * (b11 * b22 - c12 * c12) - c01 * (c01 * b22 - c12 * c02) +
+              c02 * (c01 * c12 - b11 * c02);
+  /* equal eigenvalues (p ~ 0): any angle gives e1 = m */
+  double ip = p > 1e-30 ? 1.0 / p : 0.0;
+  double r = fmin(fmax(0.5 * db * (ip * ip * ip), -1.0), 1.0);
+  double ph = atan2p(sqrt((1 - r) * (1 + r)), r) * (1.0 / 3.0);
+  double sp, cp;
+  sincos_p(ph, &sp, &cp);
+  double e1 = m + 2 * p * cp;
+  double f2 = 0;
+  for (int i = 0; i < 9; i++) f2 += cof[i] * cof[i];
+  int z = !(e1 > 1e-300);
+  double ie1 = z ? 0.0 : 1.0 / e1;
+  *s1 = sqrt(e1);
+  double is1 = z ? 0.0 : 1.0 / *s1;
+  double sq = (f2 - det * det * ie1) * ie1, pr = 2 * det * is1;
+  *rt = sqrt(fmax(sq + pr, 0.0));
+  *ru = sqrt(fmax(sq - pr, 0.0));
+}
+
+/* adj(B) of a symmetric 4x4 B (full storage), from the 2x2 minors of rows
+ * (0, 1) and (2, 3); row-major (adj B is symmetric). */
+static inline void adj4(double J[16], const double a[16]) {
+  double s0 = a[0] * a[5] - a[4] * a[1], s1 = a[0] * a[6] - a[4] * a[2];
+  double s2 = a[0] * a[7] - a[4] * a[3], s3 = a[1] * a[6] - a[5] * a[2];
+  double s4 = a[1] * a[7] - a[5] * a[3], s5 = a[2] * a[7] - a[6] * a[3];
+  double c5 = a[10] * a[15] - a[14] * a[11], c4 = a[9] * a[15] - a[13] * a[11];
+  double c3 = a[9] * a[14] - a[13] * a[10], c2 = a[8] * a[15] - a[12] * a[11];
+  double c1 = a[8] * a[14] - a[12] * a[10], c0 = a[8] * a[13] - a[12] * a[9];
+  J[0] = a[5] * c5 - a[6] * c4 + a[7] * c3;
+  J[1] = -a[1] * c5 + a[2] * c4 - a[3] * c3;
+  J[2] = a[13] * s5 - a[14] * s4 + a[15] * s3;
+  J[3] = -a[9] * s5 + a[10] * s4 - a[11] * s3;
+  J[4] = -a[4] * c5 + a[6] * c2 - a[7] * c1;
+  J[5] = a[0] * c5 - a[2] * c2 + a[3] * c1;
+  J[6] = -a[12] * s5 + a[14] * s2 - a[15] * s1;
+  J[7] = a[8] * s5 - a[10] * s2 + a[11] * s1;
+  J[8] = a[4] * c4 - a[5] * c2 + a[7] * c0;
+  J[9] = -a[0] * c4 + a[1] * c2 - a[3] * c0;
+  J[10] = a[12] * s4 - a[13] * s2 + a[15] * s0;
+  J[11] = -a[8] * s4 + a[9] * s2 - a[11] * s0;
+  J[12] = -a[4] * c3 + a[5] * c1 - a[6] * c0;
+  J[13] = a[0] * c3 - a[1] * c1 + a[2] * c0;
+  J[14] = -a[12] * s3 + a[13] * s1 - a[14] * s0;
+  J[15] = a[8] * s3 - a[9] * s1 + a[10] * s0;
+}
+
+/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns det K <= 0.
+ * Closed form: from the spectrum (horn_spectrum), a matrix whose columns
+ * lie in N's top invariant subspace:
+ *   adj(N - l1 I)            when l1 is simple (gap 2 rt to l2) and rt >= s1 - s2;
+ *   (N - l3 I)(N - l4 I)     otherwise (the top pair l1, l2, gap 2 (s1 - s2) to l3),
+ *                            then Rayleigh-Ritz on its two strongest columns, exact
+ *                            for the top pair whatever their gap (rank 1, s2 ~ s3
+ *                            with det < 0).
+ * Both gaps small (rt + s1 - s2 < LAM_LV_NEAR3_GAP: K ~ -c R, a near-triple
+ * top eigenvalue) sets *near3, and the caller takes polar_jacobi instead:
+ * there the columns of either matrix are rounding noise in the directions
+ * that matter. */
+static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
+  double m = 0;
+  for (int i = 0; i < 9; i++) m = fmax(m, fabs(K[i]));
+  /* scale to the largest entry: no overflow in N, same R */
+  double sc = m > 1e-300 ? 1.0 / m : 1.0;
+  double k[9];
+  for (int i = 0; i < 9; i++) k[i] = K[i] * sc;
+  double cof[9] = {k[4] * k[8] - k[5] * k[7], k[5] * k[6] - k[3] * k[8], k[3] * k[7] - k[4] * k[6],
+                   k[2] * k[7] - k[1] * k[8], k[0] * k[8] - k[2] * k[6], k[1] * k[6] - k[0] * k[7],
+                   k[1] * k[5] - k[2] * k[4], k[2] * k[3] - k[0] * k[5], k[0] * k[4] - k[1] * k[3]};
+  double det = k[0] * cof[0] + k[1] * cof[1] + k[2] * cof[2];
+  double s1, rt, ru;
+  horn_spectrum(k, cof, det, &s1, &rt, &ru);
+  double gp = s1 - 0.5 * (rt + ru); /* s1 - s2 */
+  int pair = gp > rt;
+  *near3 = rt + gp < LAM_LV_NEAR3_GAP;
+  double N[16], B[16], J[16], P[16];
+  horn(N, k);
+  for (int i = 0; i < 16; i++) B[i] = N[i] - ((i % 5 == 0) ? s1 + rt : 0.0);
+  adj4(J, B);
+  for (int i = 0; i < 16; i++) B[i] = N[i] + ((i % 5 == 0) ? s1 : 0.0);
+  for (int r = 0; r < 4; r++)
+    for (int c = 0; c < 4; c++)
+      P[4 * r + c] = B[4 * r] * B[c] + B[4 * r + 1] * B[4 + c] + B[4 * r + 2] * B[8 + c] +
+                     B[4 * r + 3] * B[12 + c] - ((r == c) ? ru * ru : 0.0);
+  for (int i = 0; i < 16; i++) J[i] = pair ? P[i] : J[i];
+  /* e: the column of largest norm; f: the column of largest norm after
+   * removing e's direction (in the top subspace too). Rayleigh-Ritz on
+   * span(e, f) is exact for the top pair, whatever their gap. */
+  double e[4] = {J[0], J[1], J[2], J[3]};
+  double best = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3];
+  for (int j = 1; j < 4; j++) {
+    double n = J[4 * j] * J[4 * j] + J[4 * j + 1] * J[4 * j + 1] + J[4 * j + 2] * J[4 * j + 2] +
+               J[4 * j + 3] * J[4 * j + 3];
+    int take = n > best;
+    best = take ? n : best;
+    for (int r = 0; r < 4; r++) e[r] = take ? J[4 * j + r] : e[r];
+  }
+  int z0 = !(best > 1e-300); /* K = 0: start at I */
+  double i0 = z0 ? 0.0 : 1.0 / sqrt(best);
+  for (int r = 0; r < 4; r++) e[r] = z0 ? (r == 0 ? 1.0 : 0.0) : e[r] * i0;
+  double f[4] = {0, 0, 0, 0};
+  double bf = 0;
+  for (int j = 0; j < 4; j++) {
+    const double *c = J + 4 * j;
+    double pe = c[0] * e[0] + c[1] * e[1] + c[2] * e[2] + c[3] * e[3];
+    double o[4] = {c[0] - pe * e[0], c[1] - pe * e[1], c[2] - pe * e[2], c[3] - pe * e[3]};
+    double n = o[0] * o[0] + o[1] * o[1] + o[2] * o[2] + o[3] * o[3];
+    int take = n > bf;
+    bf = take ? n : bf;
+    for (int r = 0; r < 4; r++) f[r] = take ? o[r] : f[r];
+  }
+  /* a second direction only where the start matrix has rank >= 2 */
+  int two = pair & (bf > 1e-24 * best);
+  double jf = two ? 1.0 / sqrt(bf) : 0.0;
+  for (int r = 0; r < 4; r++) f[r] *= jf;
+  double Ne[4], Nf[4];
+  for (int r = 0; r < 4; r++) {
+    Ne[r] = N[4 * r] * e[0] + N[4 * r + 1] * e[1] + N[4 * r + 2] * e[2] + N[4 * r + 3] * e[3];
+    Nf[r] = N[4 * r] * f[0] + N[4 * r + 1] * f[1] + N[4 * r + 2] * f[2] + N[4 * r + 3] * f[3];
+  }
+  double ra = e[0] * Ne[0] + e[1] * Ne[1] + e[2] * Ne[2] + e[3] * Ne[3];
+  double rb = f[0] * Ne[0] + f[1] * Ne[1] + f[2] * Ne[2] + f[3] * Ne[3];
+  double rc = f[0] * Nf[0] + f[1] * Nf[1] + f[2] * Nf[2] + f[3] * Nf[3];
+  double rd = 0.5 * (ra - rc), rh = sqrt(rd * rd + rb * rb);
+  int up = rd >= 0;
+  double x = up ? rh + rd : rb, y = up ? rb : rh - rd;
+  /* x = y = 0: e and f are eigenvectors of one eigenvalue; keep e */
+  two &= (x != 0) | (y != 0);
+  x = two ? x : 1.0;
+  y = two ? y : 0.0;
+  double v0[4] = {x * e[0] + y * f[0], x * e[1] + y * f[1], x * e[2] + y * f[2],
+                  x * e[3] + y * f[3]};
+  double n0 = 1.0 / sqrt(v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2] + v0[3] * v0[3]);
+  for (int r = 0; r < 4; r++) v0[r] *= n0;
+  double *p = v0;
+  /* sign: w > 0, else the first nonzero of x, y, z positive */
+  double key = p[0] != 0 ? p[0] : (p[1] != 0 ? p[1] : (p[2] != 0 ? p[2] : p[3]));
+  double g = copysign(1.0, key);
+  q[0] = p[0] * g + 0.0; /* + 0.0 turns -0 into +0 */
+  q[1] = p[1] * g;
+  q[2] = p[2] * g;
+  q[3] = p[3] * g;
+  double R[9], T[9];
+  quat_to_rot(R, q);
+  mul33tn(T, R, K);
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++) S[3 * r + c] = 0.5 * (T[3 * r + c] + T[3 * c + r]);
+  return !(det > 0);
+}
+
+static int polar_one(const double *K, double q[4], double S[9]) {
+  int near3;
+  int fl = polar_closed(K, q, S, &near3);
+  return near3 ? polar_jacobi(K, q, S) : fl;
 }
 
 int32_t lam__ref_polar(int32_t nf, const double *K, double *q, double *S,

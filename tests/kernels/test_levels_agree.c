@@ -93,14 +93,19 @@ static double *mesh_levels(agree *x) {
   return K;
 }
 
-/* random matrices: stretches times rotations (both det signs), gaussians */
+/* random matrices: stretches times rotations (both det signs), gaussians,
+ * near -R */
 static double *random_K(int n, uint64_t seed) {
   double *K = malloc(sizeof(double) * 9 * (size_t)n);
   assert_non_null(K);
   tl_rng r = {seed};
   for (int i = 0; i < n; i++) {
     double *k = K + 9 * i;
-    if (i % 3 == 2)
+    double e = 1e-6;
+    if (i % 7 == 6) /* near -R: the CL polar redoes these by Jacobi */
+      tl_svd_mat(&r, k, -(1 + e * tl_nrand(&r)), -(1 + e * tl_nrand(&r)),
+                 -(1 + e * tl_nrand(&r)));
+    else if (i % 3 == 2)
       for (int e = 0; e < 9; e++) k[e] = tl_nrand(&r);
     else
       tl_svd_mat(&r, k, exp(0.7 * tl_nrand(&r)), exp(0.7 * tl_nrand(&r)),

@@ -1,5 +1,7 @@
 /* test_levels_polar.c — polar decomposition K = R S (levels.h, DESIGN §4) on
- * over 10^6 random and adversarial matrices, on the C twin and on OpenCL:
+ * over 10^6 random and adversarial matrices (among them the clusters at the
+ * top of Horn's spectrum that the closed form must handle: near rank 1,
+ * near -R, reflection ties, pi rotations), on the C twin and on OpenCL:
  * det R = 1, R^T R = I, nothing non-finite, R S = K, S symmetric and, for
  * det K > 0, positive semi-definite; known quaternions of rotations; the
  * w >= 0 canonical sign and its tie-break; flipped counts. */
@@ -21,13 +23,21 @@ enum {
   C_REFLECT,   /* U diag(s0, s1, -s2) V^T */
   C_NEGATED,   /* -K of random stretches */
   C_GAUSS,     /* i.i.d. normal entries */
+  /* clusters at the top of Horn's spectrum (the closed form's weak spots) */
+  C_NEAR_RANK1, /* s2 = 1e-16 .. 1e-4, s3 = 0 or below s2, det of both signs */
+  C_NEAR_NEG,   /* -R (I + e E), e = 1e-14 .. 1e-2: near-triple top eigenvalue */
+  C_REFLECT_TIE, /* U diag(s0, s1, -s1 (1 + e)) V^T: top pair, gap 2 e s1 */
+  C_PI_STRETCH, /* rotation by pi times a stretch near I (K ~ diag(1, -1, -1)) */
   C_COUNT
 };
 static const char *class_name[C_COUNT] = {"stretch", "tiny-sv", "rank2", "rank1", "zero",
                                           "near-pi", "rotation", "extrapolated",
-                                          "reflection", "negated", "gaussian"};
+                                          "reflection", "negated", "gaussian",
+                                          "near-rank1", "near -R", "reflection tie",
+                                          "pi stretch"};
 static const int class_n[C_COUNT] = {300000, 100000, 50000, 50000, 1000, 100000,
-                                     100000, 100000, 50000, 50000, 100000};
+                                     100000, 100000, 50000, 50000, 100000,
+                                     50000, 50000, 50000, 50000};
 
 /* One matrix of class c; returns 1 and the quaternion when K is a rotation. */
 static int gen(tl_rng *r, int c, double K[9], double qk[4]) {
@@ -77,6 +87,29 @@ static int gen(tl_rng *r, int c, double K[9], double qk[4]) {
     tl_svd_mat(r, K, exp(0.5 * tl_nrand(r)), exp(0.5 * tl_nrand(r)), exp(0.5 * tl_nrand(r)));
     for (int k = 0; k < 9; k++) K[k] = -K[k];
     return 0;
+  case C_NEAR_RANK1: {
+    double s1 = pow(10, -16 + 12 * tl_urand(r)), s2 = s1 * pow(10, -4 * tl_urand(r));
+    tl_svd_mat(r, K, 1, s1, tl_urand(r) < 0.3 ? 0 : (tl_urand(r) < 0.5 ? s2 : -s2));
+    return 0;
+  }
+  case C_NEAR_NEG: {
+    double e = pow(10, -14 + 12 * tl_urand(r));
+    tl_svd_mat(r, K, -(1 + e * tl_nrand(r)), -(1 + e * tl_nrand(r)), -(1 + e * tl_nrand(r)));
+    return 0;
+  }
+  case C_REFLECT_TIE: {
+    double s1 = 0.1 + tl_urand(r), e = pow(10, -15 + 13 * tl_urand(r));
+    tl_svd_mat(r, K, 1 + tl_urand(r), s1, -s1 * (1 + e * tl_nrand(r)));
+    return 0;
+  }
+  case C_PI_STRETCH: {
+    double e = pow(10, -14 + 12 * tl_urand(r));
+    tl_unit3(r, u);
+    tl_axis_angle(R, NULL, u, TL_PI);
+    tl_svd_mat(r, S, 1 + e * tl_nrand(r), 1 + e * tl_nrand(r), 1 + e * tl_nrand(r));
+    tl_mul(K, R, S);
+    return 0;
+  }
   default:
     for (int k = 0; k < 9; k++) K[k] = tl_nrand(r);
     return 0;
@@ -182,7 +215,7 @@ static void polar_class(lam_ctx *ctx, int c, uint64_t seed, worst *w, int64_t *n
     if (sure && (fl[i] != 0) != (det <= 0))
       fail_msg("%s #%d: flipped flag %d for det K = %.3g", class_name[c], i, fl[i], det);
     int positive = (c == C_STRETCH || c == C_TINY_SV || c == C_NEAR_PI || c == C_ROT ||
-                    (c == C_EXTRAP && sure && det > 0));
+                    c == C_PI_STRETCH || (c == C_EXTRAP && sure && det > 0));
     if (positive) {
       if (!psd_within(Si, 1e-12 * m))
         fail_msg("%s #%d: S not PSD (lambda_min/|K| = %.3g)", class_name[c], i,
@@ -203,8 +236,9 @@ static void polar_class(lam_ctx *ctx, int c, uint64_t seed, worst *w, int64_t *n
   assert_int_equal(nflip, counted);
   *nflip_total += nflip;
   /* classes whose sign is known throughout */
-  if (c == C_STRETCH || c == C_ROT || c == C_NEAR_PI) assert_int_equal(nflip, 0);
-  if (c == C_REFLECT || c == C_NEGATED || c == C_ZERO)
+  if (c == C_STRETCH || c == C_ROT || c == C_NEAR_PI || c == C_PI_STRETCH)
+    assert_int_equal(nflip, 0);
+  if (c == C_REFLECT || c == C_NEGATED || c == C_ZERO || c == C_NEAR_NEG || c == C_REFLECT_TIE)
     assert_int_equal(nflip, n);
   free(K); free(q); free(S); free(qk); free(fl); free(known);
 }
