@@ -214,6 +214,49 @@ int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
   return st;
 }
 
+int lam__k_weight_mul(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                      const lam__weight *w, double *C) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(q && S && w && C);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_weight_mul(nf, q, S, w, C, ctx->threads);
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  weight_args wa;
+  weight_args_init(&wa, w);
+  lam__clarg a[] = {
+      LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n),
+      LAM__SCALAR(&wa.a),
+      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
+      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
+      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
+      LAM__SCALAR(&wa.has_mask), LAM__INOUT(C, sizeof(double) * 9 * n), LAM__SCALAR(&nf)};
+  return lam__cl_launch(ctx, "lam_lv_weight_mul", chunks(n), a, NARGS(a));
+}
+
+int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, const double *K, const uint8_t *mask,
+                    double *C) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(K && C);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_mask_mul(nf, K, mask, C, ctx->threads);
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  uint8_t dummy_mask = 1;
+  int has_mask = mask != NULL;
+  lam__clarg a[] = {LAM__IN(K, sizeof(double) * 9 * n),
+                    has_mask ? LAM__IN(mask, n) : LAM__IN(&dummy_mask, 1),
+                    LAM__SCALAR(&has_mask), LAM__INOUT(C, sizeof(double) * 9 * n),
+                    LAM__SCALAR(&nf)};
+  return lam__cl_launch(ctx, "lam_lv_mask_mul", chunks(n), a, NARGS(a));
+}
+
 int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,
                    const int8_t *order, double *K) {
   int st = check_nf(ctx, nf);

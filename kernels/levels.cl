@@ -708,6 +708,33 @@ __kernel void lam_lv_polar_weight(__global const double *restrict K, const doubl
   }
 }
 
+/* C <- H C in place: the weight kernel fused with one step of compose (the
+ * twin's lam__ref_weight_mul) */
+__kernel void lam_lv_weight_mul(__global const double *restrict q, __global const double *restrict S,
+                                const double a, __global const double *restrict a_t,
+                                const int has_at, const int invert,
+                                __global const uchar *restrict mask, const int has_mask,
+                                __global double *restrict C, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    lam_lv_q qp = {q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]};
+    double ai = has_at ? a_t[has_at ? i : 0] : a;
+    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
+    lam_lv_m3 H = lam_lv_weight_one(qp, lam_lv_m3_load(S, i), ai, invert != 0, delta);
+    lam_lv_m3_store(lam_lv_m3_mul(H, lam_lv_m3_load(C, i)), C, i);
+  }
+}
+
+/* C <- (delta K + (1 - delta) I) C in place: weight a = 1, not inverted
+ * (the twin's lam__ref_mask_mul) */
+__kernel void lam_lv_mask_mul(__global const double *restrict K, __global const uchar *restrict mask,
+                              const int has_mask, __global double *restrict C, const int n) {
+  LAM_LV_CHUNK_LOOP(i, n) {
+    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
+    lam_lv_m3 Ci = lam_lv_m3_load(C, i);
+    lam_lv_m3_store(lam_lv_m3_pick(delta, lam_lv_m3_mul(lam_lv_m3_load(K, i), Ci), Ci), C, i);
+  }
+}
+
 /* ---- compose: K = H_l(m-1) ... H_l(0) ------------------------------------- */
 
 __kernel void lam_lv_compose(const int nf, const int nlev, __global const double *restrict H,

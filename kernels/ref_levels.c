@@ -397,17 +397,28 @@ static inline void adj4(double J[16], const double a[16]) {
  * top eigenvalue) sets *near3, and the caller takes polar_jacobi instead:
  * there the columns of either matrix are rounding noise in the directions
  * that matter. */
-static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
+/* k = K / max |K_ij| (no overflow in N, same R), its cofactor matrix, and
+ * det k (the sign the polar's LAM_LV_FLIPPED reports). */
+static inline double polar_scale(const double *K, double k[9], double cof[9]) {
   double m = 0;
   for (int i = 0; i < 9; i++) m = fmax(m, fabs(K[i]));
-  /* scale to the largest entry: no overflow in N, same R */
   double sc = m > 1e-300 ? 1.0 / m : 1.0;
-  double k[9];
   for (int i = 0; i < 9; i++) k[i] = K[i] * sc;
-  double cof[9] = {k[4] * k[8] - k[5] * k[7], k[5] * k[6] - k[3] * k[8], k[3] * k[7] - k[4] * k[6],
-                   k[2] * k[7] - k[1] * k[8], k[0] * k[8] - k[2] * k[6], k[1] * k[6] - k[0] * k[7],
-                   k[1] * k[5] - k[2] * k[4], k[2] * k[3] - k[0] * k[5], k[0] * k[4] - k[1] * k[3]};
-  double det = k[0] * cof[0] + k[1] * cof[1] + k[2] * cof[2];
+  cof[0] = k[4] * k[8] - k[5] * k[7];
+  cof[1] = k[5] * k[6] - k[3] * k[8];
+  cof[2] = k[3] * k[7] - k[4] * k[6];
+  cof[3] = k[2] * k[7] - k[1] * k[8];
+  cof[4] = k[0] * k[8] - k[2] * k[6];
+  cof[5] = k[1] * k[6] - k[0] * k[7];
+  cof[6] = k[1] * k[5] - k[2] * k[4];
+  cof[7] = k[2] * k[3] - k[0] * k[5];
+  cof[8] = k[0] * k[4] - k[1] * k[3];
+  return k[0] * cof[0] + k[1] * cof[1] + k[2] * cof[2];
+}
+
+static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
+  double k[9], cof[9];
+  double det = polar_scale(K, k, cof);
   double s1, rt, ru;
   horn_spectrum(k, cof, det, &s1, &rt, &ru);
   double gp = s1 - 0.5 * (rt + ru); /* s1 - s2 */
@@ -557,6 +568,47 @@ int32_t lam__ref_polar_weight(int32_t nf, const double *K,
     weight_one(q, S, a, w->invert != 0, delta, H + 9 * i);
     if (flags) flags[i] = (uint8_t)(fl ? LAM_LV_FLIPPED : 0u);
     count += fl;
+  }
+  return count;
+}
+
+/* C <- H C (C #F by 9, in place), H = the weighted level of (q, S): the
+ * weight kernel and one step of compose in one pass. */
+void lam__ref_weight_mul(int32_t nf, const double *q, const double *S,
+                         const lam__weight *w, double *C, int threads) {
+#pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
+  for (int32_t f = 0; f < nf; f++) {
+    size_t i = (size_t)f;
+    double a = w->a_t ? w->a_t[i] : w->a;
+    int delta = w->mask ? w->mask[i] != 0 : 1;
+    double H[9], P[9];
+    weight_one(q + 4 * i, S + 9 * i, a, w->invert != 0, delta, H);
+    mul33(P, H, C + 9 * i);
+    for (int e = 0; e < 9; e++) C[9 * i + e] = P[e];
+  }
+}
+
+/* C <- H C with H = delta K + (1 - delta) I: the weighting a = 1, not
+ * inverted, no per-triangle weights (K^1 = R S = K). */
+void lam__ref_mask_mul(int32_t nf, const double *K, const uint8_t *mask, double *C,
+                       int threads) {
+#pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
+  for (int32_t f = 0; f < nf; f++) {
+    size_t i = (size_t)f;
+    int delta = mask ? mask[i] != 0 : 1;
+    double P[9];
+    mul33(P, K + 9 * i, C + 9 * i);
+    for (int e = 0; e < 9; e++) C[9 * i + e] = delta ? P[e] : C[9 * i + e];
+  }
+}
+
+int32_t lam__polar_nflipped(int32_t nf, const double *K, int threads) {
+  int32_t count = 0;
+#pragma omp parallel for schedule(static) reduction(+ : count) \
+    num_threads(threads > 0 ? threads : 1)
+  for (int32_t f = 0; f < nf; f++) {
+    double k[9], cof[9];
+    count += !(polar_scale(K + 9 * (size_t)f, k, cof) > 0);
   }
   return count;
 }

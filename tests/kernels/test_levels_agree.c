@@ -235,6 +235,51 @@ static void test_agree_compose(void **state) {
   free(H); free(Km); free(order); free(Kc); free(Kl);
 }
 
+/* the fused weight / mask steps of compose: CL vs C, and each equal
+ * (bitwise) to the unfused weight then compose of [H, C] on its own device */
+static void test_agree_weight_mul(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  int nr = 30000;
+  size_t n = (size_t)nr;
+  double *K = random_K(nr, 61), *C0 = random_K(nr, 67);
+  double *q = malloc(sizeof(double) * 4 * n), *S = malloc(sizeof(double) * 9 * n);
+  double *at = malloc(sizeof(double) * n), *HC = malloc(sizeof(double) * 18 * n);
+  double *Cc = malloc(sizeof(double) * 9 * n), *Cl = malloc(sizeof(double) * 9 * n);
+  double *Ku = malloc(sizeof(double) * 9 * n);
+  uint8_t *mask = malloc(n);
+  tl_rng r = {71};
+  for (size_t i = 0; i < n; i++) {
+    at[i] = -1.5 + 4.5 * tl_urand(&r);
+    mask[i] = tl_urand(&r) < 0.7;
+  }
+  assert_int_equal(lam__k_polar(x->c, nr, K, q, S, NULL, NULL), LAM_OK);
+  lam_ctx *dev[2] = {x->c, x->cl};
+  double *out[2] = {Cc, Cl};
+  for (int v = 0; v < 4; v++) {
+    lam__weight w = {v == 0 ? 0.6 : 2.5, v & 1 ? at : NULL, v >= 2, v >= 1 ? mask : NULL};
+    for (int d = 0; d < 2; d++) {
+      memcpy(out[d], C0, sizeof(double) * 9 * n);
+      assert_int_equal(lam__k_weight_mul(dev[d], nr, q, S, &w, out[d]), LAM_OK);
+      /* unfused: H = weight, then compose [C0 (as level 0), H] */
+      memcpy(HC, C0, sizeof(double) * 9 * n);
+      assert_int_equal(lam__k_weight(dev[d], nr, q, S, &w, HC + 9 * n), LAM_OK);
+      assert_int_equal(lam__k_compose(dev[d], nr, 2, HC, NULL, Ku), LAM_OK);
+      assert_true(fx_maxabs(out[d], Ku, 9 * n) == 0);
+    }
+    check("weight*C", Cl, Cc, 9 * n);
+  }
+  for (int v = 0; v < 2; v++) {
+    for (int d = 0; d < 2; d++) {
+      memcpy(out[d], C0, sizeof(double) * 9 * n);
+      assert_int_equal(lam__k_mask_mul(dev[d], nr, K, v ? mask : NULL, out[d]), LAM_OK);
+    }
+    check("mask*C", Cl, Cc, 9 * n);
+  }
+  free(K); free(C0); free(q); free(S); free(at); free(HC); free(Cc); free(Cl); free(Ku);
+  free(mask);
+}
+
 static void test_agree_deform(void **state) {
   agree *x = *state;
   if (!x) skip();
@@ -284,7 +329,7 @@ int tl_group_agree(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_agree_encode),  cmocka_unit_test(test_agree_polar),
       cmocka_unit_test(test_agree_weight),  cmocka_unit_test(test_agree_compose),
-      cmocka_unit_test(test_agree_deform),
+      cmocka_unit_test(test_agree_weight_mul), cmocka_unit_test(test_agree_deform),
   };
   return cmocka_run_group_tests_name("levels_agree", tests, setup, teardown);
 }

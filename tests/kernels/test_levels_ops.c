@@ -663,6 +663,48 @@ static void test_bad_args(void **state) {
   lam_ctx_free(ctx);
 }
 
+/* The a = 1 path (mask_mul: H = delta K + (1 - delta) I, no polar) equals
+ * the general weighting at a = 1 (weight_mul of the polar's q, S) to
+ * 1e-12 |K| |C|, on stretches of both det signs, rank-deficient and near -R
+ * matrices; and lam__polar_nflipped counts what the polar flags. */
+static void test_weight_one_fast(void **state) {
+  lam_ctx *ctx = tl_ctx(DEV(state));
+  if (!ctx) skip();
+  enum { N = 4000 };
+  double *K = malloc(sizeof(double) * 9 * N), *q = malloc(sizeof(double) * 4 * N);
+  double *S = malloc(sizeof(double) * 9 * N), *Cf = malloc(sizeof(double) * 9 * N);
+  double *Cg = malloc(sizeof(double) * 9 * N);
+  uint8_t *mask = malloc(N);
+  tl_rng r = {83};
+  for (int i = 0; i < N; i++) {
+    double *k = K + 9 * i, e = 1e-6;
+    switch (i % 4) {
+    case 0: tl_svd_mat(&r, k, exp(tl_nrand(&r)), exp(tl_nrand(&r)), exp(tl_nrand(&r))); break;
+    case 1: tl_svd_mat(&r, k, 1 + tl_urand(&r), tl_urand(&r), -tl_urand(&r)); break;
+    case 2: tl_svd_mat(&r, k, 1, tl_urand(&r) < 0.5 ? 0 : 1e-9, 0); break;
+    default: tl_svd_mat(&r, k, -(1 + e * tl_nrand(&r)), -1, -(1 - e * tl_nrand(&r))); break;
+    }
+    mask[i] = i % 3 != 0;
+  }
+  int32_t nfl = -1;
+  assert_int_equal(lam__k_polar(ctx, N, K, q, S, NULL, &nfl), LAM_OK);
+  assert_int_equal(lam__polar_nflipped(N, K, 1), nfl);
+  assert_true(nfl > N / 4);
+  for (int m = 0; m < 2; m++) {
+    for (int i = 0; i < N; i++) tl_rand_rot(&r, Cf + 9 * i, NULL);
+    memcpy(Cg, Cf, sizeof(double) * 9 * N);
+    lam__weight w = {1, NULL, 0, m ? mask : NULL};
+    assert_int_equal(lam__k_mask_mul(ctx, N, K, m ? mask : NULL, Cf), LAM_OK);
+    assert_int_equal(lam__k_weight_mul(ctx, N, q, S, &w, Cg), LAM_OK);
+    for (int i = 0; i < N; i++) {
+      double e = tl_diff9(Cf + 9 * i, Cg + 9 * i) / fmax(tl_maxabs9(K + 9 * i), 1e-300);
+      if (!(e <= 1e-12)) fail_msg("matrix %d: a = 1 fast path off by %.3g", i, e);
+    }
+  }
+  free(K); free(q); free(S); free(Cf); free(Cg); free(mask);
+  lam_ctx_free(ctx);
+}
+
 #define BOTH(t) cmocka_unit_test_prestate(t, &dev_c), cmocka_unit_test_prestate(t, &dev_cl)
 
 int tl_group_ops(void) {
@@ -672,6 +714,7 @@ int tl_group_ops(void) {
       BOTH(test_encode),             BOTH(test_deform_identity),
       BOTH(test_deform_equivariance), BOTH(test_deform_polar),
       BOTH(test_deform_special),     BOTH(test_bad_args),
+      BOTH(test_weight_one_fast),
   };
   return cmocka_run_group_tests_name("levels_ops", tests, NULL, NULL);
 }
