@@ -91,8 +91,15 @@ static void level_defaults(lam__level *l) {
   l->enabled = 1;
 }
 
+void lam__level_drop_polar(lam__level *l) {
+  free(l->polar);
+  l->polar = NULL;
+  l->nflip_ok = 0;
+}
+
 void lam__level_clear(lam__level *l) {
   if (!l) return;
+  lam__level_drop_polar(l);
   free(l->weights);
   free(l->mask);
   free(l->rank);
@@ -130,6 +137,8 @@ static int level_copy(lam_ctx *ctx, const lam_stack *s, lam__level *dst, const l
   dst->idx = NULL;
   dst->K = NULL;
   dst->pin_offset = NULL;
+  dst->polar = NULL;
+  dst->nflip_ok = 0;
   LAM_TRY(st = dup_array(ctx, (void **)&dst->weights, src->weights, nf, sizeof(double),
                          "level weights"));
   LAM_TRY(st = dup_array(ctx, (void **)&dst->mask, src->mask, nf, 1, "level mask"));
@@ -579,6 +588,7 @@ static int level_dense_K(lam_ctx *ctx, const lam_stack *s, const lam__level *l, 
 static int level_store(lam_ctx *ctx, const lam_stack *s, lam__level *l, double *K, int sparse,
                        double tol) {
   size_t nf = (size_t)s->base->nf;
+  lam__level_drop_polar(l);
   free(l->idx);
   free(l->K);
   l->idx = NULL;
@@ -627,7 +637,9 @@ int lam_stack_set_sparse(lam_ctx *ctx, lam_stack *s, int j, int sparse, double t
   lam__level tmp = *l;
   tmp.idx = NULL;
   tmp.K = NULL;
+  tmp.polar = NULL; /* still l's */
   if ((st = level_store(ctx, s, &tmp, K, sparse != 0, tol))) return st;
+  lam__level_drop_polar(l);
   free(l->idx);
   free(l->K);
   l->idx = tmp.idx;
@@ -649,58 +661,143 @@ static double level_factor(const lam__level *l, int32_t f) {
   return l->inverted ? -a : a;
 }
 
-/* H = delta K^a + (1 - delta) I of level l (inversion applied), #F by 9,
- * by the polar+weight kernel; triangles a sparse level does not store get
- * exactly I. Adds the polar flips to *nflipped. */
-static int level_H(lam_ctx *ctx, const lam_stack *s, const lam__level *l, double *H,
+/* Weighting a = 1, not inverted, no per-triangle weights: K^1 = R S = K,
+ * so H = delta K + (1 - delta) I needs no polar decomposition. */
+static int level_unweighted(const lam__level *l) {
+  return l->weight == 1 && !l->weights && !l->inverted;
+}
+
+/* The weighting of level l over its stored triangles: a_t and mask
+ * gathered for a sparse level; the scalar weight times the per-triangle
+ * array (enhancing an extracted level by 2 doubles it inside, keeps 0
+ * outside; the kernels read a_t alone). *own: scratch to free. */
+static int level_weighting(lam_ctx *ctx, const lam__level *l, lam__weight *w, void **own) {
+  size_t n = (size_t)l->nstored;
+  *w = (lam__weight){l->weight, l->weights, l->inverted, l->mask};
+  *own = NULL;
+  int gather = l->sparse && (l->weights || l->mask);
+  if (!gather && !(l->weights && l->weight != 1)) return LAM_OK;
+  double *a = NULL;
+  uint8_t *mk = NULL;
+  *own = lam__alloc(ctx, n ? n : 1, sizeof(double) + 1, "level weighting");
+  if (!*own) return LAM_ENOMEM;
+  if (l->weights) a = *own;
+  if (l->mask && l->sparse) mk = (uint8_t *)((double *)*own + n);
+  for (size_t i = 0; i < n; i++) {
+    size_t f = l->sparse ? (size_t)l->idx[i] : i;
+    if (a) a[i] = l->weight * l->weights[f];
+    if (mk) mk[i] = l->mask[f];
+  }
+  if (a) w->a_t = a;
+  if (mk) w->mask = mk;
+  return LAM_OK;
+}
+
+/* The polar (q, S) of level l's stored transforms, from its cache (made
+ * here at the first call); adds the polar flips to *nflipped. */
+static int level_polar(lam_ctx *ctx, lam__level *l, const double **q, const double **S,
+                       int32_t *nflipped) {
+  size_t n = (size_t)l->nstored;
+  if (!l->polar) {
+    double *c = lam__alloc(ctx, n ? n : 1, 13 * sizeof(double), "polar cache");
+    if (!c) return LAM_ENOMEM;
+    int32_t nfl = 0;
+    int st = lam__k_polar(ctx, (int32_t)n, l->K, c, c + 4 * n, NULL, &nfl);
+    if (st) {
+      free(c);
+      return st;
+    }
+    l->polar = c;
+    l->nflip = nfl;
+    l->nflip_ok = 1;
+  }
+  *q = l->polar;
+  *S = l->polar + 4 * n;
+  *nflipped += l->nflip;
+  return LAM_OK;
+}
+
+/* The polar flips of level l without its polar (the a = 1 path). */
+static int32_t level_nflip(const lam_ctx *ctx, lam__level *l) {
+  if (!l->nflip_ok) {
+    l->nflip = lam__polar_nflipped((int32_t)l->nstored, l->K, ctx->threads);
+    l->nflip_ok = 1;
+  }
+  return l->nflip;
+}
+
+/* Stored triangle i of l is triangle f of the mesh. */
+static size_t level_tri(const lam__level *l, size_t i) {
+  return l->sparse ? (size_t)l->idx[i] : i;
+}
+
+/* H = delta K^a + (1 - delta) I of level l (inversion applied), #F by 9;
+ * triangles a sparse level does not store get exactly I. Adds the polar
+ * flips to *nflipped. (The per-triangle-order compose; compose_levels
+ * multiplies in place otherwise.) */
+static int level_H(lam_ctx *ctx, const lam_stack *s, lam__level *l, double *H,
                    int32_t *nflipped) {
   int st = LAM_OK;
-  int32_t nf = s->base->nf, nfl = 0;
-  double *a = NULL, *Hs = NULL;
-  uint8_t *mk = NULL;
-  lam__weight w = {l->weight, l->weights, l->inverted, l->mask};
-  /* The scalar weight scales a per-triangle array (enhancing an extracted
-   * level by 2 doubles it inside, keeps 0 outside); the kernel reads a_t
-   * alone, so hand it the product. */
-  int scaled = l->weights && l->weight != 1;
-  if (!l->sparse) {
-    if (scaled) {
-      if (!(a = lam__alloc(ctx, (size_t)nf, sizeof *a, "scaled weights"))) return LAM_ENOMEM;
-      for (int32_t f = 0; f < nf; f++)
-        a[f] = l->weight * l->weights[f];
-      w.a_t = a;
-    }
-    st = lam__k_polar_weight(ctx, nf, l->K, &w, H, NULL, &nfl);
-    free(a);
-    if (st) return st;
-    *nflipped += nfl;
-    return LAM_OK;
+  size_t nf = (size_t)s->base->nf, n = (size_t)l->nstored;
+  double *Hs = H;
+  void *own = NULL;
+  if (l->sparse) {
+    for (size_t f = 0; f < nf; f++)
+      memcpy(H + 9 * f, ident9, sizeof ident9);
+    if (n == 0) return LAM_OK;
+    if (!(Hs = lam__alloc(ctx, n, 9 * sizeof(double), "level transforms (stored)")))
+      return LAM_ENOMEM;
   }
-  size_t n = (size_t)l->nstored;
-  for (int32_t f = 0; f < nf; f++)
-    memcpy(H + 9 * (size_t)f, ident9, sizeof ident9);
-  if (n == 0) return LAM_OK;
-  Hs = lam__alloc(ctx, n, 9 * sizeof(double), "level transforms (stored)");
-  if (l->weights) a = lam__alloc(ctx, n, sizeof *a, "stored weights");
-  if (l->mask) mk = lam__alloc(ctx, n, 1, "stored mask");
-  if (!Hs || (l->weights && !a) || (l->mask && !mk)) {
-    st = LAM_ENOMEM;
-    goto cleanup;
+  lam__weight w;
+  LAM_TRY(st = level_weighting(ctx, l, &w, &own));
+  if (level_unweighted(l)) {
+    for (size_t i = 0; i < n; i++)
+      memcpy(Hs + 9 * i, !w.mask || w.mask[i] ? l->K + 9 * i : ident9, 9 * sizeof(double));
+    *nflipped += level_nflip(ctx, l);
+  } else {
+    const double *q, *S;
+    LAM_TRY(st = level_polar(ctx, l, &q, &S, nflipped));
+    LAM_TRY(st = lam__k_weight(ctx, (int32_t)n, q, S, &w, Hs));
   }
-  for (size_t i = 0; i < n; i++) {
-    if (a) a[i] = l->weight * l->weights[l->idx[i]];
-    if (mk) mk[i] = l->mask[l->idx[i]];
-  }
-  w.a_t = a;
-  w.mask = mk;
-  LAM_TRY(st = lam__k_polar_weight(ctx, (int32_t)n, l->K, &w, Hs, NULL, &nfl));
-  *nflipped += nfl;
-  for (size_t i = 0; i < n; i++)
-    memcpy(H + 9 * (size_t)l->idx[i], Hs + 9 * i, 9 * sizeof(double));
+  if (l->sparse)
+    for (size_t i = 0; i < n; i++)
+      memcpy(H + 9 * level_tri(l, i), Hs + 9 * i, 9 * sizeof(double));
 cleanup:
-  free(Hs);
-  free(a);
-  free(mk);
+  if (Hs != H) free(Hs);
+  free(own);
+  return st;
+}
+
+/* C <- H C for level l (H as level_H gives it; C #F by 9): the weighting
+ * fused with the product, no #F by 9 H. Adds the polar flips. */
+static int level_mul(lam_ctx *ctx, lam__level *l, double *C, int32_t *nflipped) {
+  int st = LAM_OK;
+  size_t n = (size_t)l->nstored;
+  double *Cs = C;
+  void *own = NULL;
+  if (n == 0) return LAM_OK;
+  if (l->sparse) {
+    if (!(Cs = lam__alloc(ctx, n, 9 * sizeof(double), "composite (stored triangles)")))
+      return LAM_ENOMEM;
+    for (size_t i = 0; i < n; i++)
+      memcpy(Cs + 9 * i, C + 9 * level_tri(l, i), 9 * sizeof(double));
+  }
+  lam__weight w;
+  LAM_TRY(st = level_weighting(ctx, l, &w, &own));
+  if (level_unweighted(l)) {
+    LAM_TRY(st = lam__k_mask_mul(ctx, (int32_t)n, l->K, w.mask, Cs));
+    *nflipped += level_nflip(ctx, l);
+  } else {
+    const double *q, *S;
+    LAM_TRY(st = level_polar(ctx, l, &q, &S, nflipped));
+    LAM_TRY(st = lam__k_weight_mul(ctx, (int32_t)n, q, S, &w, Cs));
+  }
+  if (l->sparse)
+    for (size_t i = 0; i < n; i++)
+      memcpy(C + 9 * level_tri(l, i), Cs + 9 * i, 9 * sizeof(double));
+cleanup:
+  if (Cs != C) free(Cs);
+  free(own);
   return st;
 }
 
@@ -734,6 +831,14 @@ static int compose_levels(lam_ctx *ctx, lam_stack *s, const int *act, int nact, 
   if (ranked && nact > 127)
     return LAM_ERROR(ctx, LAM_EINVAL,
                      "%d levels with per-triangle ranks take part; at most 127 can", nact);
+  if (!ranked) {
+    /* stack order on every triangle: Kc = I, then Kc <- H_k Kc level by level */
+    for (size_t f = 0; f < (size_t)nf; f++)
+      memcpy(Kc + 9 * f, ident9, sizeof ident9);
+    for (int k = 0; k < nact; k++)
+      if ((st = level_mul(ctx, &s->lev[act[k]], Kc, nflipped))) return st;
+    return LAM_OK;
+  }
   size_t nh;
   if (lam__mul((size_t)nact * (size_t)nf, 9, &nh))
     return LAM_ERROR(ctx, LAM_ENOMEM, "%d levels of %d triangles overflow memory", nact, (int)nf);

@@ -26,6 +26,16 @@ typedef struct lam__level {
   double *K;              /* 9 * nstored */
   double *pin_offset;     /* npins by 3: d_i in the base frame Q0 of each pin's
                              reference triangle (DESIGN §3) */
+  /* cache of the polar decomposition of K, which no attribute changes (so
+   * batch variants, re-targeting and repeated composes reuse it): nstored
+   * x 13 doubles, q (nstored x 4) then S (nstored x 9), made by the first
+   * compose that weights this level (a != 1, inverted or per-triangle
+   * weights), or NULL; nflip (valid when nflip_ok): its LAM_LV_FLIPPED
+   * count. Dropped by lam__level_drop_polar whenever K changes; never
+   * copied or written to files. */
+  double *polar;
+  int32_t nflip;
+  int nflip_ok;
 } lam__level;
 
 struct lam_stack {
@@ -51,6 +61,8 @@ struct lam_stack {
 
 /* Frees the arrays of one level (not the struct). */
 void lam__level_clear(lam__level *l);
+/* Forgets the polar cache of a level (call on every change of its K). */
+void lam__level_drop_polar(lam__level *l);
 /* Builds s->domain, pins and reference triangles from s->base and s->dopts
  * (used by lam_stack_new and by the file reader). */
 int lam__stack_init_domain(lam_ctx *ctx, lam_stack *s);

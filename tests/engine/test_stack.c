@@ -1,7 +1,9 @@
 /* test_stack.c — detail stacks (engine/stack.c): base-first encoding and
  * its round trip, weights (a = 0 base, a = 1 full, a = 2 enhances), inversion,
  * collapse = sequential composition, sparse = dense, extract, insert /
- * remove / reorder / rank consistency, deforming factors (rigid motion,
+ * remove / reorder / rank consistency, the per-level polar cache (cached =
+ * uncached, kept by attribute changes, dropped with new transforms) and
+ * the a = 1 path, deforming factors (rigid motion,
  * uniform scale, no deformation), the gauge rule and argument errors.
  * Device-dependent tests run on the C twin and on OpenCL. */
 #include "stack_util.h"
@@ -327,6 +329,87 @@ static void test_sparse_dense(void **state) {
   free(Z);
   lam_stack_free(s);
   lam_mesh_free(b);
+  lam_mesh_free(d);
+}
+
+/* ---- the per-level polar cache and the a = 1 path -------------------------- */
+
+static void composite_of(lam_ctx *ctx, lam_stack *s, double *Kc, int32_t *nfl) {
+  su_ok(ctx, lam__stack_composite(ctx, s, NULL, Kc, nfl));
+}
+
+static void drop_caches(lam_stack *s) {
+  for (int j = 0; j < s->nlev; j++) lam__level_drop_polar(&s->lev[j]);
+}
+
+/* The composite with every polar cache dropped first (the uncached result),
+ * compared bitwise with Kc; the caches are rebuilt on the way. */
+static void same_as_uncached(lam_ctx *ctx, lam_stack *s, const double *Kc, int32_t nfl,
+                             const char *what) {
+  size_t n = 9 * (size_t)s->base->nf;
+  double *U = malloc(sizeof(double) * n);
+  int32_t nu = -1;
+  drop_caches(s);
+  composite_of(ctx, s, U, &nu);
+  if (memcmp(U, Kc, sizeof(double) * n)) fail_msg("%s: cached != uncached composite", what);
+  assert_int_equal(nu, nfl);
+  free(U);
+}
+
+static void test_polar_cache(void **state) {
+  lam_ctx *ctx = ctx_of(state);
+  lam_mesh *d;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 3, 0.15), LAM_OK);
+  lam_stack *s = NULL;
+  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 3, 1.0));
+  assert_int_equal(s->nlev, 3);
+  size_t nf = (size_t)s->base->nf;
+  double *K1 = malloc(sizeof(double) * 9 * nf), *K2 = malloc(sizeof(double) * 9 * nf);
+  int32_t n1 = -1, n2 = -2;
+  /* weighted, inverted, plain */
+  su_ok(ctx, lam_stack_set_weight(ctx, s, 0, 0.5));
+  su_ok(ctx, lam_stack_set_inverted(ctx, s, 1, 1));
+  composite_of(ctx, s, K1, &n1);
+  assert_non_null(s->lev[0].polar);
+  assert_non_null(s->lev[1].polar);
+  assert_null(s->lev[2].polar); /* a = 1: no polar at all */
+  composite_of(ctx, s, K2, &n2);
+  assert_memory_equal(K1, K2, sizeof(double) * 9 * nf);
+  assert_int_equal(n1, n2);
+  same_as_uncached(ctx, s, K1, n1, "weighted");
+  /* a batch variant: the weight changes, the cache stays and serves */
+  const double *c0 = s->lev[0].polar;
+  su_ok(ctx, lam_stack_set_weight(ctx, s, 0, 2.0));
+  uint8_t *mask = malloc(nf);
+  for (size_t f = 0; f < nf; f++) mask[f] = f % 5 != 0;
+  su_ok(ctx, lam_stack_set_mask(ctx, s, 1, mask));
+  composite_of(ctx, s, K1, &n1);
+  assert_ptr_equal(s->lev[0].polar, c0);
+  same_as_uncached(ctx, s, K1, n1, "variant");
+  /* new transforms (sparse storage drops near-identity triangles): the
+   * cache goes with them */
+  assert_non_null(s->lev[0].polar);
+  su_ok(ctx, lam_stack_set_sparse(ctx, s, 0, 1, 0.06)); /* max |K - I| is 0.04 .. 0.09 */
+  assert_null(s->lev[0].polar);
+  assert_true(s->lev[0].nstored < (int64_t)nf);
+  composite_of(ctx, s, K1, &n1);
+  assert_non_null(s->lev[0].polar);
+  same_as_uncached(ctx, s, K1, n1, "sparse");
+  /* a = 1 path (level 2, no polar) against the general weighting at a = 1
+   * (per-triangle weights of 1 force it) */
+  double *ones = malloc(sizeof(double) * nf);
+  for (size_t f = 0; f < nf; f++) ones[f] = 1;
+  composite_of(ctx, s, K1, &n1);
+  su_ok(ctx, lam_stack_set_weights(ctx, s, 2, ones));
+  composite_of(ctx, s, K2, &n2);
+  assert_non_null(s->lev[2].polar);
+  assert_int_equal(n1, n2);
+  double e = 0;
+  for (size_t k = 0; k < 9 * nf; k++) e = fmax(e, fabs(K1[k] - K2[k]));
+  print_message("a = 1 path vs general weighting: %.3g\n", e);
+  assert_true(e <= 1e-12);
+  free(K1); free(K2); free(mask); free(ones);
+  lam_stack_free(s);
   lam_mesh_free(d);
 }
 
@@ -700,6 +783,7 @@ int main(void) {
       SU_BOTH(test_invert),
       SU_BOTH(test_collapse_sequential),
       SU_BOTH(test_sparse_dense),
+      SU_BOTH(test_polar_cache),
       SU_BOTH(test_extract_sphere),
       SU_BOTH(test_insert_remove_reorder),
       SU_BOTH(test_deform_rigid_and_scale),
