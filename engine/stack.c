@@ -785,7 +785,9 @@ static int level_mul(lam_ctx *ctx, lam__level *l, double *C, int32_t *nflipped) 
   lam__weight w;
   LAM_TRY(st = level_weighting(ctx, l, &w, &own));
   if (level_unweighted(l)) {
-    LAM_TRY(st = lam__k_mask_mul(ctx, (int32_t)n, l->K, w.mask, Cs));
+    const double *Kl = l->K;
+    const uint8_t *ml = w.mask;
+    LAM_TRY(st = lam__k_mask_mul(ctx, (int32_t)n, 1, &Kl, &ml, 0, Cs));
     *nflipped += level_nflip(ctx, l);
   } else {
     const double *q, *S;
@@ -832,12 +834,33 @@ static int compose_levels(lam_ctx *ctx, lam_stack *s, const int *act, int nact, 
     return LAM_ERROR(ctx, LAM_EINVAL,
                      "%d levels with per-triangle ranks take part; at most 127 can", nact);
   if (!ranked) {
-    /* stack order on every triangle: Kc = I, then Kc <- H_k Kc level by level */
-    for (size_t f = 0; f < (size_t)nf; f++)
-      memcpy(Kc + 9 * f, ident9, sizeof ident9);
-    for (int k = 0; k < nact; k++)
-      if ((st = level_mul(ctx, &s->lev[act[k]], Kc, nflipped))) return st;
-    return LAM_OK;
+    /* stack order on every triangle: from Kc = I, Kc <- H_k Kc level by
+     * level; runs of dense a = 1 levels LAM_LV_MASK_MAX per pass (the
+     * product is bound by memory traffic), the first from I directly */
+    int first = 1;
+    for (int k = 0; k < nact;) {
+      lam__level *l = &s->lev[act[k]];
+      const double *Kg[LAM_LV_MASK_MAX];
+      const uint8_t *mg[LAM_LV_MASK_MAX];
+      int nk = 0;
+      while (k < nact && nk < LAM_LV_MASK_MAX && !(l = &s->lev[act[k]])->sparse &&
+             level_unweighted(l)) {
+        Kg[nk] = l->K;
+        mg[nk++] = l->mask;
+        *nflipped += level_nflip(ctx, l);
+        k++;
+      }
+      if (nk) {
+        st = lam__k_mask_mul(ctx, nf, nk, Kg, mg, first, Kc);
+      } else {
+        st = first ? lam__k_mask_mul(ctx, nf, 0, NULL, NULL, 1, Kc) : LAM_OK; /* Kc = I */
+        if (!st) st = level_mul(ctx, l, Kc, nflipped);
+        k++;
+      }
+      first = 0;
+      if (st) return st;
+    }
+    return first ? lam__k_mask_mul(ctx, nf, 0, NULL, NULL, 1, Kc) : LAM_OK;
   }
   size_t nh;
   if (lam__mul((size_t)nact * (size_t)nf, 9, &nh))

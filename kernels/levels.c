@@ -237,24 +237,35 @@ int lam__k_weight_mul(lam_ctx *ctx, int32_t nf, const double *q, const double *S
   return lam__cl_launch(ctx, "lam_lv_weight_mul", chunks(n), a, NARGS(a));
 }
 
-int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, const double *K, const uint8_t *mask,
-                    double *C) {
+int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
+                    const uint8_t *const *mask, int first, double *C) {
   int st = check_nf(ctx, nf);
   if (st) return st;
-  assert(K && C);
+  assert(nk >= 0 && nk <= LAM_LV_MASK_MAX && C && (nk == 0 || (K && mask)));
   if (ctx->opts.device == LAM_DEVICE_C) {
-    lam__ref_mask_mul(nf, K, mask, C, ctx->threads);
+    lam__ref_mask_mul(nf, nk, K, mask, first, C, ctx->threads);
     return LAM_OK;
   }
   if (nf == 0) return LAM_OK;
-  size_t n = (size_t)nf;
+  size_t n = (size_t)nf, m9 = sizeof(double) * 9 * n;
+  double dummy_k[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   uint8_t dummy_mask = 1;
-  int has_mask = mask != NULL;
-  lam__clarg a[] = {LAM__IN(K, sizeof(double) * 9 * n),
-                    has_mask ? LAM__IN(mask, n) : LAM__IN(&dummy_mask, 1),
-                    LAM__SCALAR(&has_mask), LAM__INOUT(C, sizeof(double) * 9 * n),
-                    LAM__SCALAR(&nf)};
-  return lam__cl_launch(ctx, "lam_lv_mask_mul", chunks(n), a, NARGS(a));
+  int has_mask = 0;
+  lam__clarg a[2 * LAM_LV_MASK_MAX + 5];
+  int na = 0;
+  for (int l = 0; l < LAM_LV_MASK_MAX; l++)
+    a[na++] = l < nk ? LAM__IN(K[l], m9) : LAM__IN(dummy_k, sizeof dummy_k);
+  for (int l = 0; l < LAM_LV_MASK_MAX; l++) {
+    int h = l < nk && mask[l];
+    has_mask |= h << l;
+    a[na++] = h ? LAM__IN(mask[l], n) : LAM__IN(&dummy_mask, 1);
+  }
+  a[na++] = LAM__SCALAR(&nk);
+  a[na++] = LAM__SCALAR(&has_mask);
+  a[na++] = LAM__SCALAR(&first);
+  a[na++] = LAM__INOUT(C, m9); /* read only when !first */
+  a[na++] = LAM__SCALAR(&nf);
+  return lam__cl_launch(ctx, "lam_lv_mask_mul", chunks(n), a, na);
 }
 
 int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,

@@ -724,14 +724,32 @@ __kernel void lam_lv_weight_mul(__global const double *restrict q, __global cons
   }
 }
 
-/* C <- (delta K + (1 - delta) I) C in place: weight a = 1, not inverted
- * (the twin's lam__ref_mask_mul) */
-__kernel void lam_lv_mask_mul(__global const double *restrict K, __global const uchar *restrict mask,
-                              const int has_mask, __global double *restrict C, const int n) {
+/* level l of mask_mul: C <- delta K_l C + (1 - delta) C for l < nk; absent
+ * levels read element 0 of their one-element dummies */
+#define LAM_LV_MASK_STEP(l)                                                     \
+  {                                                                             \
+    int use = l < nk, hm = (has_mask >> l) & 1;                                 \
+    int delta = use & (hm ? m##l[hm ? i : 0] != 0 : 1);                         \
+    lam_lv_m3 Kl = lam_lv_m3_load(K##l, use ? i : 0);                           \
+    Ci = lam_lv_m3_pick(delta, lam_lv_m3_mul(Kl, Ci), Ci);                      \
+  }
+
+/* C <- H_{nk-1} ... H_0 C, H_l = delta_l K_l + (1 - delta_l) I, nk <= 4:
+ * weight a = 1, not inverted (the twin's lam__ref_mask_mul); first: C
+ * starts as I */
+__kernel void lam_lv_mask_mul(__global const double *restrict K0, __global const double *restrict K1,
+                              __global const double *restrict K2, __global const double *restrict K3,
+                              __global const uchar *restrict m0, __global const uchar *restrict m1,
+                              __global const uchar *restrict m2, __global const uchar *restrict m3,
+                              const int nk, const int has_mask, const int first,
+                              __global double *restrict C, const int n) {
   LAM_LV_CHUNK_LOOP(i, n) {
-    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
-    lam_lv_m3 Ci = lam_lv_m3_load(C, i);
-    lam_lv_m3_store(lam_lv_m3_pick(delta, lam_lv_m3_mul(lam_lv_m3_load(K, i), Ci), Ci), C, i);
+    lam_lv_m3 Ci = first ? lam_lv_m3_ident() : lam_lv_m3_load(C, first ? 0 : i);
+    LAM_LV_MASK_STEP(0)
+    LAM_LV_MASK_STEP(1)
+    LAM_LV_MASK_STEP(2)
+    LAM_LV_MASK_STEP(3)
+    lam_lv_m3_store(Ci, C, i);
   }
 }
 

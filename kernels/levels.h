@@ -114,21 +114,26 @@ int32_t lam__ref_polar_weight(int32_t nf, const double *K,
                               const lam__weight *w, double *H, uint8_t *flags,
                               int threads);
 
-/* ---- weighted level times a composite (rebuild path) --------------------
- * C <- H C in place (C #F by 9), H the weighted level: of (q, S) as
- * lam__k_weight gives it (weight_mul), or delta K + (1 - delta) I for the
- * weighting a = 1, not inverted, no per-triangle weights (mask_mul: K^1 =
- * R S = K, no polar needed; mask nullable). One step of compose fused with
- * its weighting: bitwise equal to lam__k_weight then lam__k_compose on
- * [H, C], without the #F by 9 H. */
+/* ---- weighted levels times a composite (rebuild path) -------------------
+ * One step of compose fused with its weighting, in place on C (#F by 9):
+ * bitwise equal to lam__k_weight then lam__k_compose of [C, H...], without
+ * the #F by 9 H.
+ * weight_mul: C <- H C, H the weighted level of (q, S) as lam__k_weight
+ * gives it.
+ * mask_mul: C <- H_{nk-1} ... H_0 C for up to LAM_LV_MASK_MAX levels with
+ * the weighting a = 1, not inverted, no per-triangle weights, where K^1 =
+ * R S = K: H_l = delta_l K_l + (1 - delta_l) I needs no polar. K[l]: #F by 9,
+ * mask[l]: #F or NULL (all 1); first: C starts as I (output only). Several
+ * levels per pass: the product is bound by memory traffic. */
+#define LAM_LV_MASK_MAX 4
 int lam__k_weight_mul(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
                       const lam__weight *w, double *C);
 void lam__ref_weight_mul(int32_t nf, const double *q, const double *S,
                          const lam__weight *w, double *C, int threads);
-int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, const double *K, const uint8_t *mask,
-                    double *C);
-void lam__ref_mask_mul(int32_t nf, const double *K, const uint8_t *mask, double *C,
-                       int threads);
+int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
+                    const uint8_t *const *mask, int first, double *C);
+void lam__ref_mask_mul(int32_t nf, int nk, const double *const *K, const uint8_t *const *mask,
+                       int first, double *C, int threads);
 /* Number of K (#F by 9) the polar marks LAM_LV_FLIPPED (det <= 0, after
  * the same scaling), without the polar: the count the a = 1 path reports. */
 int32_t lam__polar_nflipped(int32_t nf, const double *K, int threads);

@@ -588,17 +588,25 @@ void lam__ref_weight_mul(int32_t nf, const double *q, const double *S,
   }
 }
 
-/* C <- H C with H = delta K + (1 - delta) I: the weighting a = 1, not
- * inverted, no per-triangle weights (K^1 = R S = K). */
-void lam__ref_mask_mul(int32_t nf, const double *K, const uint8_t *mask, double *C,
-                       int threads) {
+/* C <- H_{nk-1} ... H_0 C with H_l = delta_l K_l + (1 - delta_l) I: the
+ * weighting a = 1, not inverted, no per-triangle weights (K^1 = R S = K);
+ * first: C starts as I (it is output only). */
+void lam__ref_mask_mul(int32_t nf, int nk, const double *const *K, const uint8_t *const *mask,
+                       int first, double *C, int threads) {
 #pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
   for (int32_t f = 0; f < nf; f++) {
     size_t i = (size_t)f;
-    int delta = mask ? mask[i] != 0 : 1;
-    double P[9];
-    mul33(P, K + 9 * i, C + 9 * i);
-    for (int e = 0; e < 9; e++) C[9 * i + e] = delta ? P[e] : C[9 * i + e];
+    double Ci[9], P[9];
+    if (first)
+      ident33(Ci);
+    else
+      for (int e = 0; e < 9; e++) Ci[e] = C[9 * i + e];
+    for (int l = 0; l < nk; l++) {
+      int delta = mask[l] ? mask[l][i] != 0 : 1;
+      mul33(P, K[l] + 9 * i, Ci);
+      for (int e = 0; e < 9; e++) Ci[e] = delta ? P[e] : Ci[e];
+    }
+    for (int e = 0; e < 9; e++) C[9 * i + e] = Ci[e];
   }
 }
 

@@ -269,13 +269,28 @@ static void test_agree_weight_mul(void **state) {
     }
     check("weight*C", Cl, Cc, 9 * n);
   }
-  for (int v = 0; v < 2; v++) {
-    for (int d = 0; d < 2; d++) {
-      memcpy(out[d], C0, sizeof(double) * 9 * n);
-      assert_int_equal(lam__k_mask_mul(dev[d], nr, K, v ? mask : NULL, out[d]), LAM_OK);
+  /* mask_mul of 0..4 levels (K, C0, K, C0 with masks on the odd ones),
+   * onto C0 or from I; equal bitwise to a chain of one-level steps */
+  const double *Kv[4] = {K, C0, K, C0};
+  const uint8_t *mv[4] = {NULL, mask, NULL, mask};
+  for (int nk = 0; nk <= 4; nk++)
+    for (int first = 0; first < 2; first++) {
+      for (int d = 0; d < 2; d++) {
+        memcpy(out[d], C0, sizeof(double) * 9 * n);
+        assert_int_equal(lam__k_mask_mul(dev[d], nr, nk, Kv, mv, first, out[d]), LAM_OK);
+        memcpy(Ku, C0, sizeof(double) * 9 * n);
+        if (first) assert_int_equal(lam__k_mask_mul(dev[d], nr, 0, NULL, NULL, 1, Ku), LAM_OK);
+        for (int l = 0; l < nk; l++)
+          assert_int_equal(lam__k_mask_mul(dev[d], nr, 1, Kv + l, mv + l, 0, Ku), LAM_OK);
+        assert_true(fx_maxabs(out[d], Ku, 9 * n) == 0);
+      }
+      check("mask*C", Cl, Cc, 9 * n);
     }
-    check("mask*C", Cl, Cc, 9 * n);
-  }
+  /* one step from I is the masked level itself */
+  assert_int_equal(lam__k_mask_mul(x->cl, nr, 1, Kv + 1, mv + 1, 1, Cl), LAM_OK);
+  for (size_t i = 0; i < n; i++)
+    for (int e = 0; e < 9; e++)
+      assert_true(Cl[9 * i + e] == (mask[i] ? C0[9 * i + e] : (double)(e % 4 == 0)));
   free(K); free(C0); free(q); free(S); free(at); free(HC); free(Cc); free(Cl); free(Ku);
   free(mask);
 }

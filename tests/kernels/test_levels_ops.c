@@ -694,7 +694,9 @@ static void test_weight_one_fast(void **state) {
     for (int i = 0; i < N; i++) tl_rand_rot(&r, Cf + 9 * i, NULL);
     memcpy(Cg, Cf, sizeof(double) * 9 * N);
     lam__weight w = {1, NULL, 0, m ? mask : NULL};
-    assert_int_equal(lam__k_mask_mul(ctx, N, K, m ? mask : NULL, Cf), LAM_OK);
+    const double *Kl = K;
+    const uint8_t *ml = m ? mask : NULL;
+    assert_int_equal(lam__k_mask_mul(ctx, N, 1, &Kl, &ml, 0, Cf), LAM_OK);
     assert_int_equal(lam__k_weight_mul(ctx, N, q, S, &w, Cg), LAM_OK);
     for (int i = 0; i < N; i++) {
       double e = tl_diff9(Cf + 9 * i, Cg + 9 * i) / fmax(tl_maxabs9(K + 9 * i), 1e-300);
