@@ -9,9 +9,12 @@
  * for OpenCL (a full lam__k_* call: buffer wrapping, launch, map/unmap),
  * the best of --reps runs after one warm-up (the machines are shared: the
  * best run is the one least disturbed), and their speed ratio. The
- * rebuild pipeline per level of detail is polar+weight -> compose -> deform;
- * its figure is the sum of the three (one level), against the target of 60
- * ns/triangle on one thread.
+ * rebuild pipeline per level of detail, as engine/stack.c runs it, is
+ *   weighting fused with the product (weight*C; the level's polar comes
+ *   from its cache after the first compose, polar too on that one; a
+ *   level of weight 1 needs neither: mask*C) -> deform -> divergence,
+ * each line against the target of 60 ns/triangle on one thread. The former
+ * pipeline (polar+weight -> compose -> deform) is kept for comparison.
  *
  * usage: bench_levels [--reps N] [--level L] [--threads T]
  *   --threads: OpenMP threads of the C twins and PoCL's pthread count
@@ -46,16 +49,18 @@ typedef struct bench {
   lam_mesh *A, *B;
   double *Y;                 /* deformed base */
   lam__geom_out g;           /* domain of A */
-  double *K, *q, *S, *H, *Kc, *W, *Qp, *D;
+  double *K, *q, *S, *H, *Kc, *W, *Qp, *D, *C, *b;
   uint8_t *flags;
+  lam_domain *dom;           /* of A: the divergence's incidence */
   int32_t nf, nv;
 } bench;
 
-enum { K_ENCODE, K_POLAR, K_WEIGHT, K_POLAR_WEIGHT, K_COMPOSE1, K_COMPOSE3, K_DEFORM,
-       K_DEFORM_ALL, K_COUNT };
+enum { K_ENCODE, K_POLAR, K_WEIGHT, K_POLAR_WEIGHT, K_COMPOSE1, K_COMPOSE3, K_WEIGHT_MUL,
+       K_MASK_MUL1, K_MASK_MUL3, K_DEFORM, K_DEFORM_ALL, K_DIVERGENCE, K_COUNT };
 static const char *kname[K_COUNT] = {"encode",         "polar (q, S)",  "weight (q, S -> H)",
                                      "polar+weight",   "compose 1 level", "compose 3 levels",
-                                     "deform (W)",     "deform (W, Q', D)"};
+                                     "weight*C",       "mask*C 1 level", "mask*C 3 levels",
+                                     "deform (W)",     "deform (W, Q', D)", "divergence"};
 
 static void run(lam_ctx *ctx, bench *b, int k) {
   int st = LAM_OK;
@@ -76,6 +81,19 @@ static void run(lam_ctx *ctx, bench *b, int k) {
     break;
   case K_COMPOSE1: st = lam__k_compose(ctx, b->nf, 1, b->H, NULL, b->Kc); break;
   case K_COMPOSE3: st = lam__k_compose(ctx, b->nf, 3, b->H, NULL, b->Kc); break;
+  case K_WEIGHT_MUL:
+    memcpy(b->C, b->Kc, sizeof(double) * 9 * (size_t)b->nf); /* stays bounded over reruns */
+    st = lam__k_weight_mul(ctx, b->nf, b->q, b->S, &w, b->C);
+    break;
+  case K_MASK_MUL1:
+  case K_MASK_MUL3: {
+    size_t m9 = 9 * (size_t)b->nf;
+    const double *Kl[3] = {b->H, b->H + m9, b->H + 2 * m9};
+    const uint8_t *ml[3] = {NULL, NULL, NULL};
+    st = lam__k_mask_mul(ctx, b->nf, k == K_MASK_MUL1 ? 1 : 3, Kl, ml, 1, b->C);
+    break;
+  }
+  case K_DIVERGENCE: st = lam_domain_divergence(ctx, b->dom, b->W, b->b); break;
   default: st = lam__k_deform(ctx, &in, &o, NULL); break;
   }
   if (st < 0) die(ctx, st, kname[k]);
@@ -154,6 +172,9 @@ int main(int argc, char **argv) {
   b.Qp = xmalloc(m9);
   b.D = xmalloc(m9);
   b.flags = xmalloc(nf);
+  b.C = xmalloc(m9);
+  b.b = xmalloc(sizeof(double) * 3 * nv);
+  if ((st = lam_domain_new(c, &b.dom, b.A, NULL)) < 0) die(c, st, "domain");
   /* inputs in order: K = encode, (q, S) = polar, three levels of H */
   run(c, &b, K_ENCODE);
   run(c, &b, K_POLAR);
@@ -163,6 +184,7 @@ int main(int argc, char **argv) {
       die(c, st, "levels");
   }
   run(c, &b, K_COMPOSE3);
+  run(c, &b, K_DEFORM);
 
   printf("bench_levels: icosphere level %d, %d triangles, %d thread%s, device %s\n", level,
          b.nf, threads, threads > 1 ? "s" : "", lam_ctx_cl_device_name(cl));
@@ -177,13 +199,32 @@ int main(int argc, char **argv) {
     tl[k] = time_ns(cl, &b, k, reps);
     printf("%-20s %12.1f %12.1f %10.2f\n", kname[k], tc[k], tl[k], tc[k] / tl[k]);
   }
-  double pc = tc[K_POLAR_WEIGHT] + tc[K_COMPOSE1] + tc[K_DEFORM];
-  double pl = tl[K_POLAR_WEIGHT] + tl[K_COMPOSE1] + tl[K_DEFORM];
-  printf("%-20s %12.1f %12.1f %10.2f   (target <= 60 ns/tri on PoCL, one thread)\n",
-         "pipeline, 1 level", pc, pl, pc / pl);
+  /* per level: the weighting (+ product), then one deform and divergence */
+  const char *target = "   (target <= 60 ns/tri on PoCL, one thread)";
+  struct {
+    const char *name;
+    int k[4];
+  } pipe[] = {
+      {"pipeline a=1", {K_MASK_MUL1, K_DEFORM, K_DIVERGENCE, -1}},
+      {"pipeline cached", {K_WEIGHT_MUL, K_DEFORM, K_DIVERGENCE, -1}},
+      {"pipeline 1st", {K_POLAR, K_WEIGHT_MUL, K_DEFORM, K_DIVERGENCE}},
+      {"former pipeline", {K_POLAR_WEIGHT, K_COMPOSE1, K_DEFORM, K_DIVERGENCE}},
+  };
+  for (int p = 0; p < 4; p++) {
+    double pc = 0, pl = 0;
+    for (int j = 0; j < 4 && pipe[p].k[j] >= 0; j++) {
+      pc += tc[pipe[p].k[j]];
+      pl += tl[pipe[p].k[j]];
+    }
+    printf("%-20s %12.1f %12.1f %10.2f%s\n", pipe[p].name, pc, pl, pc / pl, p == 0 ? target : "");
+  }
   double p3c = 3 * tc[K_POLAR_WEIGHT] + tc[K_COMPOSE3] + tc[K_DEFORM];
   double p3l = 3 * tl[K_POLAR_WEIGHT] + tl[K_COMPOSE3] + tl[K_DEFORM];
-  printf("%-20s %12.1f %12.1f %10.2f\n", "pipeline, 3 levels", p3c, p3l, p3c / p3l);
+  printf("%-20s %12.1f %12.1f %10.2f\n", "former, 3 levels", p3c, p3l, p3c / p3l);
+  printf("%-20s %12.1f %12.1f %10.2f\n", "a=1, 3 levels", tc[K_MASK_MUL3] + tc[K_DEFORM] +
+         tc[K_DIVERGENCE], tl[K_MASK_MUL3] + tl[K_DEFORM] + tl[K_DIVERGENCE],
+         (tc[K_MASK_MUL3] + tc[K_DEFORM] + tc[K_DIVERGENCE]) /
+             (tl[K_MASK_MUL3] + tl[K_DEFORM] + tl[K_DIVERGENCE]));
 
   lam_mesh_free(b.A);
   lam_mesh_free(b.B);
@@ -191,7 +232,8 @@ int main(int argc, char **argv) {
   free(b.g.area); free(b.g.normal); free(b.g.grad); free(b.g.frame); free(b.g.cot);
   free(b.g.g); free(b.g.flags);
   free(b.K); free(b.q); free(b.S); free(b.H); free(b.Kc); free(b.W); free(b.Qp); free(b.D);
-  free(b.flags);
+  free(b.flags); free(b.C); free(b.b);
+  lam_domain_free(b.dom);
   lam_ctx_free(cl);
   lam_ctx_free(c);
   return 0;

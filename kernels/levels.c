@@ -242,17 +242,17 @@ int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
   int st = check_nf(ctx, nf);
   if (st) return st;
   assert(nk >= 0 && nk <= LAM_LV_MASK_MAX && C && (nk == 0 || (K && mask)));
-  if (ctx->opts.device == LAM_DEVICE_C) {
-    lam__ref_mask_mul(nf, nk, K, mask, first, C, ctx->threads);
+  if (ctx->opts.device == LAM_DEVICE_C || nk == 0) {
+    lam__ref_mask_mul(nf, nk, K, mask, first, C, ctx->threads); /* nk = 0: C = I or C */
     return LAM_OK;
   }
   if (nf == 0) return LAM_OK;
   size_t n = (size_t)nf, m9 = sizeof(double) * 9 * n;
-  double dummy_k[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-  uint8_t dummy_mask = 1;
   int has_mask = 0;
   lam__clarg a[2 * LAM_LV_MASK_MAX + 5];
   int na = 0;
+  double dummy_k[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  uint8_t dummy_mask = 1;
   for (int l = 0; l < LAM_LV_MASK_MAX; l++)
     a[na++] = l < nk ? LAM__IN(K[l], m9) : LAM__IN(dummy_k, sizeof dummy_k);
   for (int l = 0; l < LAM_LV_MASK_MAX; l++) {
@@ -263,9 +263,10 @@ int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
   a[na++] = LAM__SCALAR(&nk);
   a[na++] = LAM__SCALAR(&has_mask);
   a[na++] = LAM__SCALAR(&first);
-  a[na++] = LAM__INOUT(C, m9); /* read only when !first */
+  a[na++] = LAM__INOUT(C, m9);
   a[na++] = LAM__SCALAR(&nf);
-  return lam__cl_launch(ctx, "lam_lv_mask_mul", chunks(n), a, na);
+  /* one triangle per work-item, rounded up like chunks() */
+  return lam__cl_launch(ctx, "lam_lv_mask_mul", (n + 255) / 256 * 256, a, na);
 }
 
 int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,

@@ -724,33 +724,29 @@ __kernel void lam_lv_weight_mul(__global const double *restrict q, __global cons
   }
 }
 
-/* level l of mask_mul: C <- delta K_l C + (1 - delta) C for l < nk; absent
- * levels read element 0 of their one-element dummies */
-#define LAM_LV_MASK_STEP(l)                                                     \
-  {                                                                             \
-    int use = l < nk, hm = (has_mask >> l) & 1;                                 \
-    int delta = use & (hm ? m##l[hm ? i : 0] != 0 : 1);                         \
-    lam_lv_m3 Kl = lam_lv_m3_load(K##l, use ? i : 0);                           \
-    Ci = lam_lv_m3_pick(delta, lam_lv_m3_mul(Kl, Ci), Ci);                      \
-  }
-
 /* C <- H_{nk-1} ... H_0 C, H_l = delta_l K_l + (1 - delta_l) I, nk <= 4:
  * weight a = 1, not inverted (the twin's lam__ref_mask_mul); first: C
- * starts as I */
+ * starts as I. One triangle per work-item, scalar like compose, with the
+ * loop over the nk levels inside: vectorized across triangles, the #F by 9
+ * loads and stores become interleave shuffles, and a fixed 4-level body
+ * loads absent levels too (measured 24-28 vs 6 ns per triangle for one
+ * level). */
 __kernel void lam_lv_mask_mul(__global const double *restrict K0, __global const double *restrict K1,
                               __global const double *restrict K2, __global const double *restrict K3,
                               __global const uchar *restrict m0, __global const uchar *restrict m1,
                               __global const uchar *restrict m2, __global const uchar *restrict m3,
                               const int nk, const int has_mask, const int first,
                               __global double *restrict C, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    lam_lv_m3 Ci = first ? lam_lv_m3_ident() : lam_lv_m3_load(C, first ? 0 : i);
-    LAM_LV_MASK_STEP(0)
-    LAM_LV_MASK_STEP(1)
-    LAM_LV_MASK_STEP(2)
-    LAM_LV_MASK_STEP(3)
-    lam_lv_m3_store(Ci, C, i);
+  size_t i = get_global_id(0);
+  if (i >= (size_t)n) return; /* the launch is rounded up to whole work-groups */
+  lam_lv_m3 Ci = first ? lam_lv_m3_ident() : lam_lv_m3_load(C, i);
+  for (int l = 0; l < nk; l++) {
+    __global const double *Kl = l == 0 ? K0 : (l == 1 ? K1 : (l == 2 ? K2 : K3));
+    __global const uchar *ml = l == 0 ? m0 : (l == 1 ? m1 : (l == 2 ? m2 : m3));
+    int delta = ((has_mask >> l) & 1) ? ml[i] != 0 : 1;
+    Ci = lam_lv_m3_pick(delta, lam_lv_m3_mul(lam_lv_m3_load(Kl, i), Ci), Ci);
   }
+  lam_lv_m3_store(Ci, C, i);
 }
 
 /* ---- compose: K = H_l(m-1) ... H_l(0) ------------------------------------- */
