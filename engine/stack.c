@@ -731,45 +731,9 @@ static size_t level_tri(const lam__level *l, size_t i) {
   return l->sparse ? (size_t)l->idx[i] : i;
 }
 
-/* H = delta K^a + (1 - delta) I of level l (inversion applied), #F by 9;
- * triangles a sparse level does not store get exactly I. Adds the polar
- * flips to *nflipped. (The per-triangle-order compose; compose_levels
- * multiplies in place otherwise.) */
-static int level_H(lam_ctx *ctx, const lam_stack *s, lam__level *l, double *H,
-                   int32_t *nflipped) {
-  int st = LAM_OK;
-  size_t nf = (size_t)s->base->nf, n = (size_t)l->nstored;
-  double *Hs = H;
-  void *own = NULL;
-  if (l->sparse) {
-    for (size_t f = 0; f < nf; f++)
-      memcpy(H + 9 * f, ident9, sizeof ident9);
-    if (n == 0) return LAM_OK;
-    if (!(Hs = lam__alloc(ctx, n, 9 * sizeof(double), "level transforms (stored)")))
-      return LAM_ENOMEM;
-  }
-  lam__weight w;
-  LAM_TRY(st = level_weighting(ctx, l, &w, &own));
-  if (level_unweighted(l)) {
-    for (size_t i = 0; i < n; i++)
-      memcpy(Hs + 9 * i, !w.mask || w.mask[i] ? l->K + 9 * i : ident9, 9 * sizeof(double));
-    *nflipped += level_nflip(ctx, l);
-  } else {
-    const double *q, *S;
-    LAM_TRY(st = level_polar(ctx, l, &q, &S, nflipped));
-    LAM_TRY(st = lam__k_weight(ctx, (int32_t)n, q, S, &w, Hs));
-  }
-  if (l->sparse)
-    for (size_t i = 0; i < n; i++)
-      memcpy(H + 9 * level_tri(l, i), Hs + 9 * i, 9 * sizeof(double));
-cleanup:
-  if (Hs != H) free(Hs);
-  free(own);
-  return st;
-}
-
-/* C <- H C for level l (H as level_H gives it; C #F by 9): the weighting
- * fused with the product, no #F by 9 H. Adds the polar flips. */
+/* C <- H C for level l, H = delta K^a + (1 - delta) I with inversion
+ * applied (I where a sparse level stores nothing), C #F by 9: the
+ * weighting fused with the product, no #F by 9 H. Adds the polar flips. */
 static int level_mul(lam_ctx *ctx, lam__level *l, double *C, int32_t *nflipped) {
   int st = LAM_OK;
   size_t n = (size_t)l->nstored;
@@ -790,7 +754,7 @@ static int level_mul(lam_ctx *ctx, lam__level *l, double *C, int32_t *nflipped) 
     LAM_TRY(st = lam__k_mask_mul(ctx, (int32_t)n, 1, &Kl, &ml, 0, Cs));
     *nflipped += level_nflip(ctx, l);
   } else {
-    const double *q, *S;
+    const double *q = NULL, *S = NULL;
     LAM_TRY(st = level_polar(ctx, l, &q, &S, nflipped));
     LAM_TRY(st = lam__k_weight_mul(ctx, (int32_t)n, q, S, &w, Cs));
   }
@@ -801,6 +765,16 @@ cleanup:
   if (Cs != C) free(Cs);
   free(own);
   return st;
+}
+
+/* H = delta K^a + (1 - delta) I of level l (inversion applied), #F by 9
+ * (exactly I where a sparse level stores nothing): level_mul on I, H I = H
+ * exactly. Adds the polar flips. (The per-triangle-order compose; stack
+ * order multiplies in place.) */
+static int level_H(lam_ctx *ctx, const lam_stack *s, lam__level *l, double *H,
+                   int32_t *nflipped) {
+  int st = lam__k_mask_mul(ctx, s->base->nf, 0, NULL, NULL, 1, H);
+  return st ? st : level_mul(ctx, l, H, nflipped);
 }
 
 /* Key of level j (position in the stack) at triangle f. */

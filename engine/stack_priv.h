@@ -48,9 +48,10 @@ struct lam_stack {
   int32_t *pin_tri;       /* reference triangle of each pin (DESIGN §3) */
   int nlev, cap;
   lam__level *lev;
-  /* compose workspace (the weighted levels, nlev x #F x 9 doubles), kept
-   * between composes: re-faulting it in each time cost more than the
-   * kernels that fill it */
+  /* compose workspace (the weighted levels, nlev x #F x 9 doubles) of the
+   * per-triangle-order compose, kept between composes: re-faulting it in
+   * each time cost more than the kernels that fill it (stack order
+   * multiplies in place and needs none) */
   double *ws;
   size_t ws_len;
   /* bumped by every operation that changes what compose computes from the

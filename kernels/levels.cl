@@ -21,9 +21,10 @@
  * has_ flags are the same for every triangle), no store is conditional (one
  * keeps the vectorizer out: deform has two kernels instead of want_ flags),
  * and atan2/sin/cos are polynomial (PoCL's are calls the vectorizer cannot
- * widen), the same as the twins'. compose keeps its loop over a run-time
- * number of levels innermost and stays scalar, one work-item per triangle
- * (it is bound by memory traffic anyway).
+ * widen), the same as the twins'. compose and mask_mul keep their loop over
+ * a run-time number of levels innermost and stay scalar, one work-item per
+ * triangle (bound by memory traffic; vectorized, their #F by 9 loads become
+ * interleave shuffles that cost more than the products).
  */
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 

@@ -385,18 +385,6 @@ static inline void adj4(double J[16], const double a[16]) {
   J[15] = a[8] * s3 - a[9] * s1 + a[10] * s0;
 }
 
-/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns det K <= 0.
- * Closed form: from the spectrum (horn_spectrum), a matrix whose columns
- * lie in N's top invariant subspace:
- *   adj(N - l1 I)            when l1 is simple (gap 2 rt to l2) and rt >= s1 - s2;
- *   (N - l3 I)(N - l4 I)     otherwise (the top pair l1, l2, gap 2 (s1 - s2) to l3),
- *                            then Rayleigh-Ritz on its two strongest columns, exact
- *                            for the top pair whatever their gap (rank 1, s2 ~ s3
- *                            with det < 0).
- * Both gaps small (rt + s1 - s2 < LAM_LV_NEAR3_GAP: K ~ -c R, a near-triple
- * top eigenvalue) sets *near3, and the caller takes polar_jacobi instead:
- * there the columns of either matrix are rounding noise in the directions
- * that matter. */
 /* k = K / max |K_ij| (no overflow in N, same R), its cofactor matrix, and
  * det k (the sign the polar's LAM_LV_FLIPPED reports). */
 static inline double polar_scale(const double *K, double k[9], double cof[9]) {
@@ -416,6 +404,18 @@ static inline double polar_scale(const double *K, double k[9], double cof[9]) {
   return k[0] * cof[0] + k[1] * cof[1] + k[2] * cof[2];
 }
 
+/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns det K <= 0.
+ * Closed form: from the spectrum (horn_spectrum), a matrix whose columns
+ * lie in N's top invariant subspace:
+ *   adj(N - l1 I)            when l1 is simple (gap 2 rt to l2) and rt >= s1 - s2;
+ *   (N - l3 I)(N - l4 I)     otherwise (the top pair l1, l2, gap 2 (s1 - s2) to l3),
+ *                            then Rayleigh-Ritz on its two strongest columns, exact
+ *                            for the top pair whatever their gap (rank 1, s2 ~ s3
+ *                            with det < 0).
+ * Both gaps small (rt + s1 - s2 < LAM_LV_NEAR3_GAP: K ~ -c R, a near-triple
+ * top eigenvalue) sets *near3, and the caller takes polar_jacobi instead:
+ * there the columns of either matrix are rounding noise in the directions
+ * that matter. */
 static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
   double k[9], cof[9];
   double det = polar_scale(K, k, cof);
