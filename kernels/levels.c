@@ -9,6 +9,7 @@
 #include "clrt.h"
 
 #include <assert.h>
+#include <string.h>
 
 #define NARGS(a) ((int)(sizeof(a) / sizeof((a)[0])))
 
@@ -67,6 +68,56 @@ int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
   return st;
 }
 
+/* The CL polar kernels mark with LAM_LV_NEAR3 the triangles whose closed
+ * form is unreliable (a near-triple top eigenvalue, levels.h): redo those
+ * with the Jacobi kernel, as the C twin does in place, writing q and S
+ * (when q is given) or H of weighting w (when w is given) over the
+ * kernel's values, and clear the mark. They are rare (K ~ -c R), so the
+ * gather/scatter costs nothing measurable. */
+static int polar_redo(lam_ctx *ctx, size_t n, const double *K, uint8_t *fl, double *q,
+                      double *S, const lam__weight *w, double *H) {
+  size_t m = 0;
+  for (size_t i = 0; i < n; i++) m += (fl[i] & LAM_LV_NEAR3) != 0;
+  if (m == 0) return LAM_OK;
+  int st = LAM_OK;
+  int32_t mi = (int32_t)m;
+  size_t *idx = lam__alloc(ctx, m, sizeof *idx, "polar redo indices");
+  double *buf = lam__alloc(ctx, m, (9 + 4 + 9 + 9 + 1) * sizeof(double), "polar redo");
+  uint8_t *mk = w && w->mask ? lam__alloc(ctx, m, 1, "polar redo mask") : NULL;
+  if (!idx || !buf || (w && w->mask && !mk)) {
+    st = LAM_ENOMEM;
+    goto cleanup;
+  }
+  double *Ks = buf, *qs = Ks + 9 * m, *Ss = qs + 4 * m, *Hs = Ss + 9 * m, *as = Hs + 9 * m;
+  m = 0;
+  for (size_t i = 0; i < n; i++)
+    if (fl[i] & LAM_LV_NEAR3) {
+      fl[i] &= (uint8_t)~LAM_LV_NEAR3;
+      memcpy(Ks + 9 * m, K + 9 * i, 9 * sizeof(double));
+      if (w && w->a_t) as[m] = w->a_t[i];
+      if (mk) mk[m] = w->mask[i];
+      idx[m++] = i;
+    }
+  lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
+                    LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__SCALAR(&mi)};
+  LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_jacobi", chunks(m), a, NARGS(a)));
+  if (q)
+    for (size_t j = 0; j < m; j++) {
+      memcpy(q + 4 * idx[j], qs + 4 * j, 4 * sizeof(double));
+      memcpy(S + 9 * idx[j], Ss + 9 * j, 9 * sizeof(double));
+    }
+  if (w) {
+    lam__weight ws = {w->a, w->a_t ? as : NULL, w->invert, mk};
+    LAM_TRY(st = lam__k_weight(ctx, mi, qs, Ss, &ws, Hs));
+    for (size_t j = 0; j < m; j++) memcpy(H + 9 * idx[j], Hs + 9 * j, 9 * sizeof(double));
+  }
+cleanup:
+  free(idx);
+  free(buf);
+  free(mk);
+  return st;
+}
+
 int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
                  double *S, uint8_t *flags, int32_t *nflipped) {
   int st = check_nf(ctx, nf);
@@ -85,6 +136,7 @@ int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
   lam__clarg a[] = {LAM__IN(K, sizeof(double) * 9 * n), LAM__OUT(q, sizeof(double) * 4 * n),
                     LAM__OUT(S, sizeof(double) * 9 * n), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
   st = lam__cl_launch(ctx, "lam_lv_polar", chunks(n), a, NARGS(a));
+  if (st >= 0) st = polar_redo(ctx, n, K, fl, q, S, NULL, NULL);
   if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
   free(scratch);
   return st;
@@ -156,9 +208,65 @@ int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
       LAM__SCALAR(&wa.has_mask), LAM__OUT(H, sizeof(double) * 9 * n), LAM__OUT(fl, n),
       LAM__SCALAR(&nf)};
   st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, NARGS(a));
+  if (st >= 0) st = polar_redo(ctx, n, K, fl, NULL, NULL, w, H);
   if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
   free(scratch);
   return st;
+}
+
+int lam__k_weight_mul(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                      const lam__weight *w, double *C) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(q && S && w && C);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_weight_mul(nf, q, S, w, C, ctx->threads);
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf;
+  weight_args wa;
+  weight_args_init(&wa, w);
+  lam__clarg a[] = {
+      LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n),
+      LAM__SCALAR(&wa.a),
+      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
+      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
+      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
+      LAM__SCALAR(&wa.has_mask), LAM__INOUT(C, sizeof(double) * 9 * n), LAM__SCALAR(&nf)};
+  return lam__cl_launch(ctx, "lam_lv_weight_mul", chunks(n), a, NARGS(a));
+}
+
+int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
+                    const uint8_t *const *mask, int first, double *C) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(nk >= 0 && nk <= LAM_LV_MASK_MAX && C && (nk == 0 || (K && mask)));
+  if (ctx->opts.device == LAM_DEVICE_C || nk == 0) {
+    lam__ref_mask_mul(nf, nk, K, mask, first, C, ctx->threads); /* nk = 0: C = I or C */
+    return LAM_OK;
+  }
+  if (nf == 0) return LAM_OK;
+  size_t n = (size_t)nf, m9 = sizeof(double) * 9 * n;
+  int has_mask = 0;
+  lam__clarg a[2 * LAM_LV_MASK_MAX + 5];
+  int na = 0;
+  double dummy_k[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  uint8_t dummy_mask = 1;
+  for (int l = 0; l < LAM_LV_MASK_MAX; l++)
+    a[na++] = l < nk ? LAM__IN(K[l], m9) : LAM__IN(dummy_k, sizeof dummy_k);
+  for (int l = 0; l < LAM_LV_MASK_MAX; l++) {
+    int h = l < nk && mask[l];
+    has_mask |= h << l;
+    a[na++] = h ? LAM__IN(mask[l], n) : LAM__IN(&dummy_mask, 1);
+  }
+  a[na++] = LAM__SCALAR(&nk);
+  a[na++] = LAM__SCALAR(&has_mask);
+  a[na++] = LAM__SCALAR(&first);
+  a[na++] = LAM__INOUT(C, m9);
+  a[na++] = LAM__SCALAR(&nf);
+  /* one triangle per work-item, rounded up like chunks() */
+  return lam__cl_launch(ctx, "lam_lv_mask_mul", (n + 255) / 256 * 256, a, na);
 }
 
 int lam__k_compose(lam_ctx *ctx, int32_t nf, int32_t nlev, const double *H,

@@ -93,14 +93,19 @@ static double *mesh_levels(agree *x) {
   return K;
 }
 
-/* random matrices: stretches times rotations (both det signs), gaussians */
+/* random matrices: stretches times rotations (both det signs), gaussians,
+ * near -R */
 static double *random_K(int n, uint64_t seed) {
   double *K = malloc(sizeof(double) * 9 * (size_t)n);
   assert_non_null(K);
   tl_rng r = {seed};
   for (int i = 0; i < n; i++) {
     double *k = K + 9 * i;
-    if (i % 3 == 2)
+    double e = 1e-6;
+    if (i % 7 == 6) /* near -R: the CL polar redoes these by Jacobi */
+      tl_svd_mat(&r, k, -(1 + e * tl_nrand(&r)), -(1 + e * tl_nrand(&r)),
+                 -(1 + e * tl_nrand(&r)));
+    else if (i % 3 == 2)
       for (int e = 0; e < 9; e++) k[e] = tl_nrand(&r);
     else
       tl_svd_mat(&r, k, exp(0.7 * tl_nrand(&r)), exp(0.7 * tl_nrand(&r)),
@@ -230,6 +235,66 @@ static void test_agree_compose(void **state) {
   free(H); free(Km); free(order); free(Kc); free(Kl);
 }
 
+/* the fused weight / mask steps of compose: CL vs C, and each equal
+ * (bitwise) to the unfused weight then compose of [H, C] on its own device */
+static void test_agree_weight_mul(void **state) {
+  agree *x = *state;
+  if (!x) skip();
+  int nr = 30000;
+  size_t n = (size_t)nr;
+  double *K = random_K(nr, 61), *C0 = random_K(nr, 67);
+  double *q = malloc(sizeof(double) * 4 * n), *S = malloc(sizeof(double) * 9 * n);
+  double *at = malloc(sizeof(double) * n), *HC = malloc(sizeof(double) * 18 * n);
+  double *Cc = malloc(sizeof(double) * 9 * n), *Cl = malloc(sizeof(double) * 9 * n);
+  double *Ku = malloc(sizeof(double) * 9 * n);
+  uint8_t *mask = malloc(n);
+  tl_rng r = {71};
+  for (size_t i = 0; i < n; i++) {
+    at[i] = -1.5 + 4.5 * tl_urand(&r);
+    mask[i] = tl_urand(&r) < 0.7;
+  }
+  assert_int_equal(lam__k_polar(x->c, nr, K, q, S, NULL, NULL), LAM_OK);
+  lam_ctx *dev[2] = {x->c, x->cl};
+  double *out[2] = {Cc, Cl};
+  for (int v = 0; v < 4; v++) {
+    lam__weight w = {v == 0 ? 0.6 : 2.5, v & 1 ? at : NULL, v >= 2, v >= 1 ? mask : NULL};
+    for (int d = 0; d < 2; d++) {
+      memcpy(out[d], C0, sizeof(double) * 9 * n);
+      assert_int_equal(lam__k_weight_mul(dev[d], nr, q, S, &w, out[d]), LAM_OK);
+      /* unfused: H = weight, then compose [C0 (as level 0), H] */
+      memcpy(HC, C0, sizeof(double) * 9 * n);
+      assert_int_equal(lam__k_weight(dev[d], nr, q, S, &w, HC + 9 * n), LAM_OK);
+      assert_int_equal(lam__k_compose(dev[d], nr, 2, HC, NULL, Ku), LAM_OK);
+      assert_true(fx_maxabs(out[d], Ku, 9 * n) == 0);
+    }
+    check("weight*C", Cl, Cc, 9 * n);
+  }
+  /* mask_mul of 0..4 levels (K, C0, K, C0 with masks on the odd ones),
+   * onto C0 or from I; equal bitwise to a chain of one-level steps */
+  const double *Kv[4] = {K, C0, K, C0};
+  const uint8_t *mv[4] = {NULL, mask, NULL, mask};
+  for (int nk = 0; nk <= 4; nk++)
+    for (int first = 0; first < 2; first++) {
+      for (int d = 0; d < 2; d++) {
+        memcpy(out[d], C0, sizeof(double) * 9 * n);
+        assert_int_equal(lam__k_mask_mul(dev[d], nr, nk, Kv, mv, first, out[d]), LAM_OK);
+        memcpy(Ku, C0, sizeof(double) * 9 * n);
+        if (first) assert_int_equal(lam__k_mask_mul(dev[d], nr, 0, NULL, NULL, 1, Ku), LAM_OK);
+        for (int l = 0; l < nk; l++)
+          assert_int_equal(lam__k_mask_mul(dev[d], nr, 1, Kv + l, mv + l, 0, Ku), LAM_OK);
+        assert_true(fx_maxabs(out[d], Ku, 9 * n) == 0);
+      }
+      check("mask*C", Cl, Cc, 9 * n);
+    }
+  /* one step from I is the masked level itself */
+  assert_int_equal(lam__k_mask_mul(x->cl, nr, 1, Kv + 1, mv + 1, 1, Cl), LAM_OK);
+  for (size_t i = 0; i < n; i++)
+    for (int e = 0; e < 9; e++)
+      assert_true(Cl[9 * i + e] == (mask[i] ? C0[9 * i + e] : (double)(e % 4 == 0)));
+  free(K); free(C0); free(q); free(S); free(at); free(HC); free(Cc); free(Cl); free(Ku);
+  free(mask);
+}
+
 static void test_agree_deform(void **state) {
   agree *x = *state;
   if (!x) skip();
@@ -279,7 +344,7 @@ int tl_group_agree(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_agree_encode),  cmocka_unit_test(test_agree_polar),
       cmocka_unit_test(test_agree_weight),  cmocka_unit_test(test_agree_compose),
-      cmocka_unit_test(test_agree_deform),
+      cmocka_unit_test(test_agree_weight_mul), cmocka_unit_test(test_agree_deform),
   };
   return cmocka_run_group_tests_name("levels_agree", tests, setup, teardown);
 }
