@@ -158,6 +158,7 @@ static double lam__hwm_mb(void) {
 
 static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
                              const lam_pool_opts *o, int cmd, int res, pid_t parent) {
+  double t_start = lam_cli_now_ms();
   /* Die with the parent: a SIGKILLed run must not leave workers behind. */
   prctl(PR_SET_PDEATHSIG, SIGKILL);
   if (getppid() != parent) _exit(0);
@@ -174,7 +175,10 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     lam__send(res, LAM__IDLE, LAM__MSG_INITFAIL, err[0] ? err : "cannot create a worker");
     _exit(LAM_EXIT_INTERNAL);
   }
-  lam__send(res, LAM__IDLE, LAM__MSG_READY, NULL);
+  /* the start-up time (PoCL, OpenCL program, context) goes to the summary */
+  char up[32];
+  snprintf(up, sizeof up, "%.3f", lam_cli_now_ms() - t_start);
+  lam__send(res, LAM__IDLE, LAM__MSG_READY, up);
   int64_t k;
   while (lam__read_full(cmd, &k, sizeof k) == sizeof k) {
     int64_t t = k == LAM__PREPARE ? -1 : todo[k];
@@ -423,6 +427,8 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
   }
   if (m.kind == LAM__MSG_READY) {
     w->ready = 1;
+    p->sum->workers++;
+    p->sum->startup_ms += text ? strtod(text, NULL) : 0;
   } else if (m.kind == LAM__MSG_INITFAIL) {
     lam__progress_clear(p);
     fprintf(stderr, "lamina run: worker %d: %s\n", slot, text ? text : "");

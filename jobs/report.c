@@ -174,6 +174,9 @@ void lam_summary_print(const lam_summary *s, double wall_s, FILE *f) {
   if (s->prepare_ms > 0)
     fprintf(f, "prepare     %.2f s (once, before the tasks; part of the wall time)\n",
             s->prepare_ms * 1e-3);
+  if (s->workers > 0)
+    fprintf(f, "workers     %lld started, %.0f ms start-up each (PoCL, OpenCL program, context)\n",
+            (long long)s->workers, s->startup_ms / (double)s->workers);
   /* Shares of the tasks' wall time; what no stage timed is "untimed". */
   double whole = s->task_ms > stages ? s->task_ms : stages;
   fprintf(f, "time share ");
@@ -189,10 +192,11 @@ json_t *lam_summary_json(const lam_summary *s, double wall_s) {
   for (int k = 0; k < LAM_STAGE_COUNT; k++)
     json_object_set_new(share, lam_stage_names[k], json_real(s->stage_ms[k] * 1e-3));
   return json_pack(
-      "{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:f,s:f,s:f,s:o}", "event", "summary", "total",
+      "{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:I,s:f,s:f,s:f,s:f,s:o}", "event", "summary", "total",
       (json_int_t)s->total, "ok", (json_int_t)s->ok, "failed", (json_int_t)s->failed, "skipped",
       (json_int_t)s->skipped, "not_run", (json_int_t)lam__not_run(s), "triangles",
-      (json_int_t)s->triangles, "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "meshes_per_s",
+      (json_int_t)s->triangles, "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "workers",
+      (json_int_t)s->workers, "startup_s", s->startup_ms * 1e-3, "meshes_per_s",
       wall > 0 ? s->ok / wall : 0.0, "triangles_per_s",
       wall > 0 ? (double)s->triangles / wall : 0.0, "peak_mb", s->peak_mb, "stage_s", share);
 }

@@ -115,6 +115,8 @@ typedef struct lam_summary {
   double stage_ms[LAM_STAGE_COUNT];
   double task_ms;    /* sum of the computed tasks' wall times */
   double prepare_ms; /* the prepare phase's wall time (0: not run) */
+  int64_t workers;   /* worker processes started */
+  double startup_ms; /* their start-up times, summed (fork to ready) */
   double peak_mb;    /* largest peak of a task */
   double t0, t1;     /* earliest start, latest end (Unix s) */
 } lam_summary;
