@@ -24,6 +24,8 @@ struct lam_ctx {
   char err_msg[1024];
   /* OpenCL runtime, opened lazily (kernels/clrt.c) */
   struct lam__cl *cl;
+  /* deferred commits of atomic writes (io/atomic.h), NULL: commit at once */
+  struct lam__atomic_batch *atomic_batch;
 };
 
 /* Records an error (code, backend code, printf-style message, source

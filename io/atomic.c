@@ -79,16 +79,109 @@ void lam__atomic_abort(lam__atomic *a) {
   memset(a, 0, sizeof *a);
 }
 
+/* fsync of a closed file, by name: 0 or errno. */
+static int lam__fsync_path(const char *path) {
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  int err = fd < 0 || fsync(fd) != 0 ? errno : 0;
+  if (fd >= 0) close(fd);
+  return err;
+}
+
+/* Makes renames in path's folder (in dir) durable: 0 or errno. File
+ * systems that cannot fsync a folder say EINVAL; that is no reason to fail
+ * a write that is already in place. */
+static int lam__fsync_dir(const char *path, char *dir, size_t cap) {
+  lam__dirname(path, dir, cap);
+  int dfd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC), err = 0;
+  if (dfd >= 0) {
+    if (fsync(dfd) != 0 && errno != EINVAL && errno != EROFS) err = errno;
+    close(dfd);
+  }
+  return err;
+}
+
+struct lam__atomic_batch {
+  size_t n, cap;
+  char **tmp, **path; /* owned; tmp[k] NULL once renamed */
+};
+
+lam__atomic_batch *lam__atomic_batch_new(void) { return calloc(1, sizeof(lam__atomic_batch)); }
+
+void lam__atomic_defer(lam_ctx *ctx, lam__atomic_batch *b) { ctx->atomic_batch = b; }
+
+/* Moves a's names into b. Returns 0, or -1 when out of memory (a kept). */
+static int lam__batch_push(lam__atomic_batch *b, lam__atomic *a) {
+  if (b->n == b->cap) {
+    size_t nc = b->cap ? 2 * b->cap : 8;
+    char **t = realloc(b->tmp, nc * sizeof *t);
+    if (t) b->tmp = t;
+    char **p = t ? realloc(b->path, nc * sizeof *p) : NULL;
+    if (!p) return -1;
+    b->path = p;
+    b->cap = nc;
+  }
+  b->tmp[b->n] = a->tmp;
+  b->path[b->n++] = a->path;
+  memset(a, 0, sizeof *a);
+  return 0;
+}
+
+int lam__atomic_batch_commit(lam__atomic_batch *b, char *err, size_t errlen) {
+  /* every file's data first, then the renames, then each folder once */
+  for (size_t k = 0; k < b->n; k++) {
+    int e = b->tmp[k] ? lam__fsync_path(b->tmp[k]) : 0;
+    if (e) {
+      snprintf(err, errlen, "%s: fsync failed: %s", b->path[k], strerror(e));
+      return -1;
+    }
+  }
+  for (size_t k = 0; k < b->n; k++) {
+    if (!b->tmp[k]) continue;
+    if (rename(b->tmp[k], b->path[k]) != 0) {
+      snprintf(err, errlen, "%s: rename failed: %s", b->path[k], strerror(errno));
+      return -1;
+    }
+    free(b->tmp[k]);
+    b->tmp[k] = NULL;
+  }
+  char dir[4096], prev[4096] = "";
+  for (size_t k = 0; k < b->n; k++) {
+    lam__dirname(b->path[k], dir, sizeof dir);
+    if (!strcmp(dir, prev)) continue; /* a task's outputs share a folder */
+    int e = lam__fsync_dir(b->path[k], dir, sizeof dir);
+    if (e) {
+      snprintf(err, errlen, "%s: written, but syncing folder %s failed: %s", b->path[k], dir,
+               strerror(e));
+      return -1;
+    }
+    snprintf(prev, sizeof prev, "%s", dir);
+  }
+  return 0;
+}
+
+void lam__atomic_batch_free(lam__atomic_batch *b) {
+  if (!b) return;
+  for (size_t k = 0; k < b->n; k++) {
+    if (b->tmp[k]) unlink(b->tmp[k]);
+    free(b->tmp[k]);
+    free(b->path[k]);
+  }
+  free(b->tmp);
+  free(b->path);
+  free(b);
+}
+
 int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a) {
   int err = 0;
   const char *what = "";
+  lam__atomic_batch *defer = ctx ? ctx->atomic_batch : NULL;
   if (a->fp) {
     FILE *fp = a->fp;
     a->fp = NULL;
     if (fflush(fp) != 0 || ferror(fp)) {
       err = errno ? errno : EIO;
       what = "write";
-    } else if (fsync(fileno(fp)) != 0) {
+    } else if (!defer && fsync(fileno(fp)) != 0) {
       err = errno;
       what = "fsync";
     }
@@ -96,13 +189,13 @@ int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a) {
       err = errno;
       what = "close";
     }
-  } else {
-    int fd = open(a->tmp, O_RDONLY | O_CLOEXEC);
-    if (fd < 0 || fsync(fd) != 0) {
-      err = errno;
-      what = "fsync";
-    }
-    if (fd >= 0) close(fd);
+  } else if (!defer && (err = lam__fsync_path(a->tmp))) {
+    what = "fsync";
+  }
+  if (!err && defer) { /* synced and renamed by lam__atomic_batch_commit */
+    if (lam__batch_push(defer, a) == 0) return LAM_OK;
+    err = ENOMEM;
+    what = "queueing";
   }
   if (!err && rename(a->tmp, a->path) != 0) {
     err = errno;
@@ -114,15 +207,8 @@ int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a) {
     lam__atomic_abort(a);
     return code;
   }
-  /* Make the rename durable. File systems that cannot fsync a folder say
-   * EINVAL; that is no reason to fail a write that is already in place. */
   char dir[4096];
-  lam__dirname(a->path, dir, sizeof dir);
-  int dfd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    if (fsync(dfd) != 0 && errno != EINVAL && errno != EROFS) err = errno;
-    close(dfd);
-  }
+  err = lam__fsync_dir(a->path, dir, sizeof dir);
   int code = LAM_OK;
   if (err)
     code = LAM_ERROR_BACKEND(ctx, LAM_EIO, err, "%s: written, but syncing folder %s failed: %s",

@@ -43,4 +43,20 @@ int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a);
  * zeroed or already released *a. */
 void lam__atomic_abort(lam__atomic *a);
 
+/* Deferred commits, for a batch runner that overlaps making outputs durable
+ * with its next computation. While batch b is set on ctx
+ * (lam__atomic_defer), lam__atomic_commit flushes and closes the temporary
+ * file but neither syncs nor renames it: it queues it in b, and the target
+ * stays untouched. lam__atomic_batch_commit then syncs every queued file,
+ * renames them in order and syncs each of their folders once; it uses no
+ * ctx, so another thread may run it while ctx writes the next batch.
+ * lam__atomic_batch_free removes the temporary files not committed. */
+typedef struct lam__atomic_batch lam__atomic_batch;
+lam__atomic_batch *lam__atomic_batch_new(void); /* NULL when out of memory */
+void lam__atomic_defer(lam_ctx *ctx, lam__atomic_batch *b); /* NULL: commit at once */
+/* Returns 0, or -1 with "PATH: what failed: why" in err (the files renamed
+ * before the failure stay renamed). */
+int lam__atomic_batch_commit(lam__atomic_batch *b, char *err, size_t errlen);
+void lam__atomic_batch_free(lam__atomic_batch *b);
+
 #endif

@@ -73,6 +73,9 @@ typedef struct lam_job_worker lam_job_worker;
 int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char *err,
                        size_t errlen);
 void lam_job_worker_free(lam_job_worker *w);
+/* The worker's context, for the runner to defer its tasks' commits
+ * (io/atomic.h: lam__atomic_defer). */
+lam_ctx *lam_job_worker_ctx(lam_job_worker *w);
 
 /* Work done once per run before the tasks (e.g. decompose and edit the
  * source stack every task re-targets). Its outputs (0 when the job has no

@@ -280,6 +280,8 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   return LAM_OK;
 }
 
+lam_ctx *lam_job_worker_ctx(lam_job_worker *w) { return w->ctx; }
+
 void lam_job_worker_free(lam_job_worker *w) {
   if (!w) return;
   for (int s = 0; w->rt && s < w->j->nsteps; s++)

@@ -19,11 +19,14 @@
 #define _GNU_SOURCE
 #include "run.h"
 
+#include "io/atomic.h"
+
 
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
 #include <poll.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdlib.h>
@@ -34,7 +37,7 @@
 #include <time.h>
 #include <unistd.h>
 
-enum { LAM__MSG_READY = 1, LAM__MSG_INITFAIL, LAM__MSG_RESULT };
+enum { LAM__MSG_READY = 1, LAM__MSG_INITFAIL, LAM__MSG_COMPUTED, LAM__MSG_RESULT };
 enum { LAM__PENDING = 0, LAM__RUNNING, LAM__DONE };
 #define LAM__PREPARE (-1)
 #define LAM__IDLE INT64_MIN
@@ -49,6 +52,8 @@ typedef struct lam__worker {
   pid_t pid;    /* 0: no process in this slot */
   int cmd, res; /* pipes: task indices out, messages in */
   int64_t task; /* running task (LAM__PREPARE, an index into todo), or LAM__IDLE */
+  int64_t commit; /* computed task whose outputs its commit thread makes durable,
+                     or LAM__IDLE */
   double mem;   /* predicted MB of the running task */
   int ready;    /* sent LAM__MSG_READY */
 } lam__worker;
@@ -156,6 +161,81 @@ static double lam__hwm_mb(void) {
   return mb;
 }
 
+/* The commit thread of a worker. A task's outputs are written by the worker
+ * under their temporary names (deferred commits, io/atomic.h); this thread
+ * makes them durable (fsync, rename, folder fsync), writes the resume
+ * record and sends the report line, while the worker's main thread computes
+ * the next task: the fsyncs no longer hold up the computation. It holds one
+ * task at a time and uses no lam_ctx (HDF5, OpenCL and the context stay on
+ * the main thread). */
+typedef struct lam__committer {
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  int busy, quit, broken; /* a task handed over; worker ending; parent gone */
+  const lam_job *j;
+  int res;
+  int64_t k, t;
+  lam_task_result r;
+  lam_run_extra x;
+  lam__atomic_batch *b;
+} lam__committer;
+
+/* Commits task t's batch, then its record, then its report line; a commit
+ * that fails fails the task (its outputs removed). Returns lam__send's. */
+static int lam__commit_task(const lam_job *j, int res, int64_t k, int64_t t, lam_task_result *r,
+                            lam_run_extra *x, lam__atomic_batch *b) {
+  char err[1024];
+  double t0 = lam_cli_now_ms();
+  if (b && r->status >= 0 && lam__atomic_batch_commit(b, err, sizeof err) != 0) {
+    r->status = LAM_EIO;
+    snprintf(r->error, sizeof r->error, "%s", err);
+    const char *const *outs;
+    int n = t >= 0 ? lam_job_task_outputs(j, t, &outs) : lam_job_prepare_outputs(j, &outs);
+    for (int q = 0; q < n; q++)
+      unlink(outs[q]);
+  }
+  lam__atomic_batch_free(b); /* removes what was not committed (failed tasks) */
+  x->sync_ms = b ? lam_cli_now_ms() - t0 : 0;
+  x->finished = lam__unix_now();
+  json_t *line = lam_report_line(j, t, r, x);
+  if (line && r->status >= 0 && lam_resume_record(j, t, line, err, sizeof err) != 0)
+    fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n", (long long)t,
+            err);
+  char *text = line ? json_dumps(line, JSON_COMPACT) : NULL;
+  json_decref(line);
+  int sent = lam__send(res, k, LAM__MSG_RESULT, text);
+  free(text);
+  return sent;
+}
+
+static void *lam__committer_main(void *arg) {
+  lam__committer *c = arg;
+  pthread_mutex_lock(&c->mu);
+  for (;;) {
+    while (!c->busy && !c->quit)
+      pthread_cond_wait(&c->cv, &c->mu);
+    if (!c->busy) break;
+    pthread_mutex_unlock(&c->mu);
+    int sent = lam__commit_task(c->j, c->res, c->k, c->t, &c->r, &c->x, c->b);
+    pthread_mutex_lock(&c->mu);
+    c->busy = 0;
+    c->broken |= sent != 0;
+    pthread_cond_broadcast(&c->cv);
+  }
+  pthread_mutex_unlock(&c->mu);
+  return NULL;
+}
+
+/* Waits until the commit thread holds no task; returns its broken flag. */
+static int lam__committer_idle(lam__committer *c) {
+  pthread_mutex_lock(&c->mu);
+  while (c->busy)
+    pthread_cond_wait(&c->cv, &c->mu);
+  int broken = c->broken;
+  pthread_mutex_unlock(&c->mu);
+  return broken;
+}
+
 static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
                              const lam_pool_opts *o, int cmd, int res, pid_t parent) {
   double t_start = lam_cli_now_ms();
@@ -175,6 +255,13 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     lam__send(res, LAM__IDLE, LAM__MSG_INITFAIL, err[0] ? err : "cannot create a worker");
     _exit(LAM_EXIT_INTERNAL);
   }
+  /* LAMINA_COMMIT_THREAD=0: every output synced and renamed as it is
+   * written, the task's line sent after (for comparisons and tests) */
+  const char *ct = getenv("LAMINA_COMMIT_THREAD");
+  lam__committer c = {.mu = PTHREAD_MUTEX_INITIALIZER, .cv = PTHREAD_COND_INITIALIZER, .j = j,
+                      .res = res};
+  pthread_t th;
+  int threaded = !(ct && !strcmp(ct, "0")) && pthread_create(&th, NULL, lam__committer_main, &c) == 0;
   /* the start-up time (PoCL, OpenCL program, context) goes to the summary */
   char up[32];
   snprintf(up, sizeof up, "%.3f", lam_cli_now_ms() - t_start);
@@ -187,26 +274,42 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     r.residual = NAN;
     lam_resume_forget(j, t);                  /* a record exists only after a success */
     if (t >= 0) lam_resume_clean_temps(j, t); /* shards may share the prepare's */
+    /* the prepare phase commits at once: the tasks read its outputs */
+    lam__atomic_batch *b = threaded && t >= 0 ? lam__atomic_batch_new() : NULL;
+    lam__atomic_defer(lam_job_worker_ctx(w), b);
     lam__hwm_reset();
     double t0 = lam_cli_now_ms();
     if (t < 0)
       lam_job_prepare_run(w, &r);
     else
       lam_job_task_run(w, t, &r);
+    lam__atomic_defer(lam_job_worker_ctx(w), NULL);
     lam_run_extra x = {.worker = slot,
                        .wall_ms = lam_cli_now_ms() - t0,
                        .peak_mb = lam__hwm_mb(),
-                       .finished = lam__unix_now(),
                        .shard = o->shard};
-    json_t *line = lam_report_line(j, t, &r, &x);
-    if (line && r.status >= 0 && lam_resume_record(j, t, line, err, sizeof err) != 0)
-      fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n", (long long)t,
-              err);
-    char *text = line ? json_dumps(line, JSON_COMPACT) : NULL;
-    json_decref(line);
-    int sent = lam__send(res, k, LAM__MSG_RESULT, text);
-    free(text);
-    if (sent != 0) break;
+    if (!b) {
+      if (threaded && lam__committer_idle(&c)) break;
+      if (lam__commit_task(j, res, k, t, &r, &x, NULL) != 0) break;
+      continue;
+    }
+    /* One task in the commit thread at a time: its line is sent before
+     * COMPUTED of the next, so the parent sees at most one per worker. */
+    if (lam__committer_idle(&c)) break;
+    if (lam__send(res, k, LAM__MSG_COMPUTED, NULL) != 0) break;
+    pthread_mutex_lock(&c.mu);
+    c.k = k, c.t = t, c.r = r, c.x = x, c.b = b;
+    c.busy = 1;
+    pthread_cond_broadcast(&c.cv);
+    pthread_mutex_unlock(&c.mu);
+  }
+  if (threaded) {
+    lam__committer_idle(&c);
+    pthread_mutex_lock(&c.mu);
+    c.quit = 1;
+    pthread_cond_broadcast(&c.cv);
+    pthread_mutex_unlock(&c.mu);
+    pthread_join(th, NULL);
   }
   lam_job_worker_free(w);
   if (lock >= 0) close(lock);
@@ -226,6 +329,7 @@ typedef struct lam__pool {
   lam__worker *w;
   int nw;
   unsigned char *state;   /* LAM__PENDING / RUNNING / DONE per todo entry */
+  unsigned char *retried; /* requeued once after its worker died mid-commit */
   int64_t next;           /* no pending entry before this one */
   double used_mb;         /* predicted MB of the running tasks */
   double t_start, t_last; /* monotonic ms: run start, last progress line */
@@ -340,8 +444,13 @@ static int lam__spawn(lam__pool *p, int slot) {
   }
   close(cmd[0]);
   close(res[1]);
-  p->w[slot] = (lam__worker){
-      .pid = pid, .cmd = cmd[1], .res = res[0], .task = LAM__IDLE, .mem = 0, .ready = 0};
+  p->w[slot] = (lam__worker){.pid = pid,
+                             .cmd = cmd[1],
+                             .res = res[0],
+                             .task = LAM__IDLE,
+                             .commit = LAM__IDLE,
+                             .mem = 0,
+                             .ready = 0};
   return 0;
 }
 
@@ -355,7 +464,7 @@ static int lam__reap(lam__worker *w, int kill_it) {
   while (waitpid(w->pid, &status, 0) < 0 && errno == EINTR) {
   }
   w->pid = 0;
-  w->task = LAM__IDLE;
+  w->task = w->commit = LAM__IDLE;
   return status;
 }
 
@@ -403,7 +512,7 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     if (text) text[alive ? m.len : 0] = 0;
   }
   if (!alive) {
-    int64_t k = w->task;
+    int64_t k = w->task, c = w->commit;
     int was_ready = w->ready;
     pid_t pid = w->pid;
     int status = lam__reap(w, 1);
@@ -423,6 +532,16 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     } else if (k != LAM__IDLE) {
       lam__fail(p, k, slot, "worker %d (pid %d) %s while running the task", slot, (int)pid, why);
     }
+    /* A task computed before the death but not yet durable runs again (its
+     * outputs have no record); once only, in case its commit killed it. */
+    if (c != LAM__IDLE && !p->retried[c]) {
+      p->retried[c] = 1;
+      p->state[c] = LAM__PENDING;
+      if (c < p->next) p->next = c;
+    } else if (c != LAM__IDLE) {
+      lam__fail(p, c, slot, "worker %d (pid %d) %s while making the task's outputs durable",
+                slot, (int)pid, why);
+    }
     return 0; /* the slot is refilled by the main loop when work remains */
   }
   if (m.kind == LAM__MSG_READY) {
@@ -434,12 +553,23 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     fprintf(stderr, "lamina run: worker %d: %s\n", slot, text ? text : "");
     free(text);
     return -1;
-  } else if (m.kind == LAM__MSG_RESULT) {
-    json_t *line = text ? json_loads(text, 0, NULL) : NULL;
-    int64_t k = w->task;
+  } else if (m.kind == LAM__MSG_COMPUTED && m.task == w->task && m.task >= 0) {
+    /* written, not yet durable: the worker takes its next task meanwhile */
+    w->commit = w->task;
+    w->task = LAM__IDLE;
     p->used_mb -= w->mem;
     w->mem = 0;
-    w->task = LAM__IDLE;
+  } else if (m.kind == LAM__MSG_RESULT) {
+    json_t *line = text ? json_loads(text, 0, NULL) : NULL;
+    int64_t k = m.task;
+    if (k == w->commit && k >= 0) {
+      w->commit = LAM__IDLE;
+    } else {
+      k = w->task;
+      p->used_mb -= w->mem;
+      w->mem = 0;
+      w->task = LAM__IDLE;
+    }
     if (k == LAM__PREPARE) {
       const char *s = json_string_value(json_object_get(line, "status"));
       int ok = s && !strcmp(s, "ok");
@@ -475,6 +605,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
                  .t_start = lam_cli_now_ms()};
   p.t_last = p.t_start;
   p.state = calloc(n > 0 ? (size_t)n : 1, 1);
+  p.retried = calloc(n > 0 ? (size_t)n : 1, 1);
   p.nw = o->workers > 0 ? o->workers : 1;
   p.w = calloc((size_t)p.nw, sizeof *p.w);
   struct pollfd *pfd = calloc((size_t)p.nw + 1, sizeof *pfd);
@@ -482,9 +613,9 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   int rc = LAM_EXIT_INTERNAL, fatal = 0, stopping = 0, abandon = 0;
   struct sigaction sa, old[3];
   static const int sigs[3] = {SIGTERM, SIGINT, SIGUSR1};
-  if (!p.state || !p.w || !pfd || !slot_of || pipe(lam__sigpipe) != 0) {
+  if (!p.state || !p.retried || !p.w || !pfd || !slot_of || pipe(lam__sigpipe) != 0) {
     fprintf(stderr, "lamina run: cannot set up the worker pool: %s\n", strerror(errno));
-    free(p.state), free(p.w), free(pfd), free(slot_of);
+    free(p.state), free(p.retried), free(p.w), free(pfd), free(slot_of);
     return LAM_EXIT_INTERNAL;
   }
   fcntl(lam__sigpipe[0], F_SETFL, O_NONBLOCK);
@@ -525,9 +656,9 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   for (;;) {
     if (fatal || abandon) break;
     if (prepare_state < 0) stopping = 1;
-    int running = 0;
+    int running = 0; /* tasks computing or committing */
     for (int s = 0; s < p.nw; s++)
-      running += p.w[s].pid > 0 && p.w[s].task != LAM__IDLE;
+      running += p.w[s].pid > 0 && (p.w[s].task != LAM__IDLE || p.w[s].commit != LAM__IDLE);
     if (!stopping && prepare_state == 1) {
       for (int s = 0; s < p.nw && !fatal; s++) {
         if (p.w[s].pid > 0 && p.w[s].task != LAM__IDLE) continue;
@@ -594,8 +725,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
    * ones (abandon, fatal) are killed. */
   for (int s = 0; s < p.nw; s++) {
     if (p.w[s].pid <= 0) continue;
-    int busy = p.w[s].task != LAM__IDLE;
-    if (busy && p.w[s].task >= 0) st->abandoned++;
+    int busy = p.w[s].task != LAM__IDLE || p.w[s].commit != LAM__IDLE;
+    st->abandoned += (p.w[s].task >= 0) + (p.w[s].commit >= 0);
     lam__reap(&p.w[s], busy);
   }
   for (int64_t k = 0; k < n; k++)
@@ -618,6 +749,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   else
     rc = LAM_EXIT_OK;
   free(p.state);
+  free(p.retried);
   free(p.w);
   free(pfd);
   free(slot_of);

@@ -26,6 +26,7 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   for (int s = 0; s < LAM_STAGE_COUNT; s++)
     json_object_set_new(ms, lam_stage_names[s], lam__num(res->stage_ms[s]));
   json_object_set_new(ms, "total", lam__num(x->wall_ms));
+  json_object_set_new(ms, "sync", lam__num(x->sync_ms));
   const char *input = t >= 0 ? lam_job_task_input(j, t) : NULL;
   int ok = res->status >= 0;
   json_object_set_new(l, "job", json_string(lam_job_hash(j)));
@@ -140,6 +141,7 @@ void lam_summary_add(lam_summary *s, const json_t *line) {
     s->stage_ms[k] += lam__get(ms, lam_stage_names[k]);
   double total = lam__get(ms, "total"), fin = lam__get(line, "finished");
   s->task_ms += total;
+  s->sync_ms += lam__get(ms, "sync");
   double peak = lam__get(line, "peak_mb");
   if (peak > s->peak_mb) s->peak_mb = peak;
   if (fin > 0) {
@@ -184,6 +186,9 @@ void lam_summary_print(const lam_summary *s, double wall_s, FILE *f) {
     fprintf(f, " %s %.1f%%", lam_stage_names[k], whole > 0 ? 100.0 * s->stage_ms[k] / whole : 0.0);
   fprintf(f, " untimed %.1f%% (of %.2f s in tasks)\n",
           whole > 0 ? 100.0 * (whole - stages) / whole : 0.0, whole * 1e-3);
+  if (s->sync_ms > 0)
+    fprintf(f, "sync        %.2f s making outputs durable, beside the next tasks\n",
+            s->sync_ms * 1e-3);
 }
 
 json_t *lam_summary_json(const lam_summary *s, double wall_s) {
@@ -192,11 +197,13 @@ json_t *lam_summary_json(const lam_summary *s, double wall_s) {
   for (int k = 0; k < LAM_STAGE_COUNT; k++)
     json_object_set_new(share, lam_stage_names[k], json_real(s->stage_ms[k] * 1e-3));
   return json_pack(
-      "{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:I,s:f,s:f,s:f,s:f,s:o}", "event", "summary", "total",
+      "{s:s,s:I,s:I,s:I,s:I,s:I,s:I,s:f,s:f,s:I,s:f,s:f,s:f,s:f,s:f,s:o}", "event", "summary",
+      "total",
       (json_int_t)s->total, "ok", (json_int_t)s->ok, "failed", (json_int_t)s->failed, "skipped",
       (json_int_t)s->skipped, "not_run", (json_int_t)lam__not_run(s), "triangles",
       (json_int_t)s->triangles, "wall_s", wall, "prepare_s", s->prepare_ms * 1e-3, "workers",
-      (json_int_t)s->workers, "startup_s", s->startup_ms * 1e-3, "meshes_per_s",
+      (json_int_t)s->workers, "startup_s", s->startup_ms * 1e-3, "sync_s", s->sync_ms * 1e-3,
+      "meshes_per_s",
       wall > 0 ? s->ok / wall : 0.0, "triangles_per_s",
       wall > 0 ? (double)s->triangles / wall : 0.0, "peak_mb", s->peak_mb, "stage_s", share);
 }

@@ -207,6 +207,22 @@ done:
   return rc;
 }
 
+/* Whether the writer pid of a temporary file is gone: no such process, or
+ * a zombie (dead, but not yet reaped: a killed run's workers are reparented
+ * and may wait a while for that). */
+static int lam__pid_gone(long pid) {
+  if (kill((pid_t)pid, 0) != 0) return errno == ESRCH;
+  char path[64], buf[256];
+  snprintf(path, sizeof path, "/proc/%ld/stat", pid);
+  FILE *f = fopen(path, "r");
+  if (!f) return 0;
+  size_t n = fread(buf, 1, sizeof buf - 1, f);
+  fclose(f);
+  buf[n] = 0;
+  const char *paren = strrchr(buf, ')'); /* "pid (comm) S ..." */
+  return paren && paren[1] == ' ' && (paren[2] == 'Z' || paren[2] == 'X');
+}
+
 /* io/atomic.c names its temporary files ".<name>.tmp-<pid>-<salt>" beside
  * the target; a killed writer leaves its own behind. */
 void lam_resume_clean_temps(const lam_job *j, int64_t t) {
@@ -222,7 +238,7 @@ void lam_resume_clean_temps(const lam_job *j, int64_t t) {
     if (glob(pat, GLOB_NOSORT, NULL, &g) != 0) continue;
     for (size_t m = 0; m < g.gl_pathc; m++) {
       long pid = strtol(g.gl_pathv[m] + strlen(pat) - 1, NULL, 10); /* after "tmp-" */
-      if (pid > 0 && kill((pid_t)pid, 0) != 0 && errno == ESRCH) unlink(g.gl_pathv[m]);
+      if (pid > 0 && lam__pid_gone(pid)) unlink(g.gl_pathv[m]);
     }
     globfree(&g);
   }
@@ -244,7 +260,7 @@ void lam_resume_sweep_temps(const char *dir) {
   struct dirent *e;
   while ((e = readdir(d))) {
     long pid = lam__temp_pid(e->d_name);
-    if (pid <= 0 || !(kill((pid_t)pid, 0) != 0 && errno == ESRCH)) continue;
+    if (pid <= 0 || !lam__pid_gone(pid)) continue;
     char path[4352];
     if (snprintf(path, sizeof path, "%s/%s", dir, e->d_name) < (int)sizeof path) unlink(path);
   }

@@ -88,6 +88,7 @@ int lam_mkdirs(const char *dir);
 typedef struct lam_run_extra {
   int worker;        /* worker slot, -1 for tasks the parent decided */
   double wall_ms;    /* the task from start to end in its worker */
+  double sync_ms;    /* making its outputs durable after (commit thread) */
   double peak_mb;    /* peak resident memory of the task, -1 unknown */
   double finished;   /* Unix time (s) when the task ended */
   const char *shard; /* "0/1", "3/8", "array:7" */
@@ -114,6 +115,7 @@ typedef struct lam_summary {
   int64_t triangles; /* of the tasks computed (not skipped) */
   double stage_ms[LAM_STAGE_COUNT];
   double task_ms;    /* sum of the computed tasks' wall times */
+  double sync_ms;    /* sum of their commits (ms.sync, beside the next tasks) */
   double prepare_ms; /* the prepare phase's wall time (0: not run) */
   int64_t workers;   /* worker processes started */
   double startup_ms; /* their start-up times, summed (fork to ready) */

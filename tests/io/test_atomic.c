@@ -175,6 +175,77 @@ static void test_by_name_mode(void **state) {
   fx_rmdir(dir);
 }
 
+/* Deferred commits: written files stay under their temporary names until
+ * the batch commits (then byte-identical to an immediate write); a batch
+ * freed without a commit leaves nothing; a failing rename is reported. */
+static void test_deferred_batch(void **state) {
+  const char *dir = fx_tmpdir();
+  lam_mesh *m = small_mesh();
+  char now[4200], later[4200], stack[4200], gone[4200];
+  snprintf(now, sizeof now, "%s/now.off", dir);
+  snprintf(later, sizeof later, "%s/later.off", dir);
+  snprintf(stack, sizeof stack, "%s/later.h5", dir);
+  snprintf(gone, sizeof gone, "%s/gone.off", dir);
+  assert_int_equal(lam_mesh_write(ctx, m, now, LAM_FMT_AUTO), LAM_OK);
+
+  lam__atomic_batch *b = lam__atomic_batch_new();
+  assert_non_null(b);
+  lam__atomic_defer(ctx, b);
+  assert_int_equal(lam_mesh_write(ctx, m, later, LAM_FMT_AUTO), LAM_OK);
+  lam__atomic a;
+  assert_int_equal(lam__atomic_open(ctx, &a, stack, 0), LAM_OK); /* the by-name mode */
+  FILE *f = fopen(a.tmp, "wb");
+  fputs("payload", f);
+  fclose(f);
+  assert_int_equal(lam__atomic_commit(ctx, &a), LAM_OK);
+  lam__atomic_defer(ctx, NULL);
+  assert_int_equal(access(later, F_OK), -1); /* queued, not visible */
+  assert_int_equal(access(stack, F_OK), -1);
+  assert_int_equal(fx_dir_count(dir), 3);    /* now.off + two temporary files */
+  char err[512];
+  assert_int_equal(lam__atomic_batch_commit(b, err, sizeof err), 0);
+  lam__atomic_batch_free(b);
+  assert_int_equal(fx_dir_count(dir), 3);
+  size_t n1, n2;
+  unsigned char *b1 = iot_slurp(now, &n1), *b2 = iot_slurp(later, &n2);
+  assert_int_equal(n1, n2);
+  assert_memory_equal(b1, b2, n1);
+  free(b1);
+  free(b2);
+  b1 = iot_slurp(stack, &n1);
+  assert_int_equal(n1, 7);
+  assert_memory_equal(b1, "payload", 7);
+  free(b1);
+
+  /* freed without a commit: the temporary file goes, nothing appears */
+  b = lam__atomic_batch_new();
+  lam__atomic_defer(ctx, b);
+  assert_int_equal(lam_mesh_write(ctx, m, gone, LAM_FMT_AUTO), LAM_OK);
+  lam__atomic_defer(ctx, NULL);
+  assert_int_equal(fx_dir_count(dir), 4);
+  lam__atomic_batch_free(b);
+  assert_int_equal(fx_dir_count(dir), 3);
+  assert_int_equal(access(gone, F_OK), -1);
+
+  /* a rename that fails (a folder in the target's way) names the target */
+  assert_int_equal(mkdir(gone, 0777), 0);
+  char inner[4300];
+  snprintf(inner, sizeof inner, "%s/x", gone);
+  f = fopen(inner, "w");
+  fclose(f);
+  b = lam__atomic_batch_new();
+  lam__atomic_defer(ctx, b);
+  assert_int_equal(lam_mesh_write(ctx, m, gone, LAM_FMT_AUTO), LAM_OK);
+  lam__atomic_defer(ctx, NULL);
+  assert_int_equal(lam__atomic_batch_commit(b, err, sizeof err), -1);
+  assert_non_null(strstr(err, gone));
+  assert_non_null(strstr(err, "rename"));
+  lam__atomic_batch_free(b);
+  assert_int_equal(fx_dir_count(dir), 4); /* the folder, no temporary file */
+  lam_mesh_free(m);
+  fx_rmdir(dir);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_unwritable_folder),
@@ -182,6 +253,7 @@ int main(void) {
       cmocka_unit_test(test_rename_fails),
       cmocka_unit_test(test_replace_and_relative),
       cmocka_unit_test(test_by_name_mode),
+      cmocka_unit_test(test_deferred_batch),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -173,6 +173,8 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   return 0;
 }
 
+lam_ctx *lam_job_worker_ctx(lam_job_worker *w) { return w->ctx; }
+
 void lam_job_worker_free(lam_job_worker *w) {
   if (!w) return;
   lam_ctx_free(w->ctx);

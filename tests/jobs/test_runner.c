@@ -306,7 +306,13 @@ static void test_fail_and_crash(void **state) {
    * so 2 + 2 processes, or 2 + 1 when the last crash came after the other
    * worker had taken the remaining tasks (it depends on the schedule). */
   int counts[12] = {0}, pids[64], npids;
-  assert_int_equal(log_starts(log, counts, 12, pids, &npids), 12);
+  /* A task whose outputs the crashed worker's commit thread was making
+   * durable runs again (once), so 12 starts plus up to one per crash; the
+   * crashing tasks themselves are not retried. */
+  int starts = log_starts(log, counts, 12, pids, &npids);
+  assert_true(starts >= 12 && starts <= 14);
+  for (int t = 0; t < 12; t++)
+    assert_true(counts[t] >= 1 && counts[t] <= (t == 5 || t == 6 ? 1 : 2));
   assert_true(npids == 3 || npids == 4);
   char p[1024];
   PATHF(p, sizeof p, "%s/err.txt", d);
@@ -407,6 +413,17 @@ static void test_resume_after_kill(void **state) {
   }
   assert_true(nfin >= 5 && nfin < n);
   assert_int_equal(lam_resume_check(j, -1, NULL), 1); /* prepare done once */
+  /* The killed run's report names no task whose outputs are not durable:
+   * a line is written only after its task's commit and record. */
+  char rep0[1024];
+  PATHF(rep0, sizeof rep0, "%s/report.jsonl", out);
+  json_t *r0 = read_report(rep0);
+  for (size_t q = 0; q < json_array_size(r0); q++) {
+    json_t *t = json_object_get(json_array_get(r0, q), "task");
+    if (!json_is_integer(t)) continue; /* the prepare phase */
+    assert_true(finished[json_integer_value(t)]);
+  }
+  json_decref(r0);
   remove(log);
   int rc = RUN(d, "run", job, "--workers", "2", "--quiet");
   assert_int_equal(rc, 0);
@@ -454,6 +471,58 @@ static void test_resume_after_kill(void **state) {
   remove(log);
   assert_int_equal(RUN(d, "run", job, "--quiet"), 0);
   assert_int_equal(log_starts(log, counts, n, NULL, NULL), n);
+  fx_rmdir(d);
+}
+
+/* The commit thread (outputs synced and renamed beside the next task) and
+ * LAMINA_COMMIT_THREAD=0 (each output synced and renamed as it is written)
+ * give the same outputs, records and report lines (but for the times). */
+static void test_commit_thread_same(void **state) {
+  (void)state;
+  setup_env();
+  const char *d = fx_tmpdir();
+  const int n = 10;
+  json_t *lines[2][10];
+  char *recs[2][10], *outs[2][10];
+  for (int mode = 0; mode < 2; mode++) {
+    char spec[256], out[1024], rep[1024];
+    snprintf(spec, sizeof spec, "{\"tasks\": 10, \"fail\": [4], \"output\": \"out%d\"}", mode);
+    char *job = job_file(d, mode ? "job1.json" : "job0.json", spec);
+    PATHF(out, sizeof out, "%s/out%d", d, mode);
+    PATHF(rep, sizeof rep, "%s/report.jsonl", out);
+    if (mode) setenv("LAMINA_COMMIT_THREAD", "0", 1);
+    int rc = RUN(d, "run", job, "--workers", "2", "--threads", "2", "--quiet");
+    unsetenv("LAMINA_COMMIT_THREAD");
+    assert_int_equal(rc, LAM_EXIT_TASKS);
+    json_t *r = read_report(rep);
+    assert_int_equal(json_array_size(r), n);
+    for (int t = 0; t < n; t++) {
+      char p[1024];
+      PATHF(p, sizeof p, "%s/t%d.txt", out, t);
+      outs[mode][t] = slurp(p);
+      assert_int_equal(output_ok(out, t), t != 4);
+      PATHF(p, sizeof p, "%s/.lamina/tasks/%d.json", out, t);
+      json_t *rec = json_load_file(p, 0, NULL);
+      assert_int_equal(rec != NULL, t != 4);
+      /* the checksums of the outputs; the paths differ by folder only */
+      json_t *o = rec ? json_array_get(json_object_get(rec, "outputs"), 0) : NULL;
+      recs[mode][t] = o ? strdup(str(o, "sum")) : NULL;
+      json_decref(rec);
+      json_t *l = json_deep_copy(line_of(r, t));
+      assert_non_null(l);
+      json_object_del(l, "ms"), json_object_del(l, "finished"), json_object_del(l, "peak_mb");
+      json_object_del(l, "worker"), json_object_del(l, "outputs"), json_object_del(l, "job");
+      lines[mode][t] = l;
+    }
+    json_decref(r);
+  }
+  for (int t = 0; t < n; t++) {
+    assert_true(t == 4 ? !outs[0][t] && !outs[1][t] : !strcmp(outs[0][t], outs[1][t]));
+    assert_true(t == 4 ? !recs[0][t] && !recs[1][t] : !strcmp(recs[0][t], recs[1][t]));
+    assert_true(json_equal(lines[0][t], lines[1][t]));
+    for (int m = 0; m < 2; m++)
+      free(outs[m][t]), free(recs[m][t]), json_decref(lines[m][t]);
+  }
   fx_rmdir(d);
 }
 
@@ -690,6 +759,7 @@ int main(void) {
       cmocka_unit_test(test_fail_and_crash),
       cmocka_unit_test(test_threads_split),
       cmocka_unit_test(test_resume_after_kill),
+      cmocka_unit_test(test_commit_thread_same),
       cmocka_unit_test(test_sigterm),
       cmocka_unit_test(test_memory_budget),
       cmocka_unit_test(test_shards_and_merge),
