@@ -39,6 +39,8 @@
 
 enum { LAM__MSG_READY = 1, LAM__MSG_INITFAIL, LAM__MSG_COMPUTED, LAM__MSG_RESULT };
 enum { LAM__PENDING = 0, LAM__RUNNING, LAM__DONE };
+enum { LAM__COMMIT_MAX = 4 };     /* tasks a worker's commit thread may hold */
+enum { LAM__COMMIT_RETRIES = 3 }; /* reruns of a task whose worker died in its commit */
 #define LAM__PREPARE (-1)
 #define LAM__IDLE INT64_MIN
 
@@ -52,8 +54,9 @@ typedef struct lam__worker {
   pid_t pid;    /* 0: no process in this slot */
   int cmd, res; /* pipes: task indices out, messages in */
   int64_t task; /* running task (LAM__PREPARE, an index into todo), or LAM__IDLE */
-  int64_t commit; /* computed task whose outputs its commit thread makes durable,
-                     or LAM__IDLE */
+  int64_t commit[LAM__COMMIT_MAX]; /* computed tasks whose outputs its commit
+                                      thread makes durable */
+  int ncommit;
   double mem;   /* predicted MB of the running task */
   int ready;    /* sent LAM__MSG_READY */
 } lam__worker;
@@ -165,45 +168,62 @@ static double lam__hwm_mb(void) {
  * under their temporary names (deferred commits, io/atomic.h); this thread
  * makes them durable (fsync, rename, folder fsync), writes the resume
  * record and sends the report line, while the worker's main thread computes
- * the next task: the fsyncs no longer hold up the computation. It holds one
- * task at a time and uses no lam_ctx (HDF5, OpenCL and the context stay on
- * the main thread). */
-typedef struct lam__committer {
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  int busy, quit, broken; /* a task handed over; worker ending; parent gone */
-  const lam_job *j;
-  int res;
+ * the next tasks: the fsyncs no longer hold up the computation. It takes
+ * the tasks in order from a queue of at most LAM__COMMIT_MAX and uses no
+ * lam_ctx (HDF5, OpenCL and the context stay on the main thread). */
+typedef struct lam__cjob { /* a computed task waiting for its commit */
+  struct lam__cjob *next;
   int64_t k, t;
   lam_task_result r;
   lam_run_extra x;
-  lam__atomic_batch *b;
+  lam__atomic_batch *b; /* NULL: committed as written */
+} lam__cjob;
+
+typedef struct lam__committer {
+  pthread_mutex_t mu, send_mu; /* the queue; the result pipe (both threads send) */
+  pthread_cond_t cv;
+  lam__cjob *head, *tail;
+  int n, quit, broken; /* queued or committing; worker ending; parent gone */
+  const lam_job *j;
+  int res;
 } lam__committer;
 
-/* Commits task t's batch, then its record, then its report line; a commit
- * that fails fails the task (its outputs removed). Returns lam__send's. */
-static int lam__commit_task(const lam_job *j, int res, int64_t k, int64_t t, lam_task_result *r,
-                            lam_run_extra *x, lam__atomic_batch *b) {
+static int lam__csend(lam__committer *c, int64_t task, int kind, const char *text) {
+  pthread_mutex_lock(&c->send_mu);
+  int rc = lam__send(c->res, task, kind, text);
+  pthread_mutex_unlock(&c->send_mu);
+  return rc;
+}
+
+/* Removes task t's old record (a record exists only after a success) and
+ * dead writers' temporary files, commits its batch, then writes its record
+ * and sends its report line; a commit that fails fails the task (its
+ * outputs removed). Returns lam__send's. */
+static int lam__commit_task(lam__committer *c, lam__cjob *q) {
+  const lam_job *j = c->j;
+  lam_task_result *r = &q->r;
   char err[1024];
   double t0 = lam_cli_now_ms();
-  if (b && r->status >= 0 && lam__atomic_batch_commit(b, err, sizeof err) != 0) {
+  lam_resume_forget(j, q->t);
+  if (q->t >= 0) lam_resume_clean_temps(j, q->t); /* shards may share the prepare's */
+  if (q->b && r->status >= 0 && lam__atomic_batch_commit(q->b, err, sizeof err) != 0) {
     r->status = LAM_EIO;
     snprintf(r->error, sizeof r->error, "%s", err);
     const char *const *outs;
-    int n = t >= 0 ? lam_job_task_outputs(j, t, &outs) : lam_job_prepare_outputs(j, &outs);
-    for (int q = 0; q < n; q++)
-      unlink(outs[q]);
+    int n = lam_job_task_outputs(j, q->t, &outs);
+    for (int o = 0; o < n; o++)
+      unlink(outs[o]);
   }
-  lam__atomic_batch_free(b); /* removes what was not committed (failed tasks) */
-  x->sync_ms = b ? lam_cli_now_ms() - t0 : 0;
-  x->finished = lam__unix_now();
-  json_t *line = lam_report_line(j, t, r, x);
-  if (line && r->status >= 0 && lam_resume_record(j, t, line, err, sizeof err) != 0)
-    fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n", (long long)t,
-            err);
+  lam__atomic_batch_free(q->b); /* removes what was not committed (failed tasks) */
+  q->x.sync_ms = q->b ? lam_cli_now_ms() - t0 : 0;
+  q->x.finished = lam__unix_now();
+  json_t *line = lam_report_line(j, q->t, r, &q->x);
+  if (line && r->status >= 0 && lam_resume_record(j, q->t, line, err, sizeof err) != 0)
+    fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n",
+            (long long)q->t, err);
   char *text = line ? json_dumps(line, JSON_COMPACT) : NULL;
   json_decref(line);
-  int sent = lam__send(res, k, LAM__MSG_RESULT, text);
+  int sent = lam__csend(c, q->k, LAM__MSG_RESULT, text);
   free(text);
   return sent;
 }
@@ -212,24 +232,31 @@ static void *lam__committer_main(void *arg) {
   lam__committer *c = arg;
   pthread_mutex_lock(&c->mu);
   for (;;) {
-    while (!c->busy && !c->quit)
+    while (!c->head && !c->quit)
       pthread_cond_wait(&c->cv, &c->mu);
-    if (!c->busy) break;
+    lam__cjob *q = c->head;
+    if (!q) break;
     pthread_mutex_unlock(&c->mu);
-    int sent = lam__commit_task(c->j, c->res, c->k, c->t, &c->r, &c->x, c->b);
+    int sent = lam__commit_task(c, q);
     pthread_mutex_lock(&c->mu);
-    c->busy = 0;
+    c->head = q->next; /* dequeued after its line is sent: see lam__committer_wait */
+    if (!c->head) c->tail = NULL;
+    c->n--;
     c->broken |= sent != 0;
     pthread_cond_broadcast(&c->cv);
+    free(q);
   }
   pthread_mutex_unlock(&c->mu);
   return NULL;
 }
 
-/* Waits until the commit thread holds no task; returns its broken flag. */
-static int lam__committer_idle(lam__committer *c) {
+/* Waits until the queue holds fewer than max tasks; returns the broken
+ * flag. A task leaves the queue only after its line was sent, so the
+ * parent, which learns of a task in commit from COMPUTED (sent after this
+ * wait), never sees more than LAM__COMMIT_MAX per worker. */
+static int lam__committer_wait(lam__committer *c, int max) {
   pthread_mutex_lock(&c->mu);
-  while (c->busy)
+  while (c->n >= max)
     pthread_cond_wait(&c->cv, &c->mu);
   int broken = c->broken;
   pthread_mutex_unlock(&c->mu);
@@ -258,55 +285,62 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   /* LAMINA_COMMIT_THREAD=0: every output synced and renamed as it is
    * written, the task's line sent after (for comparisons and tests) */
   const char *ct = getenv("LAMINA_COMMIT_THREAD");
-  lam__committer c = {.mu = PTHREAD_MUTEX_INITIALIZER, .cv = PTHREAD_COND_INITIALIZER, .j = j,
+  lam__committer c = {.mu = PTHREAD_MUTEX_INITIALIZER,
+                      .send_mu = PTHREAD_MUTEX_INITIALIZER,
+                      .cv = PTHREAD_COND_INITIALIZER,
+                      .j = j,
                       .res = res};
   pthread_t th;
-  int threaded = !(ct && !strcmp(ct, "0")) && pthread_create(&th, NULL, lam__committer_main, &c) == 0;
+  int threaded =
+      !(ct && !strcmp(ct, "0")) && pthread_create(&th, NULL, lam__committer_main, &c) == 0;
   /* the start-up time (PoCL, OpenCL program, context) goes to the summary */
   char up[32];
   snprintf(up, sizeof up, "%.3f", lam_cli_now_ms() - t_start);
-  lam__send(res, LAM__IDLE, LAM__MSG_READY, up);
+  lam__csend(&c, LAM__IDLE, LAM__MSG_READY, up);
   int64_t k;
   while (lam__read_full(cmd, &k, sizeof k) == sizeof k) {
-    int64_t t = k == LAM__PREPARE ? -1 : todo[k];
-    lam_task_result r;
-    memset(&r, 0, sizeof r);
-    r.residual = NAN;
-    lam_resume_forget(j, t);                  /* a record exists only after a success */
-    if (t >= 0) lam_resume_clean_temps(j, t); /* shards may share the prepare's */
+    lam__cjob *q = calloc(1, sizeof *q);
+    if (!q) break; /* the parent reports the task failed with the exit */
+    q->k = k;
+    q->t = k == LAM__PREPARE ? -1 : todo[k];
+    q->r.residual = NAN;
     /* the prepare phase commits at once: the tasks read its outputs */
-    lam__atomic_batch *b = threaded && t >= 0 ? lam__atomic_batch_new() : NULL;
-    lam__atomic_defer(lam_job_worker_ctx(w), b);
+    q->b = threaded && q->t >= 0 ? lam__atomic_batch_new() : NULL;
+    lam__atomic_defer(lam_job_worker_ctx(w), q->b);
     lam__hwm_reset();
     double t0 = lam_cli_now_ms();
-    if (t < 0)
-      lam_job_prepare_run(w, &r);
+    if (q->t < 0)
+      lam_job_prepare_run(w, &q->r);
     else
-      lam_job_task_run(w, t, &r);
+      lam_job_task_run(w, q->t, &q->r);
     lam__atomic_defer(lam_job_worker_ctx(w), NULL);
-    lam_run_extra x = {.worker = slot,
-                       .wall_ms = lam_cli_now_ms() - t0,
-                       .peak_mb = lam__hwm_mb(),
-                       .shard = o->shard};
-    if (!b) {
-      if (threaded && lam__committer_idle(&c)) break;
-      if (lam__commit_task(j, res, k, t, &r, &x, NULL) != 0) break;
+    q->x = (lam_run_extra){.worker = slot,
+                           .wall_ms = lam_cli_now_ms() - t0,
+                           .peak_mb = lam__hwm_mb(),
+                           .shard = o->shard};
+    /* committed at once: its line follows every queued one's */
+    int sync = !q->b;
+    if (lam__committer_wait(&c, sync ? 1 : LAM__COMMIT_MAX)) break;
+    if (sync) {
+      int sent = lam__commit_task(&c, q);
+      free(q);
+      if (sent != 0) break;
       continue;
     }
-    /* One task in the commit thread at a time: its line is sent before
-     * COMPUTED of the next, so the parent sees at most one per worker. */
-    if (lam__committer_idle(&c)) break;
-    if (lam__send(res, k, LAM__MSG_COMPUTED, NULL) != 0) break;
+    if (lam__csend(&c, k, LAM__MSG_COMPUTED, NULL) != 0) break;
     pthread_mutex_lock(&c.mu);
-    c.k = k, c.t = t, c.r = r, c.x = x, c.b = b;
-    c.busy = 1;
+    if (c.tail)
+      c.tail->next = q;
+    else
+      c.head = q;
+    c.tail = q;
+    c.n++;
     pthread_cond_broadcast(&c.cv);
     pthread_mutex_unlock(&c.mu);
   }
   if (threaded) {
-    lam__committer_idle(&c);
     pthread_mutex_lock(&c.mu);
-    c.quit = 1;
+    c.quit = 1; /* after the queue drains */
     pthread_cond_broadcast(&c.cv);
     pthread_mutex_unlock(&c.mu);
     pthread_join(th, NULL);
@@ -329,7 +363,7 @@ typedef struct lam__pool {
   lam__worker *w;
   int nw;
   unsigned char *state;   /* LAM__PENDING / RUNNING / DONE per todo entry */
-  unsigned char *retried; /* requeued once after its worker died mid-commit */
+  unsigned char *retried; /* reruns after its worker died during its commit */
   int64_t next;           /* no pending entry before this one */
   double used_mb;         /* predicted MB of the running tasks */
   double t_start, t_last; /* monotonic ms: run start, last progress line */
@@ -448,7 +482,6 @@ static int lam__spawn(lam__pool *p, int slot) {
                              .cmd = cmd[1],
                              .res = res[0],
                              .task = LAM__IDLE,
-                             .commit = LAM__IDLE,
                              .mem = 0,
                              .ready = 0};
   return 0;
@@ -464,7 +497,8 @@ static int lam__reap(lam__worker *w, int kill_it) {
   while (waitpid(w->pid, &status, 0) < 0 && errno == EINTR) {
   }
   w->pid = 0;
-  w->task = w->commit = LAM__IDLE;
+  w->task = LAM__IDLE;
+  w->ncommit = 0;
   return status;
 }
 
@@ -512,7 +546,9 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     if (text) text[alive ? m.len : 0] = 0;
   }
   if (!alive) {
-    int64_t k = w->task, c = w->commit;
+    int64_t k = w->task, commit[LAM__COMMIT_MAX];
+    int ncommit = w->ncommit;
+    memcpy(commit, w->commit, sizeof commit);
     int was_ready = w->ready;
     pid_t pid = w->pid;
     int status = lam__reap(w, 1);
@@ -530,17 +566,27 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
       fprintf(stderr, "lamina run: prepare phase: worker %d (pid %d) %s\n", slot, (int)pid, why);
       *prepare_state = -1;
     } else if (k != LAM__IDLE) {
+      lam_resume_forget(p->j, p->todo[k]); /* its commit, which would have, never came */
       lam__fail(p, k, slot, "worker %d (pid %d) %s while running the task", slot, (int)pid, why);
     }
-    /* A task computed before the death but not yet durable runs again (its
-     * outputs have no record); once only, in case its commit killed it. */
-    if (c != LAM__IDLE && !p->retried[c]) {
-      p->retried[c] = 1;
-      p->state[c] = LAM__PENDING;
-      if (c < p->next) p->next = c;
-    } else if (c != LAM__IDLE) {
-      lam__fail(p, c, slot, "worker %d (pid %d) %s while making the task's outputs durable",
-                slot, (int)pid, why);
+    /* Tasks computed before the death: done when their record verifies
+     * (only the line was lost), else they run again, at most
+     * LAM__COMMIT_RETRIES times (a commit that kills its worker would
+     * otherwise take a task down with it every time). */
+    for (int q = 0; q < ncommit; q++) {
+      int64_t c = commit[q];
+      json_t *line = NULL;
+      if (lam_resume_check(p->j, p->todo[c], &line)) {
+        lam__finish(p, c, line);
+        json_decref(line);
+      } else if (p->retried[c] < LAM__COMMIT_RETRIES) {
+        p->retried[c]++;
+        p->state[c] = LAM__PENDING;
+        if (c < p->next) p->next = c;
+      } else {
+        lam__fail(p, c, slot, "worker %d (pid %d) %s while making the task's outputs durable",
+                  slot, (int)pid, why);
+      }
     }
     return 0; /* the slot is refilled by the main loop when work remains */
   }
@@ -553,17 +599,21 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     fprintf(stderr, "lamina run: worker %d: %s\n", slot, text ? text : "");
     free(text);
     return -1;
-  } else if (m.kind == LAM__MSG_COMPUTED && m.task == w->task && m.task >= 0) {
+  } else if (m.kind == LAM__MSG_COMPUTED && m.task == w->task && m.task >= 0 &&
+             w->ncommit < LAM__COMMIT_MAX) {
     /* written, not yet durable: the worker takes its next task meanwhile */
-    w->commit = w->task;
+    w->commit[w->ncommit++] = w->task; /* the worker waits below LAM__COMMIT_MAX */
     w->task = LAM__IDLE;
     p->used_mb -= w->mem;
     w->mem = 0;
   } else if (m.kind == LAM__MSG_RESULT) {
     json_t *line = text ? json_loads(text, 0, NULL) : NULL;
     int64_t k = m.task;
-    if (k == w->commit && k >= 0) {
-      w->commit = LAM__IDLE;
+    int q = 0;
+    while (q < w->ncommit && w->commit[q] != k)
+      q++;
+    if (k >= 0 && q < w->ncommit) {
+      w->commit[q] = w->commit[--w->ncommit];
     } else {
       k = w->task;
       p->used_mb -= w->mem;
@@ -658,7 +708,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
     if (prepare_state < 0) stopping = 1;
     int running = 0; /* tasks computing or committing */
     for (int s = 0; s < p.nw; s++)
-      running += p.w[s].pid > 0 && (p.w[s].task != LAM__IDLE || p.w[s].commit != LAM__IDLE);
+      running += p.w[s].pid > 0 && (p.w[s].task != LAM__IDLE || p.w[s].ncommit > 0);
     if (!stopping && prepare_state == 1) {
       for (int s = 0; s < p.nw && !fatal; s++) {
         if (p.w[s].pid > 0 && p.w[s].task != LAM__IDLE) continue;
@@ -725,8 +775,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
    * ones (abandon, fatal) are killed. */
   for (int s = 0; s < p.nw; s++) {
     if (p.w[s].pid <= 0) continue;
-    int busy = p.w[s].task != LAM__IDLE || p.w[s].commit != LAM__IDLE;
-    st->abandoned += (p.w[s].task >= 0) + (p.w[s].commit >= 0);
+    int busy = p.w[s].task != LAM__IDLE || p.w[s].ncommit > 0;
+    st->abandoned += (p.w[s].task >= 0) + p.w[s].ncommit;
     lam__reap(&p.w[s], busy);
   }
   for (int64_t k = 0; k < n; k++)

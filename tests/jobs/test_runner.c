@@ -306,13 +306,13 @@ static void test_fail_and_crash(void **state) {
    * so 2 + 2 processes, or 2 + 1 when the last crash came after the other
    * worker had taken the remaining tasks (it depends on the schedule). */
   int counts[12] = {0}, pids[64], npids;
-  /* A task whose outputs the crashed worker's commit thread was making
-   * durable runs again (once), so 12 starts plus up to one per crash; the
-   * crashing tasks themselves are not retried. */
+  /* Tasks whose outputs the crashed worker's commit thread was making
+   * durable run again, so 12 starts plus up to 4 (the commit queue) per
+   * crash; the crashing tasks themselves are not retried. */
   int starts = log_starts(log, counts, 12, pids, &npids);
-  assert_true(starts >= 12 && starts <= 14);
+  assert_true(starts >= 12 && starts <= 12 + 2 * 4);
   for (int t = 0; t < 12; t++)
-    assert_true(counts[t] >= 1 && counts[t] <= (t == 5 || t == 6 ? 1 : 2));
+    assert_true(counts[t] >= 1 && counts[t] <= (t == 5 || t == 6 ? 1 : 3));
   assert_true(npids == 3 || npids == 4);
   char p[1024];
   PATHF(p, sizeof p, "%s/err.txt", d);
