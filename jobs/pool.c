@@ -136,6 +136,7 @@ static int lam__pocl_cache(int slot) {
     if (fd < 0) return -1;
     if (flock(fd, LOCK_EX | LOCK_NB) == 0) {
       setenv("POCL_CACHE_DIR", dir, 1);
+      setenv("LAMINA_CL_BINARY_CACHE", dir, 0); /* kernels/clrt.c: the built program */
       return fd;
     }
     close(fd);

@@ -17,6 +17,8 @@
 #include <ctype.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <unistd.h>
 
 #include <CL/cl.h>
 #include <CL/cl_ext.h>
@@ -332,16 +334,101 @@ static int lam__cl_build_error(lam_ctx *ctx, struct lam__cl *cl, cl_int err) {
  * Real build errors still come back through the build log. */
 #define LAM__CL_BUILD_OPTS "-cl-std=CL1.2 -w"
 
+/* The built program's binary, kept in the folder $LAMINA_CL_BINARY_CACHE
+ * when set (the batch runner sets it to each worker's own PoCL cache
+ * folder, so no two processes write one file): a program built from it
+ * skips PoCL's preprocessing of the sources, which is most of a build from
+ * PoCL's cache (measured 13-18 ms from the binary, 48-50 ms from the
+ * sources). The file name hashes the sources, the build options, the
+ * device and its driver; anything amiss falls back to the sources. */
+static int lam__cl_binary_path(const struct lam__cl *cl, char *path, size_t cap) {
+  const char *dir = getenv("LAMINA_CL_BINARY_CACHE");
+  if (!dir || !*dir) return -1;
+  char drv[128] = "";
+  clGetDeviceInfo(cl->device, CL_DRIVER_VERSION, sizeof drv - 1, drv, NULL);
+  uint64_t h = 1469598103934665603ull; /* FNV-1a, 64 bits */
+  const char *parts[LAM__CL_NSOURCES + 3] = {LAM__CL_BUILD_OPTS, cl->name, drv};
+  for (int k = 0; k < LAM__CL_NSOURCES; k++)
+    parts[3 + k] = lam__cl_sources[k];
+  for (int k = 0; k < LAM__CL_NSOURCES + 3; k++)
+    for (const unsigned char *c = (const unsigned char *)parts[k];; c++) {
+      h = (h ^ *c) * 1099511628211ull; /* the terminator separates the parts */
+      if (!*c) break;
+    }
+  return snprintf(path, cap, "%s/lamina-program-%016llx.bin", dir, (unsigned long long)h) <
+                 (int)cap
+             ? 0
+             : -1;
+}
+
+static cl_program lam__cl_from_binary(struct lam__cl *cl, const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  unsigned char *bin = NULL;
+  long n = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+  if (n > 0 && fseek(f, 0, SEEK_SET) == 0 && (bin = malloc((size_t)n)) &&
+      fread(bin, 1, (size_t)n, f) != (size_t)n) {
+    free(bin);
+    bin = NULL;
+  }
+  fclose(f);
+  if (!bin) return NULL;
+  size_t len = (size_t)n;
+  cl_int err, status;
+  cl_program p = clCreateProgramWithBinary(cl->context, 1, &cl->device, &len,
+                                           (const unsigned char **)&bin, &status, &err);
+  free(bin);
+  if (err != CL_SUCCESS || status != CL_SUCCESS) {
+    if (p) clReleaseProgram(p);
+    return NULL;
+  }
+  if (clBuildProgram(p, 1, &cl->device, LAM__CL_BUILD_OPTS, NULL, NULL) != CL_SUCCESS) {
+    clReleaseProgram(p);
+    return NULL;
+  }
+  return p;
+}
+
+/* Best effort: a cache that cannot be written only costs the next build. */
+static void lam__cl_save_binary(struct lam__cl *cl, const char *path) {
+  size_t len = 0;
+  if (clGetProgramInfo(cl->program, CL_PROGRAM_BINARY_SIZES, sizeof len, &len, NULL) !=
+          CL_SUCCESS ||
+      len == 0)
+    return;
+  unsigned char *bin = malloc(len);
+  char tmp[4200];
+  if (!bin || clGetProgramInfo(cl->program, CL_PROGRAM_BINARIES, sizeof bin, &bin, NULL) !=
+                  CL_SUCCESS ||
+      snprintf(tmp, sizeof tmp, "%s.tmp-%ld", path, (long)getpid()) >= (int)sizeof tmp) {
+    free(bin);
+    return;
+  }
+  FILE *f = fopen(tmp, "wb");
+  int ok = f && fwrite(bin, 1, len, f) == len;
+  if (f && fclose(f) != 0) ok = 0;
+  if (!ok || rename(tmp, path) != 0) remove(tmp); /* renamed whole or not at all */
+  free(bin);
+}
+
 static int lam__cl_build(lam_ctx *ctx, struct lam__cl *cl) {
   cl_int err;
-  cl->program = clCreateProgramWithSource(cl->context, LAM__CL_NSOURCES,
-                                          (const char **)lam__cl_sources, NULL, &err);
-  if (err != CL_SUCCESS)
-    return LAM__CLFAIL(ctx, err, "clCreateProgramWithSource failed: %s", lam__clerr(err));
+  char bpath[4096];
+  int cached = lam__cl_binary_path(cl, bpath, sizeof bpath) == 0;
   double t0 = lam__now_ms();
-  err = clBuildProgram(cl->program, 1, &cl->device, LAM__CL_BUILD_OPTS, NULL, NULL);
-  cl->build_ms = lam__now_ms() - t0;
-  if (err != CL_SUCCESS) return lam__cl_build_error(ctx, cl, err);
+  if (cached && (cl->program = lam__cl_from_binary(cl, bpath))) {
+    cl->build_ms = lam__now_ms() - t0;
+  } else {
+    cl->program = clCreateProgramWithSource(cl->context, LAM__CL_NSOURCES,
+                                            (const char **)lam__cl_sources, NULL, &err);
+    if (err != CL_SUCCESS)
+      return LAM__CLFAIL(ctx, err, "clCreateProgramWithSource failed: %s", lam__clerr(err));
+    t0 = lam__now_ms();
+    err = clBuildProgram(cl->program, 1, &cl->device, LAM__CL_BUILD_OPTS, NULL, NULL);
+    cl->build_ms = lam__now_ms() - t0;
+    if (err != CL_SUCCESS) return lam__cl_build_error(ctx, cl, err);
+    if (cached) lam__cl_save_binary(cl, bpath);
+  }
   size_t nk = 0;
   err = clGetProgramInfo(cl->program, CL_PROGRAM_NUM_KERNELS, sizeof nk, &nk, NULL);
   if (err != CL_SUCCESS)

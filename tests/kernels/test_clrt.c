@@ -9,6 +9,7 @@
 #include "kernels/clrt.h"
 
 #include <CL/cl.h>
+#include <dirent.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -61,6 +62,65 @@ static void test_build_once(void **state) {
   assert_true(ms2 == 0.0);
   assert_int_equal(lam_ctx_cl_init(ctx, NULL), LAM_OK);
   lam_ctx_free(ctx);
+}
+
+/* $LAMINA_CL_BINARY_CACHE: the first context saves the built program there,
+ * the next builds from it; a damaged file falls back to the sources (and
+ * is replaced). Kernels give the same bits on every path. */
+static int count_programs(const char *dir, char *one, size_t cap) {
+  int n = 0;
+  DIR *d = opendir(dir);
+  struct dirent *e;
+  while (d && (e = readdir(d)))
+    if (!strncmp(e->d_name, "lamina-program-", 15) && strstr(e->d_name, ".bin") &&
+        !strstr(e->d_name, ".tmp")) {
+      snprintf(one, cap, "%s/%s", dir, e->d_name);
+      n++;
+    }
+  if (d) closedir(d);
+  return n;
+}
+
+static kf_geom *geometry_on_fresh_ctx(const lam_mesh *m) {
+  lam_ctx *ctx = fx_ctx(LAM_DEVICE_CL);
+  kf_geom *g = kf_geom_new(m->nf);
+  if (lam_ctx_cl_init(ctx, NULL) != LAM_OK) fail_msg("cl init: %s", lam_errmsg(ctx));
+  assert_int_equal(lam__k_geometry(ctx, m->nv, m->V, m->nf, m->F, KF_EPS, KF_COT_MAX, &g->o),
+                   LAM_OK);
+  lam_ctx_free(ctx);
+  return g;
+}
+
+static void test_binary_cache(void **state) {
+  (void)state;
+  lam_mesh *m = fx_cone();
+  const char *dir = fx_tmpdir();
+  char bin[4400];
+  unsetenv("LAMINA_CL_BINARY_CACHE");
+  kf_geom *ref = geometry_on_fresh_ctx(m); /* from the sources, nothing saved */
+  assert_int_equal(count_programs(dir, bin, sizeof bin), 0);
+  setenv("LAMINA_CL_BINARY_CACHE", dir, 1);
+  kf_geom *saved = geometry_on_fresh_ctx(m); /* from the sources, saved */
+  assert_int_equal(count_programs(dir, bin, sizeof bin), 1);
+  struct stat sb;
+  assert_int_equal(stat(bin, &sb), 0);
+  off_t size = sb.st_size;
+  kf_geom *loaded = geometry_on_fresh_ctx(m); /* from the binary */
+  assert_int_equal(count_programs(dir, bin, sizeof bin), 1);
+  assert_true(kf_geom_maxrel(ref, saved) == 0.0);
+  assert_true(kf_geom_maxrel(ref, loaded) == 0.0);
+  FILE *f = fopen(bin, "wb"); /* damaged: rebuilt from the sources */
+  fputs("not a program", f);
+  fclose(f);
+  kf_geom *again = geometry_on_fresh_ctx(m);
+  assert_true(kf_geom_maxrel(ref, again) == 0.0);
+  assert_int_equal(count_programs(dir, bin, sizeof bin), 1);
+  assert_int_equal(stat(bin, &sb), 0);
+  assert_int_equal(sb.st_size, size);
+  unsetenv("LAMINA_CL_BINARY_CACHE");
+  kf_geom_free(ref), kf_geom_free(saved), kf_geom_free(loaded), kf_geom_free(again);
+  lam_mesh_free(m);
+  fx_rmdir(dir);
 }
 
 /* The first launch opens the device; init afterwards finds it built. */
@@ -422,6 +482,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_no_platform_no_device),
       cmocka_unit_test(test_build_once),
       cmocka_unit_test(test_lazy_open),
+      cmocka_unit_test(test_binary_cache),
       cmocka_unit_test(test_select_env_nonexistent),
       cmocka_unit_test(test_select_option),
       cmocka_unit_test(test_zero_sized),
