@@ -48,7 +48,8 @@ void lam__atomic_abort(lam__atomic *a);
  * (lam__atomic_defer), lam__atomic_commit flushes and closes the temporary
  * file but neither syncs nor renames it: it queues it in b, and the target
  * stays untouched. lam__atomic_batch_commit then syncs every queued file,
- * renames them in order and syncs each of their folders once; it uses no
+ * renames them in order and syncs their folders (once for consecutive
+ * files in one folder, as a task's outputs are); it uses no
  * ctx, so another thread may run it while ctx writes the next batch.
  * lam__atomic_batch_free removes the temporary files not committed. */
 typedef struct lam__atomic_batch lam__atomic_batch;

@@ -21,7 +21,6 @@
 
 #include "io/atomic.h"
 
-
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -277,8 +276,9 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   setenv("POCL_MAX_PTHREAD_COUNT", num, 1);
   /* OpenBLAS's idle threads spin (sched_yield) for 2^28 cycles after every
    * call, i.e. through the kernels after each solve, taking their CPUs:
-   * 2^4 lets them sleep at once (measured: fandisk 32 targets, W=1, wall
-   * 0.320 -> 0.294 s, kernels 0.058 -> 0.047 s, medians of 3 interleaved) */
+   * 2^4 lets them sleep at once (measured, sphere:7 onto 32 targets, W=1,
+   * 3 interleaved pairs: CPU time 6.5-7.9 -> 5.7-5.9 s, wall 6.2-7.6 ->
+   * 5.9-6.7 s) */
   setenv("OPENBLAS_THREAD_TIMEOUT", "4", 0);
   int lock = lam__pocl_cache(slot);
 
@@ -484,12 +484,8 @@ static int lam__spawn(lam__pool *p, int slot) {
   }
   close(cmd[0]);
   close(res[1]);
-  p->w[slot] = (lam__worker){.pid = pid,
-                             .cmd = cmd[1],
-                             .res = res[0],
-                             .task = LAM__IDLE,
-                             .mem = 0,
-                             .ready = 0};
+  p->w[slot] = (lam__worker){
+      .pid = pid, .cmd = cmd[1], .res = res[0], .task = LAM__IDLE, .mem = 0, .ready = 0};
   return 0;
 }
 
@@ -572,7 +568,7 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
       fprintf(stderr, "lamina run: prepare phase: worker %d (pid %d) %s\n", slot, (int)pid, why);
       *prepare_state = -1;
     } else if (k != LAM__IDLE) {
-      lam_resume_forget(p->j, p->todo[k]); /* its commit, which would have, never came */
+      lam_resume_forget(p->j, p->todo[k]); /* as its commit would have */
       lam__fail(p, k, slot, "worker %d (pid %d) %s while running the task", slot, (int)pid, why);
     }
     /* Tasks computed before the death: done when their record verifies
