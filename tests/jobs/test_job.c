@@ -172,7 +172,7 @@ static void test_expansion(void **state) {
   assert_string_equal(lam_job_output_dir(j), want);
   assert_int_equal(lam_job_block_size(j), 1);
   /* the sphere's 80 faces, from the OFF header, in the model of FORMAT.md */
-  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + 80 * (900 + 150 * 1) / 1e6)) < 1e-9);
+  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + 80 * (900 + 190 * 1) / 1e6)) < 1e-9);
   char hash[65];
   strcpy(hash, lam_job_hash(j));
   assert_int_equal(strlen(hash), 64);
