@@ -17,6 +17,8 @@
  *    NULL-safe lam_<x>_free. Getters lend: the pointer lives as long as its
  *    owner.
  *  - The context is not thread-safe; use one per thread / batch worker.
+ *    Objects are not either, composes included (a stack keeps its factor and
+ *    each level's polar decomposition): one thread at a time per object.
  */
 #ifndef LAMINA_H
 #define LAMINA_H
@@ -573,7 +575,8 @@ typedef struct lam_compose_stats {
 /* Rebuilds the surface of the selected levels on the (possibly deformed)
  * base: compose -> deform -> divergence -> one 3-column solve with the
  * factor the stack holds (made at the first call). X is #V by 3. opts and
- * stats may be NULL. */
+ * stats may be NULL. A weighted level keeps its polar decomposition (q, S,
+ * 104 bytes per triangle) for later composes until its transforms change. */
 int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
                       double *X, lam_compose_stats *stats);
 
