@@ -18,6 +18,8 @@
  */
 #include "engine/lamina.h"
 
+#include <malloc.h>
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -71,6 +73,7 @@ static const config configs[] = {
     {"eigen SimplicialLDLT", 0, 0, 0, 2},
 };
 #define NCONF ((int)(sizeof configs / sizeof configs[0]))
+_Static_assert(sizeof configs / sizeof configs[0] == 7, "the rounds' strides need a prime count");
 
 static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int reps,
                       int use_eigen, double bw, FILE *csv) {
@@ -104,16 +107,17 @@ static int bench_mesh(lam_ctx *ctx, const char *label, const lam_mesh *m, int re
     lam_solver *w = NULL;
     if (lam_solver_new(ctx, &w, d, NULL, 0, NULL) >= 0) lam_solver_free(w);
   }
-  /* Repetitions go round-robin over the configurations, each round starting
-   * at the next one, so neither a slow moment of the (shared) machine nor the
-   * page faults that the first factorization after another solver's freed
-   * memory pays (several ms at 200k factor entries on these VMs) fall on one
-   * configuration only. */
+  /* Repetitions go round over the configurations, each round starting at
+   * the next one and stepping by a different stride (NCONF is prime), so
+   * that neither a slow moment of the (shared) machine nor the page faults
+   * that the first factorization after another solver's freed memory pays
+   * (8 ms of fandisk's 16 ms after Eigen's) fall on one configuration only:
+   * with a fixed stride each configuration always followed the same one. */
   double TA[NCONF][64], TF[NCONF][64], TS[NCONF][64], TC[NCONF][64], NNZF[NCONF] = {0};
   int NOK[NCONF] = {0};
   for (int r = 0; r < reps && r < 64; r++)
     for (int k = 0; k < NCONF; k++) {
-      int c = (k + r) % NCONF;
+      int c = (k * (1 + r % (NCONF - 1)) + r) % NCONF;
       const config *cf = &configs[c];
       if (cf->eigen && !use_eigen) continue;
       double *ta = TA[c], *tf = TF[c], *ts = TS[c];
@@ -237,6 +241,12 @@ done:
 }
 
 int main(int argc, char **argv) {
+  /* Freed memory stays in the heap (no trimming, no mmap per block): with
+   * glibc's defaults the configuration that ran after Eigen's paid fresh
+   * page faults for Eigen's freed blocks (fandisk factor 16 ms instead of
+   * 8), whichever it was. The same for every configuration. */
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   int reps = 5, big_reps = 5, use_eigen = 1, threads = 0;
   long max_faces = 5000000;
   const char *only = NULL, *csv_path = NULL;
