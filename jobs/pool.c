@@ -274,12 +274,6 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   setenv("OMP_NUM_THREADS", num, 1);
   setenv("OPENBLAS_NUM_THREADS", num, 1);
   setenv("POCL_MAX_PTHREAD_COUNT", num, 1);
-  /* OpenBLAS's idle threads spin (sched_yield) for 2^28 cycles after every
-   * call, i.e. through the kernels after each solve, taking their CPUs:
-   * 2^4 lets them sleep at once (measured, sphere:7 onto 32 targets, W=1,
-   * 3 interleaved pairs: CPU time 6.5-7.9 -> 5.7-5.9 s, wall 6.2-7.6 ->
-   * 5.9-6.7 s) */
-  setenv("OPENBLAS_THREAD_TIMEOUT", "4", 0);
   int lock = lam__pocl_cache(slot);
 
   char err[1024] = "";
