@@ -46,9 +46,11 @@
  *     603k     12526            6118             7286          11616
  *    2.41M    114705           17754            29659
  *
- * Simplicial LDL' wins (or ties) below ~50k unknowns and solves fastest at
- * every size; supernodal wins above, by 1.8x at 151k, 2x at 603k and 6x at
- * 2.41M. METIS cuts the factor's fill by 25-35 % (factor 3.1 s vs 4.4 s at
+ * Simplicial LDL' wins (or ties) below ~50k unknowns; supernodal wins
+ * above, by 1.8x at 151k, 2x at 603k and 6x at 2.41M. (With cholmod_l_solve
+ * simplicial also solved fastest; lamina's own back-substitution, used
+ * since, solves either factor about equally fast: 17.1 vs 18.1 ms at 151k,
+ * 94 vs 103 ms at 603k, supernodal vs simplicial.) METIS cuts the factor's fill by 25-35 % (factor 3.1 s vs 4.4 s at
  * 603k, 10.4 s vs 12.8 s at 2.41M) but its analysis costs 3-5x AMD's (18.5 s
  * vs 4.2 s at 2.41M), so one factorization is always cheaper with AMD. When
  * the analysis serves several factorizations (opts->reuse: lam_solver_
