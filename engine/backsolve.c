@@ -327,10 +327,8 @@ lam__bsplan *lam__backsolve3_plan(const cholmod_factor *L, int threads) {
   int T = threads < 1 ? 1 : threads > 64 ? 64 : threads;
   int cut = T > 1 && total >= LAM__BS_PAR_MIN ? cut_tree(L, p, T, total) : 0;
   if (cut < 0) goto fail;
-  if (cut == 0) { /* sequential: drop what a failed cut left */
-    lam__bsplan q = {.nnode = p->nnode};
-    free(p->bin_start), free(p->rng), free(p->top), free(p->toprow), free(p->topmap);
-    *p = q;
+  if (cut == 0) { /* sequential (a cut that gives up allocates nothing) */
+    p->ntop = 0;
     T = 1;
   }
   p->T = T;

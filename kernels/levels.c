@@ -159,16 +159,10 @@ static void weight_args_init(weight_args *wa, const lam__weight *w) {
   wa->dummy_mask = 1;
 }
 
-int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
-                  const lam__weight *w, double *H) {
-  int st = check_nf(ctx, nf);
-  if (st) return st;
-  assert(q && S && w && H);
-  if (ctx->opts.device == LAM_DEVICE_C) {
-    lam__ref_weight(nf, q, S, w, H, ctx->threads);
-    return LAM_OK;
-  }
-  if (nf == 0) return LAM_OK;
+/* The weighting of (q, S) on the device: into H (lam_lv_weight) or, with
+ * mul, onto C as C <- H C (lam_lv_weight_mul); the arguments are the same. */
+static int weight_launch(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                         const lam__weight *w, double *out, int mul) {
   size_t n = (size_t)nf;
   weight_args wa;
   weight_args_init(&wa, w);
@@ -178,8 +172,23 @@ int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
       wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
       LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
       wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
-      LAM__SCALAR(&wa.has_mask), LAM__OUT(H, sizeof(double) * 9 * n), LAM__SCALAR(&nf)};
-  return lam__cl_launch(ctx, "lam_lv_weight", chunks(n), a, NARGS(a));
+      LAM__SCALAR(&wa.has_mask),
+      mul ? LAM__INOUT(out, sizeof(double) * 9 * n) : LAM__OUT(out, sizeof(double) * 9 * n),
+      LAM__SCALAR(&nf)};
+  return lam__cl_launch(ctx, mul ? "lam_lv_weight_mul" : "lam_lv_weight", chunks(n), a,
+                        NARGS(a));
+}
+
+int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
+                  const lam__weight *w, double *H) {
+  int st = check_nf(ctx, nf);
+  if (st) return st;
+  assert(q && S && w && H);
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_weight(nf, q, S, w, H, ctx->threads);
+    return LAM_OK;
+  }
+  return nf == 0 ? LAM_OK : weight_launch(ctx, nf, q, S, w, H, 0);
 }
 
 int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
@@ -223,18 +232,7 @@ int lam__k_weight_mul(lam_ctx *ctx, int32_t nf, const double *q, const double *S
     lam__ref_weight_mul(nf, q, S, w, C, ctx->threads);
     return LAM_OK;
   }
-  if (nf == 0) return LAM_OK;
-  size_t n = (size_t)nf;
-  weight_args wa;
-  weight_args_init(&wa, w);
-  lam__clarg a[] = {
-      LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n),
-      LAM__SCALAR(&wa.a),
-      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
-      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
-      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
-      LAM__SCALAR(&wa.has_mask), LAM__INOUT(C, sizeof(double) * 9 * n), LAM__SCALAR(&nf)};
-  return lam__cl_launch(ctx, "lam_lv_weight_mul", chunks(n), a, NARGS(a));
+  return nf == 0 ? LAM_OK : weight_launch(ctx, nf, q, S, w, C, 1);
 }
 
 int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,

@@ -309,10 +309,8 @@ LAM_LV_FN lam_lv_q lam_lv_quat_mul(lam_lv_q a, lam_lv_q b) {
   return r;
 }
 
-/* Jacobi polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K);
- * *flip = det K <= 0. The twin's polar_jacobi, step by step (the fallback
- * of the closed form below for a near-triple top eigenvalue). */
-LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
+/* K / max |K_ij|: no overflow in Horn's N, same R */
+LAM_LV_FN lam_lv_m3 lam_lv_m3_scaled(lam_lv_m3 K) {
   double m = 0;
   m = fmax(m, fabs(K.m00));
   m = fmax(m, fabs(K.m01));
@@ -326,6 +324,28 @@ LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip)
   double sc = m > 1e-300 ? 1.0 / m : 1.0;
   lam_lv_m3 k = {K.m00 * sc, K.m01 * sc, K.m02 * sc, K.m10 * sc, K.m11 * sc,
                  K.m12 * sc, K.m20 * sc, K.m21 * sc, K.m22 * sc};
+  return k;
+}
+
+/* q = p / d with the polar's sign (w > 0, else the first nonzero of x, y, z
+ * positive; + 0.0 turns -0 into +0), S = sym(R^T K) */
+LAM_LV_FN lam_lv_q lam_lv_polar_finish(lam_lv_q p, double d, lam_lv_m3 K, lam_lv_m3 *S) {
+  double key = p.w != 0 ? p.w : (p.x != 0 ? p.x : (p.y != 0 ? p.y : p.z));
+  double g = copysign(1.0, key) / d;
+  lam_lv_q q = {p.w * g + 0.0, p.x * g, p.y * g, p.z * g};
+  lam_lv_m3 T = lam_lv_m3_multn(lam_lv_quat_to_rot(q), K);
+  lam_lv_m3 Sy = {0.5 * (T.m00 + T.m00), 0.5 * (T.m01 + T.m10), 0.5 * (T.m02 + T.m20),
+                  0.5 * (T.m10 + T.m01), 0.5 * (T.m11 + T.m11), 0.5 * (T.m12 + T.m21),
+                  0.5 * (T.m20 + T.m02), 0.5 * (T.m21 + T.m12), 0.5 * (T.m22 + T.m22)};
+  *S = Sy;
+  return q;
+}
+
+/* Jacobi polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K);
+ * *flip = det K <= 0. The twin's polar_jacobi, step by step (the fallback
+ * of the closed form below for a near-triple top eigenvalue). */
+LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
+  lam_lv_m3 k = lam_lv_m3_scaled(K);
   double fro = k.m00 * k.m00 + k.m01 * k.m01 + k.m02 * k.m02 + k.m10 * k.m10 + k.m11 * k.m11 +
                k.m12 * k.m12 + k.m20 * k.m20 + k.m21 * k.m21 + k.m22 * k.m22;
   lam_lv_s4 A = lam_lv_horn(k);
@@ -389,18 +409,10 @@ LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip)
   v.z = take ? V.v33 : v.z;
   lam_lv_q p = lam_lv_quat_mul(v0, v);
   double nrm = sqrt(p.w * p.w + p.x * p.x + p.y * p.y + p.z * p.z);
-  double key = p.w != 0 ? p.w : (p.x != 0 ? p.x : (p.y != 0 ? p.y : p.z));
-  double g = copysign(1.0, key) / nrm;
-  lam_lv_q q = {p.w * g + 0.0, p.x * g, p.y * g, p.z * g};
-  lam_lv_m3 T = lam_lv_m3_multn(lam_lv_quat_to_rot(q), K);
-  lam_lv_m3 Sy = {0.5 * (T.m00 + T.m00), 0.5 * (T.m01 + T.m10), 0.5 * (T.m02 + T.m20),
-                  0.5 * (T.m10 + T.m01), 0.5 * (T.m11 + T.m11), 0.5 * (T.m12 + T.m21),
-                  0.5 * (T.m20 + T.m02), 0.5 * (T.m21 + T.m12), 0.5 * (T.m22 + T.m22)};
-  *S = Sy;
   double det = k.m00 * (k.m11 * k.m22 - k.m12 * k.m21) - k.m01 * (k.m10 * k.m22 - k.m12 * k.m20) +
                k.m02 * (k.m10 * k.m21 - k.m11 * k.m20);
   *flip = !(det > 0);
-  return q;
+  return lam_lv_polar_finish(p, nrm, K, S);
 }
 
 /* Spectrum of Horn's N(k) in closed form (the twin's horn_spectrum):
@@ -499,32 +511,10 @@ LAM_LV_FN lam_lv_q lam_lv_take_orth(lam_lv_q f, lam_lv_q c, lam_lv_q e, double *
 }
 
 /* q (w >= 0, tie-break at w == 0) and S = sym(R^T K) of R = R(p), p unit */
-LAM_LV_FN lam_lv_q lam_lv_polar_finish(lam_lv_q p, lam_lv_m3 K, double g, lam_lv_m3 *S) {
-  lam_lv_q q = {p.w * g + 0.0, p.x * g, p.y * g, p.z * g};
-  lam_lv_m3 T = lam_lv_m3_multn(lam_lv_quat_to_rot(q), K);
-  lam_lv_m3 Sy = {0.5 * (T.m00 + T.m00), 0.5 * (T.m01 + T.m10), 0.5 * (T.m02 + T.m20),
-                  0.5 * (T.m10 + T.m01), 0.5 * (T.m11 + T.m11), 0.5 * (T.m12 + T.m21),
-                  0.5 * (T.m20 + T.m02), 0.5 * (T.m21 + T.m12), 0.5 * (T.m22 + T.m22)};
-  *S = Sy;
-  return q;
-}
-
 /* closed-form polar of K (the twin's polar_closed); *near3: the caller
  * redoes this triangle by lam_lv_polar_jacobi_one */
 LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *near3) {
-  double m = 0;
-  m = fmax(m, fabs(K.m00));
-  m = fmax(m, fabs(K.m01));
-  m = fmax(m, fabs(K.m02));
-  m = fmax(m, fabs(K.m10));
-  m = fmax(m, fabs(K.m11));
-  m = fmax(m, fabs(K.m12));
-  m = fmax(m, fabs(K.m20));
-  m = fmax(m, fabs(K.m21));
-  m = fmax(m, fabs(K.m22));
-  double sc = m > 1e-300 ? 1.0 / m : 1.0;
-  lam_lv_m3 k = {K.m00 * sc, K.m01 * sc, K.m02 * sc, K.m10 * sc, K.m11 * sc,
-                 K.m12 * sc, K.m20 * sc, K.m21 * sc, K.m22 * sc};
+  lam_lv_m3 k = lam_lv_m3_scaled(K);
   lam_lv_m3 cof = {k.m11 * k.m22 - k.m12 * k.m21, k.m12 * k.m20 - k.m10 * k.m22,
                    k.m10 * k.m21 - k.m11 * k.m20, k.m02 * k.m21 - k.m01 * k.m22,
                    k.m00 * k.m22 - k.m02 * k.m20, k.m01 * k.m20 - k.m00 * k.m21,
@@ -622,9 +612,8 @@ LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *n
   p.x *= n0;
   p.y *= n0;
   p.z *= n0;
-  double key = p.w != 0 ? p.w : (p.x != 0 ? p.x : (p.y != 0 ? p.y : p.z));
   *flip = !(det > 0);
-  return lam_lv_polar_finish(p, K, copysign(1.0, key), S);
+  return lam_lv_polar_finish(p, 1.0, K, S);
 }
 
 LAM_LV_FN void lam_lv_q_store(lam_lv_q v, __global double *restrict p, size_t i) {

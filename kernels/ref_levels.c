@@ -245,6 +245,23 @@ static inline void quat_mul(double r[4], const double a[4], const double b[4]) {
   r[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
 }
 
+/* q = p / d with the polar's sign (w > 0, else the first nonzero of x, y, z
+ * positive; + 0.0 turns -0 into +0), S = sym(R^T K) */
+static inline void polar_finish(const double p[4], double d, const double *K, double q[4],
+                                double S[9]) {
+  double key = p[0] != 0 ? p[0] : (p[1] != 0 ? p[1] : (p[2] != 0 ? p[2] : p[3]));
+  double g = copysign(1.0, key) / d;
+  q[0] = p[0] * g + 0.0;
+  q[1] = p[1] * g;
+  q[2] = p[2] * g;
+  q[3] = p[3] * g;
+  double R[9], T[9];
+  quat_to_rot(R, q);
+  mul33tn(T, R, K);
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++) S[3 * r + c] = 0.5 * (T[3 * r + c] + T[3 * c + r]);
+}
+
 /* The Jacobi polar (the fallback of polar_one for a top eigenvalue of N
  * near triple): q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns
  * det K <= 0.
@@ -299,19 +316,7 @@ static int polar_jacobi(const double *K, double q[4], double S[9]) {
   }
   double p[4];
   quat_mul(p, v0, v);
-  double nrm = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3]);
-  /* sign: w > 0, else the first nonzero of x, y, z positive */
-  double key = p[0] != 0 ? p[0] : (p[1] != 0 ? p[1] : (p[2] != 0 ? p[2] : p[3]));
-  double g = copysign(1.0, key) / nrm;
-  q[0] = p[0] * g + 0.0; /* + 0.0 turns -0 into +0 */
-  q[1] = p[1] * g;
-  q[2] = p[2] * g;
-  q[3] = p[3] * g;
-  double R[9], T[9];
-  quat_to_rot(R, q);
-  mul33tn(T, R, K);
-  for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++) S[3 * r + c] = 0.5 * (T[3 * r + c] + T[3 * c + r]);
+  polar_finish(p, sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3]), K, q, S);
   double det = k[0] * (k[4] * k[8] - k[5] * k[7]) - k[1] * (k[3] * k[8] - k[5] * k[6]) +
                k[2] * (k[3] * k[7] - k[4] * k[6]);
   return !(det > 0);
@@ -483,19 +488,7 @@ static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
                   x * e[3] + y * f[3]};
   double n0 = 1.0 / sqrt(v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2] + v0[3] * v0[3]);
   for (int r = 0; r < 4; r++) v0[r] *= n0;
-  double *p = v0;
-  /* sign: w > 0, else the first nonzero of x, y, z positive */
-  double key = p[0] != 0 ? p[0] : (p[1] != 0 ? p[1] : (p[2] != 0 ? p[2] : p[3]));
-  double g = copysign(1.0, key);
-  q[0] = p[0] * g + 0.0; /* + 0.0 turns -0 into +0 */
-  q[1] = p[1] * g;
-  q[2] = p[2] * g;
-  q[3] = p[3] * g;
-  double R[9], T[9];
-  quat_to_rot(R, q);
-  mul33tn(T, R, K);
-  for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++) S[3 * r + c] = 0.5 * (T[3 * r + c] + T[3 * c + r]);
+  polar_finish(v0, 1.0, K, q, S);
   return !(det > 0);
 }
 
