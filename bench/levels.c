@@ -12,14 +12,17 @@
  * rebuild pipeline per level of detail, as engine/stack.c runs it, is
  *   weighting fused with the product (weight*C; the level's polar comes
  *   from its cache after the first compose, polar too on that one; a
- *   level of weight 1 needs neither: mask*C) -> deform -> divergence,
+ *   level of weight 1 needs neither: mask*C) -> deform, writing the
+ *   divergence's corner terms B -> their sum per vertex,
  * each line against the target of 60 ns/triangle on one thread. The former
- * pipeline (polar+weight -> compose -> deform) is kept for comparison.
+ * pipeline (polar+weight -> compose -> deform (W) -> divergence of W) is kept
+ * for comparison.
  *
  * usage: bench_levels [--reps N] [--level L] [--threads T]
  *   --threads: OpenMP threads of the C twins and PoCL's pthread count
  *              (default 1; set before the device is opened)
  */
+#include "engine/domain_priv.h"
 #include "kernels/kernels.h"
 #include "kernels/levels.h"
 
@@ -49,26 +52,28 @@ typedef struct bench {
   lam_mesh *A, *B;
   double *Y;                 /* deformed base */
   lam__geom_out g;           /* domain of A */
-  double *K, *q, *S, *H, *Kc, *W, *Qp, *D, *C, *b;
+  double *K, *q, *S, *H, *Kc, *W, *Qp, *D, *C, *Bc, *b; /* Bc: corner terms */
   uint8_t *flags;
   lam_domain *dom;           /* of A: the divergence's incidence */
   int32_t nf, nv;
 } bench;
 
 enum { K_ENCODE, K_POLAR, K_WEIGHT, K_POLAR_WEIGHT, K_COMPOSE1, K_COMPOSE3, K_WEIGHT_MUL,
-       K_MASK_MUL1, K_MASK_MUL3, K_DEFORM, K_DEFORM_ALL, K_DIVERGENCE, K_COUNT };
+       K_MASK_MUL1, K_MASK_MUL3, K_DEFORM, K_DEFORM_ALL, K_DEFORM_DIV, K_DIVERGENCE,
+       K_CORNER_SUM, K_COUNT };
 static const char *kname[K_COUNT] = {"encode",         "polar (q, S)",  "weight (q, S -> H)",
                                      "polar+weight",   "compose 1 level", "compose 3 levels",
                                      "weight*C",       "mask*C 1 level", "mask*C 3 levels",
-                                     "deform (W)",     "deform (W, Q', D)", "divergence"};
+                                     "deform (W)",     "deform (W, Q', D)", "deform (B)",
+                                     "divergence (W)", "corner sum (B)"};
 
 static void run(lam_ctx *ctx, bench *b, int k) {
   int st = LAM_OK;
   lam__weight w = {0.8, NULL, 0, NULL};
   lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.normal, b->g.frame, b->g.grad,
-                       b->Kc, LAM_DEFORM_AREA};
-  lam__deform_out o = {b->W, k == K_DEFORM_ALL ? b->Qp : NULL, k == K_DEFORM_ALL ? b->D : NULL,
-                       b->flags};
+                       b->Kc, LAM_DEFORM_AREA, b->g.g};
+  lam__deform_out o = {k == K_DEFORM_DIV ? NULL : b->W, k == K_DEFORM_ALL ? b->Qp : NULL,
+                       k == K_DEFORM_ALL ? b->D : NULL, b->flags, k == K_DEFORM_DIV ? b->Bc : NULL};
   switch (k) {
   case K_ENCODE:
     st = lam__k_encode(ctx, b->nv, b->A->V, b->B->V, b->nf, b->A->F, b->g.frame, 1e-8, b->K,
@@ -94,6 +99,9 @@ static void run(lam_ctx *ctx, bench *b, int k) {
     break;
   }
   case K_DIVERGENCE: st = lam_domain_divergence(ctx, b->dom, b->W, b->b); break;
+  case K_CORNER_SUM:
+    st = lam__k_corner_sum(ctx, b->nv, b->nf, b->dom->topo->vt_off, b->dom->topo->vt, b->Bc, b->b);
+    break;
   default: st = lam__k_deform(ctx, &in, &o, NULL); break;
   }
   if (st < 0) die(ctx, st, kname[k]);
@@ -173,6 +181,7 @@ int main(int argc, char **argv) {
   b.D = xmalloc(m9);
   b.flags = xmalloc(nf);
   b.C = xmalloc(m9);
+  b.Bc = xmalloc(m9);
   b.b = xmalloc(sizeof(double) * 3 * nv);
   if ((st = lam_domain_new(c, &b.dom, b.A, NULL)) < 0) die(c, st, "domain");
   /* inputs in order: K = encode, (q, S) = polar, three levels of H */
@@ -185,6 +194,7 @@ int main(int argc, char **argv) {
   }
   run(c, &b, K_COMPOSE3);
   run(c, &b, K_DEFORM);
+  run(c, &b, K_DEFORM_DIV);
 
   printf("bench_levels: icosphere level %d, %d triangles, %d thread%s, device %s\n", level,
          b.nf, threads, threads > 1 ? "s" : "", lam_ctx_cl_device_name(cl));
@@ -205,9 +215,9 @@ int main(int argc, char **argv) {
     const char *name;
     int k[4];
   } pipe[] = {
-      {"pipeline a=1", {K_MASK_MUL1, K_DEFORM, K_DIVERGENCE, -1}},
-      {"pipeline cached", {K_WEIGHT_MUL, K_DEFORM, K_DIVERGENCE, -1}},
-      {"pipeline 1st", {K_POLAR, K_WEIGHT_MUL, K_DEFORM, K_DIVERGENCE}},
+      {"pipeline a=1", {K_MASK_MUL1, K_DEFORM_DIV, K_CORNER_SUM, -1}},
+      {"pipeline cached", {K_WEIGHT_MUL, K_DEFORM_DIV, K_CORNER_SUM, -1}},
+      {"pipeline 1st", {K_POLAR, K_WEIGHT_MUL, K_DEFORM_DIV, K_CORNER_SUM}},
       {"former pipeline", {K_POLAR_WEIGHT, K_COMPOSE1, K_DEFORM, K_DIVERGENCE}},
   };
   for (int p = 0; p < 4; p++) {
@@ -221,10 +231,9 @@ int main(int argc, char **argv) {
   double p3c = 3 * tc[K_POLAR_WEIGHT] + tc[K_COMPOSE3] + tc[K_DEFORM];
   double p3l = 3 * tl[K_POLAR_WEIGHT] + tl[K_COMPOSE3] + tl[K_DEFORM];
   printf("%-20s %12.1f %12.1f %10.2f\n", "former, 3 levels", p3c, p3l, p3c / p3l);
-  printf("%-20s %12.1f %12.1f %10.2f\n", "a=1, 3 levels", tc[K_MASK_MUL3] + tc[K_DEFORM] +
-         tc[K_DIVERGENCE], tl[K_MASK_MUL3] + tl[K_DEFORM] + tl[K_DIVERGENCE],
-         (tc[K_MASK_MUL3] + tc[K_DEFORM] + tc[K_DIVERGENCE]) /
-             (tl[K_MASK_MUL3] + tl[K_DEFORM] + tl[K_DIVERGENCE]));
+  double a3c = tc[K_MASK_MUL3] + tc[K_DEFORM_DIV] + tc[K_CORNER_SUM];
+  double a3l = tl[K_MASK_MUL3] + tl[K_DEFORM_DIV] + tl[K_CORNER_SUM];
+  printf("%-20s %12.1f %12.1f %10.2f\n", "a=1, 3 levels", a3c, a3l, a3c / a3l);
 
   lam_mesh_free(b.A);
   lam_mesh_free(b.B);
@@ -232,7 +241,7 @@ int main(int argc, char **argv) {
   free(b.g.area); free(b.g.normal); free(b.g.grad); free(b.g.frame); free(b.g.cot);
   free(b.g.g); free(b.g.flags);
   free(b.K); free(b.q); free(b.S); free(b.H); free(b.Kc); free(b.W); free(b.Qp); free(b.D);
-  free(b.flags); free(b.C); free(b.b);
+  free(b.flags); free(b.C); free(b.Bc); free(b.b);
   lam_domain_free(b.dom);
   lam_ctx_free(cl);
   lam_ctx_free(c);

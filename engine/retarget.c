@@ -65,7 +65,8 @@ struct lam_retarget {
   int32_t kc_flipped;
   /* solve workspace, kept between solves (re-faulting multi-MB arrays in
    * every solve costs about as much as the kernels that fill them) */
-  double *W, *Wd;             /* #F by 9: field, pulled back (domain `target`) */
+  double *W, *Wd;             /* #F by 9: field (domain `source`: its divergence
+                                 terms), pulled back (domain `target`) */
   double *b;                  /* #V by 3: divergence */
   double *spos;               /* stack pins by 3: their positions */
   double *pos;                /* target pins by 3 (domain `target`) */
@@ -352,7 +353,9 @@ static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, doubl
   int tdom = r->opts.domain == LAM_RETARGET_TARGET;
   double *W = r->W, *Wd = r->Wd, *b = r->b, *spos = r->spos, *pos = r->pos;
   LAM_TRY(st = composite(ctx, r, o, cs));
-  LAM_TRY(st = lam__stack_field(ctx, s, o, r->Kc, W, spos, cs));
+  /* the source domain's solve takes the field as divergence terms (W is
+   * needed only to be pulled back) */
+  LAM_TRY(st = lam__stack_field(ctx, s, o, r->Kc, tdom ? W : NULL, tdom ? NULL : W, spos, cs));
   if (!tdom) {
     int had = s->solver != NULL;
     LAM_TRY(st = lam__stack_solve(ctx, s, &r->so, W, spos, b, X, cs));

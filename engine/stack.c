@@ -48,6 +48,8 @@
  */
 #include "stack_priv.h"
 #include "stack_ops.h"
+#include "domain_priv.h"
+#include "kernels/kernels.h"
 #include "kernels/levels.h"
 
 #include <math.h>
@@ -896,7 +898,8 @@ int lam__stack_composite(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opt
 }
 
 int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
-                     const double *Kc_in, double *W, double *pos, lam_compose_stats *cs) {
+                     const double *Kc_in, double *W, double *B, double *pos,
+                     lam_compose_stats *cs) {
   int st = LAM_OK;
   const lam_mesh *m = s->base;
   const lam_domain *d = s->domain;
@@ -938,8 +941,8 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
   t0 = lam__now_ms();
   lam__deform_in in = {
       nv, P,   nf, m->F, lam_domain_normals(d), lam_domain_frames(d), lam_domain_gradients(d),
-      Kc_in, mode};
-  lam__deform_out dout = {W, NULL, NULL, flags};
+      Kc_in, mode, d->g};
+  lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   for (int32_t f = 0; f < nf; f++)
     cs->flipped += (flags[f] & LAM_LV_FLIPPED) != 0;
@@ -990,8 +993,8 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       memcpy(sg + 9 * (size_t)i, g0 + 9 * f, 9 * sizeof(double));
       memcpy(sK + 9 * (size_t)i, ident9, sizeof ident9);
     }
-    lam__deform_in rin = {nv, P, nu, subF, sn, sQ, sg, sK, mode};
-    lam__deform_out rout = {sW, sQp, sD, NULL};
+    lam__deform_in rin = {nv, P, nu, subF, sn, sQ, sg, sK, mode, NULL};
+    lam__deform_out rout = {sW, sQp, sD, NULL, NULL};
     LAM_TRY(st = lam__k_deform(ctx, &rin, &rout, NULL));
     Qp = sQp;
     Dp = sD;
@@ -1037,30 +1040,31 @@ int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts, 
   lam_compose_stats cs = {0};
   if (!s) return LAM_ERROR(ctx, LAM_EINVAL, "stack is NULL");
   if (!X) return LAM_ERROR(ctx, LAM_EINVAL, "output array is NULL");
-  double *W = lam__alloc(ctx, (size_t)s->base->nf, 9 * sizeof(double), "target field");
+  double *B = lam__alloc(ctx, (size_t)s->base->nf, 9 * sizeof(double), "divergence terms");
   double *b = lam__alloc(ctx, (size_t)s->base->nv, 3 * sizeof(double), "divergence");
   double *pos = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "pin positions");
-  if (!W || !b || !pos) {
+  if (!B || !b || !pos) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
-  LAM_TRY(st = lam__stack_field(ctx, s, opts, NULL, W, pos, &cs));
-  LAM_TRY(st = lam__stack_solve(ctx, s, opts ? opts->solver : NULL, W, pos, b, X, &cs));
+  LAM_TRY(st = lam__stack_field(ctx, s, opts, NULL, NULL, B, pos, &cs));
+  LAM_TRY(st = lam__stack_solve(ctx, s, opts ? opts->solver : NULL, B, pos, b, X, &cs));
 
 cleanup:
   if (stats) *stats = cs;
-  free(W);
+  free(B);
   free(b);
   free(pos);
   return st;
 }
 
-int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *W,
+int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *B,
                      const double *pos, double *b, double *X, lam_compose_stats *cs) {
   int st = LAM_OK;
   const lam_domain *d = s->domain;
   double t0 = lam__now_ms();
-  LAM_TRY(st = lam_domain_divergence(ctx, d, W, b));
+  LAM_TRY(st = lam__k_corner_sum(ctx, d->mesh->nv, d->mesh->nf, d->topo->vt_off, d->topo->vt,
+                                 B, b));
   cs->divergence_ms = lam__now_ms() - t0;
 
   if (!s->solver) {

@@ -70,21 +70,25 @@ int lam__stack_init_domain(lam_ctx *ctx, lam_stack *s);
 /* Appends room for one more level; returns its index or a negative code. */
 int lam__stack_grow(lam_ctx *ctx, lam_stack *s);
 
-/* The first half of lam_stack_compose: the target field W (#F by 9, on the
- * stack's domain; DESIGN §5 when opts->base is a deformed base) and the
- * positions of the stack's pins (#pins by 3, DESIGN §3), without the solve.
+/* The first half of lam_stack_compose: the target field (DESIGN §5 when
+ * opts->base is a deformed base) on the stack's domain and the positions of
+ * the stack's pins (#pins by 3, DESIGN §3), without the solve. The field
+ * goes to exactly one of W (#F by 9) and B, its divergence's corner terms
+ * (#F by 9, lam__deform_out), which is what lam__stack_solve takes.
  * Kc (#F by 9, nullable): the composite transforms of the levels taking
  * part, as lam__stack_composite gives them; NULL = composed here (then
  * compose_ms and the polar flips are added to *cs). Fills deform_ms and adds
- * the deform flips. Shared with engine/retarget.c, which solves the same
- * field elsewhere and keeps Kc between targets. */
+ * the deform flips. Shared with engine/retarget.c, which keeps Kc between
+ * targets and, on the target's domain, pulls W back. */
 int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
-                     const double *Kc, double *W, double *pos, lam_compose_stats *cs);
-/* The second half of lam_stack_compose: divergence of W into b (#V by 3,
- * scratch), the stack's factor made if it has none (sopts, NULL: defaults
- * with reuse on), one 3-column solve into X with the pins at pos. Fills
- * divergence_ms, factor_ms (when made), solve_ms and residual of *cs. */
-int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *W,
+                     const double *Kc, double *W, double *B, double *pos,
+                     lam_compose_stats *cs);
+/* The second half of lam_stack_compose: the divergence b (#V by 3, scratch)
+ * summed from the corner terms B, the stack's factor made if it has none
+ * (sopts, NULL: defaults with reuse on), one 3-column solve into X with the
+ * pins at pos. Fills divergence_ms, factor_ms (when made), solve_ms and
+ * residual of *cs. */
+int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *B,
                      const double *pos, double *b, double *X, lam_compose_stats *cs);
 /* Kc (#F by 9) = the composite transforms of the levels taking part
  * (opts->use, else the enabled levels); *nflipped = polar flips met. */

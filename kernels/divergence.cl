@@ -25,3 +25,20 @@ __kernel void lam_divergence(__global const int *restrict vt_off, __global const
   }
   lam_v3_store(lam_v3_make(sx, sy, sz), b, v);
 }
+
+/* The same sum from the corner terms B[e] = W_f g_{f,c} (3-vectors, e =
+ * 3f+c; levels.cl's lam_lv_deform_div): each term is the dot above, added
+ * in the same order, so b is bitwise lam_divergence's. */
+__kernel void lam_corner_sum(__global const int *restrict vt_off, __global const int *restrict vt,
+                             __global const double *restrict B, __global double *restrict b) {
+  size_t v = get_global_id(0);
+  double sx = 0.0, sy = 0.0, sz = 0.0;
+  int end = vt_off[v + 1];
+  for (int i = vt_off[v]; i < end; i++) {
+    lam_v3 t = lam_v3_load(B, (uint)vt[i]);
+    sx += t.x;
+    sy += t.y;
+    sz += t.z;
+  }
+  lam_v3_store(lam_v3_make(sx, sy, sz), b, v);
+}

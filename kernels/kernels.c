@@ -47,3 +47,16 @@ int lam__k_divergence(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *vt_of
                     LAM__OUT(b, sizeof(double) * 3 * (size_t)nv)};
   return lam__cl_launch(ctx, "lam_divergence", (size_t)nv, a, (int)(sizeof a / sizeof a[0]));
 }
+
+int lam__k_corner_sum(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *vt_off,
+                      const int32_t *vt, const double *B, double *b) {
+  if (ctx->opts.device == LAM_DEVICE_C) {
+    lam__ref_corner_sum(nv, vt_off, vt, B, b, ctx->threads);
+    return LAM_OK;
+  }
+  lam__clarg a[] = {LAM__IN(vt_off, sizeof(int32_t) * ((size_t)nv + 1)),
+                    LAM__IN(vt, sizeof(int32_t) * (size_t)vt_off[nv]),
+                    LAM__IN(B, sizeof(double) * 9 * (size_t)nf),
+                    LAM__OUT(b, sizeof(double) * 3 * (size_t)nv)};
+  return lam__cl_launch(ctx, "lam_corner_sum", (size_t)nv, a, (int)(sizeof a / sizeof a[0]));
+}

@@ -55,4 +55,12 @@ void lam__ref_divergence(int32_t nv, int32_t nf, const int32_t *vt_off,
                          const int32_t *vt, const double *g, const double *W,
                          double *b, int threads);
 
+/* The same divergence from its corner terms B[3f+c] = W_f g_{f,c} (#F by 9,
+ * as lam__k_deform writes them): b_v = sum of B[e] over v's incidence
+ * entries e in vt order, bitwise equal to lam__k_divergence of W. */
+int lam__k_corner_sum(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *vt_off,
+                      const int32_t *vt, const double *B, double *b);
+void lam__ref_corner_sum(int32_t nv, const int32_t *vt_off, const int32_t *vt,
+                         const double *B, double *b, int threads);
+
 #endif

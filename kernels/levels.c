@@ -307,7 +307,8 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
                   const lam__deform_out *out, int32_t *nflagged) {
   int st = check_nf(ctx, in->nf);
   if (st) return st;
-  assert(in->P && in->F && in->n && in->Q0 && in->grad && in->K && out->W);
+  assert(in->P && in->F && in->n && in->Q0 && in->grad && in->K);
+  assert(!out->W != !out->B && (!out->B || (in->g && !out->Qp && !out->D)));
   if (in->mode < LAM_DEFORM_AREA || in->mode > LAM_DEFORM_LINEAR)
     return LAM_ERROR(ctx, LAM_EINVAL, "deforming-factor mode %d is not area (0), none (1) "
                      "or linear (2)", in->mode);
@@ -326,11 +327,14 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
       LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
       LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
       LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9), LAM__IN(in->K, m9),
-      LAM__SCALAR(&mode), LAM__OUT(out->W, m9)};
+      LAM__SCALAR(&mode), out->B ? LAM__IN(in->g, m9) : LAM__OUT(out->W, m9)};
   int na = 8;
   double *extra = NULL; /* Q' or D when only the other one is wanted */
   const char *kname = "lam_lv_deform";
-  if (out->Qp || out->D) {
+  if (out->B) {
+    kname = "lam_lv_deform_div";
+    a[na++] = LAM__OUT(out->B, m9);
+  } else if (out->Qp || out->D) {
     kname = "lam_lv_deform_pin";
     if (!out->Qp || !out->D) {
       extra = lam__alloc(ctx, n, 9 * sizeof(double), "deform scratch");

@@ -16,12 +16,15 @@
  * Hence each work-item runs an explicit loop over LAM_LV_CHUNK consecutive
  * triangles, which LLVM's loop vectorizer (run before SLP) turns into 8-wide
  * AVX-512 code across triangles; global size = ceil(n / CHUNK). For that the
- * loop body is plain scalars and structs of scalars (private arrays become
- * memory), fixed-count loops are unrolled, branches are ternary selects (the
- * has_ flags are the same for every triangle), no store is conditional (one
- * keeps the vectorizer out: deform has two kernels instead of want_ flags),
- * and atan2/sin/cos are polynomial (PoCL's are calls the vectorizer cannot
- * widen), the same as the twins'. compose and mask_mul keep their loop over
+ * loop body is plain scalars and structs of scalars, fixed-count loops are
+ * unrolled, branches are ternary selects (the has_ flags are the same for
+ * every triangle), no store is conditional (one keeps the vectorizer out:
+ * deform has a kernel per output set instead of want_ flags), and
+ * atan2/sin/cos are polynomial (PoCL's are calls the vectorizer cannot
+ * widen), the same as the twins'. The loop reads and writes the #F by k
+ * arrays through private rows (lam_lv_chunk_in/out below), not directly:
+ * directly they become gathers and scatters, which cost weight*C half its
+ * time (measured 68 -> 33 ns per triangle) and polar+weight a third. compose and mask_mul keep their loop over
  * a run-time number of levels innermost and stay scalar, one work-item per
  * triangle (bound by memory traffic; vectorized, their #F by 9 loads become
  * interleave shuffles that cost more than the products).
@@ -33,15 +36,6 @@
 #define LAM_LV_NSWEEPS 5
 #define LAM_LV_NNEAR3 1e-2
 #define LAM_LV_NCHUNK 8
-/* the triangles [CHUNK gid, min(CHUNK (gid + 1), n)) of this work-item,
- * one 8-wide vector iteration (AVX-512 lanes; LLVM would pick 4-wide ymm:
- * measured 1.5-1.8x slower on the polar kernel, which is bound by the
- * latency of its sqrt/div chain) */
-#define LAM_LV_CHUNK_LOOP(i, n)                                          \
-  size_t i##_lo = get_global_id(0) * LAM_LV_NCHUNK;                      \
-  size_t i##_hi = min(i##_lo + LAM_LV_NCHUNK, (size_t)(n));              \
-  _Pragma("clang loop vectorize_width(8) interleave_count(1)")           \
-  for (size_t i = i##_lo; i < i##_hi; i++)
 /* every helper inlined: one call left in a kernel keeps it scalar ("call
  * instruction cannot be vectorized"), and LLVM's inliner gives up on the
  * fused polar+weight kernel without this */
@@ -131,6 +125,194 @@ LAM_LV_FN lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
   return R;
 }
 
+/* ---- a work-item's chunk through private memory ------------------------
+ * The chunk loop would read a #F by k array as p[k i + e]: for k > 1 the
+ * loop vectorizer makes that a gather (a scatter for stores), which on
+ * these machines costs more than the arithmetic of weight*C. So a chunk's
+ * rows go through a private array T[e * CHUNK + j] (entry e of the chunk's
+ * triangle j), which the loop reads with unit stride: a full chunk of a #F
+ * by 9 array is 9 contiguous vector loads and a shuffle network (triangle
+ * j's entries 0..7 sit in rows j and j+1 of the 72 doubles, an 8x8
+ * transpose follows, entry 8 is lane j of row j+1), and the reverse for
+ * stores; other widths and the last, partial chunk are copied entry by
+ * entry (the partial chunk padded with zeros, its extra lanes computed and
+ * dropped). The loads of a chunk come in one burst before its arithmetic,
+ * so each full #F by 9 load also prefetches the chunk LAM_LV_PREFETCH
+ * work-items ahead (the work-items of a group run in order): deform 46 ->
+ * 40 ns per triangle on 82 k triangles (2: the same, 8 and 16: worse). */
+#define LAM_LV_SHUF __builtin_shufflevector
+#ifndef LAM_LV_PREFETCH
+#define LAM_LV_PREFETCH 4
+#endif
+/* an entry-by-entry copy: kept scalar (vectorized, it becomes scatters into
+ * the private rows) */
+#define LAM_LV_SCALAR _Pragma("clang loop vectorize(disable)")
+LAM_LV_FN void lam_lv_transpose8(double8 *v) {
+  double8 t0 = LAM_LV_SHUF(v[0], v[1], 0, 8, 2, 10, 4, 12, 6, 14);
+  double8 t1 = LAM_LV_SHUF(v[0], v[1], 1, 9, 3, 11, 5, 13, 7, 15);
+  double8 t2 = LAM_LV_SHUF(v[2], v[3], 0, 8, 2, 10, 4, 12, 6, 14);
+  double8 t3 = LAM_LV_SHUF(v[2], v[3], 1, 9, 3, 11, 5, 13, 7, 15);
+  double8 t4 = LAM_LV_SHUF(v[4], v[5], 0, 8, 2, 10, 4, 12, 6, 14);
+  double8 t5 = LAM_LV_SHUF(v[4], v[5], 1, 9, 3, 11, 5, 13, 7, 15);
+  double8 t6 = LAM_LV_SHUF(v[6], v[7], 0, 8, 2, 10, 4, 12, 6, 14);
+  double8 t7 = LAM_LV_SHUF(v[6], v[7], 1, 9, 3, 11, 5, 13, 7, 15);
+  double8 s0 = LAM_LV_SHUF(t0, t2, 0, 1, 8, 9, 4, 5, 12, 13);
+  double8 s2 = LAM_LV_SHUF(t0, t2, 2, 3, 10, 11, 6, 7, 14, 15);
+  double8 s1 = LAM_LV_SHUF(t1, t3, 0, 1, 8, 9, 4, 5, 12, 13);
+  double8 s3 = LAM_LV_SHUF(t1, t3, 2, 3, 10, 11, 6, 7, 14, 15);
+  double8 s4 = LAM_LV_SHUF(t4, t6, 0, 1, 8, 9, 4, 5, 12, 13);
+  double8 s6 = LAM_LV_SHUF(t4, t6, 2, 3, 10, 11, 6, 7, 14, 15);
+  double8 s5 = LAM_LV_SHUF(t5, t7, 0, 1, 8, 9, 4, 5, 12, 13);
+  double8 s7 = LAM_LV_SHUF(t5, t7, 2, 3, 10, 11, 6, 7, 14, 15);
+  v[0] = LAM_LV_SHUF(s0, s4, 0, 1, 2, 3, 8, 9, 10, 11);
+  v[4] = LAM_LV_SHUF(s0, s4, 4, 5, 6, 7, 12, 13, 14, 15);
+  v[1] = LAM_LV_SHUF(s1, s5, 0, 1, 2, 3, 8, 9, 10, 11);
+  v[5] = LAM_LV_SHUF(s1, s5, 4, 5, 6, 7, 12, 13, 14, 15);
+  v[2] = LAM_LV_SHUF(s2, s6, 0, 1, 2, 3, 8, 9, 10, 11);
+  v[6] = LAM_LV_SHUF(s2, s6, 4, 5, 6, 7, 12, 13, 14, 15);
+  v[3] = LAM_LV_SHUF(s3, s7, 0, 1, 2, 3, 8, 9, 10, 11);
+  v[7] = LAM_LV_SHUF(s3, s7, 4, 5, 6, 7, 12, 13, 14, 15);
+}
+
+/* T[e * 8 + j] = p[k (lo + j) + e] for the chunk at lo, k entries per
+ * triangle (k = 9: the shuffle network on a full chunk) */
+LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t lo, size_t n,
+                               double *T) {
+  if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
+    __global const double *b = p + 9 * lo;
+    double8 u[9], v[8];
+    for (int r = 0; r < 9; r++) __builtin_prefetch(b + 72 * LAM_LV_PREFETCH + 8 * r);
+    for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
+    v[0] = u[0];
+    v[1] = LAM_LV_SHUF(u[1], u[2], 1, 2, 3, 4, 5, 6, 7, 8);
+    v[2] = LAM_LV_SHUF(u[2], u[3], 2, 3, 4, 5, 6, 7, 8, 9);
+    v[3] = LAM_LV_SHUF(u[3], u[4], 3, 4, 5, 6, 7, 8, 9, 10);
+    v[4] = LAM_LV_SHUF(u[4], u[5], 4, 5, 6, 7, 8, 9, 10, 11);
+    v[5] = LAM_LV_SHUF(u[5], u[6], 5, 6, 7, 8, 9, 10, 11, 12);
+    v[6] = LAM_LV_SHUF(u[6], u[7], 6, 7, 8, 9, 10, 11, 12, 13);
+    v[7] = LAM_LV_SHUF(u[7], u[8], 7, 8, 9, 10, 11, 12, 13, 14);
+    lam_lv_transpose8(v);
+    for (int e = 0; e < 8; e++) vstore8(v[e], e, T);
+    /* entry 8 of triangle j: lane j of u[j + 1] */
+    double8 c = u[1];
+    c = LAM_LV_SHUF(c, u[2], 0, 9, 2, 3, 4, 5, 6, 7);
+    c = LAM_LV_SHUF(c, u[3], 0, 1, 10, 3, 4, 5, 6, 7);
+    c = LAM_LV_SHUF(c, u[4], 0, 1, 2, 11, 4, 5, 6, 7);
+    c = LAM_LV_SHUF(c, u[5], 0, 1, 2, 3, 12, 5, 6, 7);
+    c = LAM_LV_SHUF(c, u[6], 0, 1, 2, 3, 4, 13, 6, 7);
+    c = LAM_LV_SHUF(c, u[7], 0, 1, 2, 3, 4, 5, 14, 7);
+    c = LAM_LV_SHUF(c, u[8], 0, 1, 2, 3, 4, 5, 6, 15);
+    vstore8(c, 8, T);
+    return;
+  }
+  LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
+    for (int e = 0; e < k; e++)
+      T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0.0;
+}
+
+/* p[k (lo + j) + e] = T[e * 8 + j] for the chunk's triangles below n */
+LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
+                                __global double *restrict p) {
+  if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
+    __global double *b = p + 9 * lo;
+    double8 v[8];
+    for (int e = 0; e < 8; e++) v[e] = vload8(e, T);
+    double8 c = vload8(8, T);
+    lam_lv_transpose8(v); /* v[j]: entries 0..7 of triangle j */
+    /* row r of the 72 doubles: the tail of triangle r-1 (entry 8 from c)
+     * and the head of triangle r */
+    vstore8(v[0], 0, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[0], v[1], 8, 8, 9, 10, 11, 12, 13, 14), c,
+                        8, 1, 2, 3, 4, 5, 6, 7), 1, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[1], v[2], 7, 9, 8, 9, 10, 11, 12, 13), c,
+                        0, 9, 2, 3, 4, 5, 6, 7), 2, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[2], v[3], 6, 7, 9, 8, 9, 10, 11, 12), c,
+                        0, 1, 10, 3, 4, 5, 6, 7), 3, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[3], v[4], 5, 6, 7, 9, 8, 9, 10, 11), c,
+                        0, 1, 2, 11, 4, 5, 6, 7), 4, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[4], v[5], 4, 5, 6, 7, 9, 8, 9, 10), c,
+                        0, 1, 2, 3, 12, 5, 6, 7), 5, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[5], v[6], 3, 4, 5, 6, 7, 9, 8, 9), c,
+                        0, 1, 2, 3, 4, 13, 6, 7), 6, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[6], v[7], 2, 3, 4, 5, 6, 7, 9, 8), c,
+                        0, 1, 2, 3, 4, 5, 14, 7), 7, b);
+    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[7], v[7], 1, 2, 3, 4, 5, 6, 7, 0), c,
+                        0, 1, 2, 3, 4, 5, 6, 15), 8, b);
+    return;
+  }
+  LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
+    if (lo + j < n)
+      for (int e = 0; e < k; e++) p[(size_t)k * (lo + j) + e] = T[e * LAM_LV_NCHUNK + j];
+}
+
+/* T[e * 8 + j] = p[k (lo + j) + e] for an int array (F: vertex numbers;
+ * the padding 0 is a vertex of every mesh) */
+LAM_LV_FN void lam_lv_chunk_in_int(__global const int *restrict p, int k, size_t lo, size_t n,
+                                   int *T) {
+  LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
+    for (int e = 0; e < k; e++)
+      T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0;
+}
+/* per-triangle weight and mask of the chunk: a_t or the scalar a, mask
+ * (nonzero = 1) or all 1 (the absent arrays are one-element dummies) */
+LAM_LV_FN void lam_lv_chunk_weights(double a, __global const double *restrict a_t, int has_at,
+                                    __global const uchar *restrict mask, int has_mask,
+                                    size_t lo, size_t n, double *Ta, int *Tm) {
+  for (int j = 0; j < LAM_LV_NCHUNK; j++) {
+    size_t i = min(lo + j, n - 1);
+    Ta[j] = has_at ? a_t[has_at ? i : 0] : a;
+    Tm[j] = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
+  }
+}
+LAM_LV_FN void lam_lv_chunk_flags(const uchar *T, size_t lo, size_t n,
+                                  __global uchar *restrict flags) {
+  for (int j = 0; j < LAM_LV_NCHUNK; j++)
+    if (lo + j < n) flags[lo + j] = T[j];
+}
+
+/* the chunk's rows of T as a 3x3 / quaternion (j: the loop's lane) */
+LAM_LV_FN lam_lv_m3 lam_lv_m3_get(const double *T, int j) {
+  lam_lv_m3 m = {T[j],      T[8 + j],  T[16 + j], T[24 + j], T[32 + j],
+                 T[40 + j], T[48 + j], T[56 + j], T[64 + j]};
+  return m;
+}
+LAM_LV_FN void lam_lv_m3_put(lam_lv_m3 m, double *T, int j) {
+  T[j] = m.m00;
+  T[8 + j] = m.m01;
+  T[16 + j] = m.m02;
+  T[24 + j] = m.m10;
+  T[32 + j] = m.m11;
+  T[40 + j] = m.m12;
+  T[48 + j] = m.m20;
+  T[56 + j] = m.m21;
+  T[64 + j] = m.m22;
+}
+LAM_LV_FN lam_lv_q lam_lv_q_get(const double *T, int j) {
+  lam_lv_q q = {T[j], T[8 + j], T[16 + j], T[24 + j]};
+  return q;
+}
+LAM_LV_FN void lam_lv_q_put(lam_lv_q q, double *T, int j) {
+  T[j] = q.w;
+  T[8 + j] = q.x;
+  T[16 + j] = q.y;
+  T[24 + j] = q.z;
+}
+LAM_LV_FN lam_lv_v3 lam_lv_v3_get(const double *T, int j) {
+  lam_lv_v3 v = {T[j], T[8 + j], T[16 + j]};
+  return v;
+}
+/* this work-item's chunk: triangles [lo, min(lo + CHUNK, n)) */
+#define LAM_LV_CHUNK_START(lo, n)                     \
+  size_t lo = get_global_id(0) * LAM_LV_NCHUNK;       \
+  if (lo >= (size_t)(n)) return; /* rounded-up launch */
+/* the chunk loop over private rows: j = 0..CHUNK-1, one 8-wide vector
+ * iteration (AVX-512 lanes; LLVM would pick 4-wide ymm: measured 1.5-1.8x
+ * slower on the polar kernel, which is bound by the latency of its sqrt/div
+ * chain) */
+#define LAM_LV_LANES(j) \
+  _Pragma("clang loop vectorize_width(8) interleave_count(1)") \
+  for (int j = 0; j < LAM_LV_NCHUNK; j++)
+
 /* ---- polynomial atan2 / sincos (the twins' atan2p / sincos_p) ------------ */
 
 #define LAM_LV_AT0 3.33333333333329318027e-01
@@ -213,8 +395,14 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
                             __global const int *restrict F, __global const double *restrict Q0,
                             const double eps, __global double *restrict K,
                             __global uchar *restrict flags, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    size_t t0 = (size_t)F[3 * i], t1 = (size_t)F[3 * i + 1], t2 = (size_t)F[3 * i + 2];
+  LAM_LV_CHUNK_START(lo, n);
+  int TF[24];
+  double TQ[72], TK[72];
+  uchar Tf[8];
+  lam_lv_chunk_in_int(F, 3, lo, n, TF);
+  lam_lv_chunk_in(Q0, 9, lo, n, TQ);
+  LAM_LV_LANES(j) {
+    size_t t0 = (size_t)TF[j], t1 = (size_t)TF[8 + j], t2 = (size_t)TF[16 + j];
     lam_lv_v3 a0 = lam_lv_v3_load(A, t0), a1 = lam_lv_v3_load(A, t1), a2 = lam_lv_v3_load(A, t2);
     lam_lv_v3 b0 = lam_lv_v3_load(B, t0), b1 = lam_lv_v3_load(B, t1), b2 = lam_lv_v3_load(B, t2);
     lam_lv_v3 ea1 = lam_lv_sub(a1, a0), ea2 = lam_lv_sub(a2, a0), ea3 = lam_lv_sub(a2, a1);
@@ -231,11 +419,13 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
     lam_lv_m3 H = {LAM_LV_HE(x, x), LAM_LV_HE(x, y), LAM_LV_HE(x, z),
                    LAM_LV_HE(y, x), LAM_LV_HE(y, y), LAM_LV_HE(y, z),
                    LAM_LV_HE(z, x), LAM_LV_HE(z, y), LAM_LV_HE(z, z)};
-    lam_lv_m3 Q = lam_lv_m3_load(Q0, i);
+    lam_lv_m3 Q = lam_lv_m3_get(TQ, j);
     lam_lv_m3 Kt = lam_lv_m3_mul(lam_lv_m3_multn(Q, H), Q);
-    lam_lv_m3_store(lam_lv_m3_pick(ok, Kt, lam_lv_m3_ident()), K, i);
-    flags[i] = (uchar)(ok ? 0u : LAM_LV_DEGENERATE);
+    lam_lv_m3_put(lam_lv_m3_pick(ok, Kt, lam_lv_m3_ident()), TK, j);
+    Tf[j] = (uchar)(ok ? 0u : LAM_LV_DEGENERATE);
   }
+  lam_lv_chunk_out(TK, 9, lo, n, K);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
 /* ---- polar: Horn's 4x4 matrix, closed form (Jacobi sweeps as fallback) --- */
@@ -616,38 +806,41 @@ LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *n
   return lam_lv_polar_finish(p, 1.0, K, S);
 }
 
-LAM_LV_FN void lam_lv_q_store(lam_lv_q v, __global double *restrict p, size_t i) {
-  p[4 * i] = v.w;
-  p[4 * i + 1] = v.x;
-  p[4 * i + 2] = v.y;
-  p[4 * i + 3] = v.z;
-}
-
 /* polar flags of one triangle: LAM_LV_NEAR3 asks the host for the redo */
 #define LAM_LV_POLAR_FLAGS(fl, n3) (uchar)((fl ? LAM_LV_FLIPPED : 0u) | (n3 ? LAM_LV_NEAR3 : 0u))
 
 __kernel void lam_lv_polar(__global const double *restrict K, __global double *restrict q,
                            __global double *restrict S, __global uchar *restrict flags, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
+  LAM_LV_CHUNK_START(lo, n);
+  double TK[72], Tq[32], TS[72];
+  uchar Tf[8];
+  lam_lv_chunk_in(K, 9, lo, n, TK);
+  LAM_LV_LANES(j) {
     lam_lv_m3 Sp;
     int fl, n3;
-    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl, &n3);
-    lam_lv_q_store(qp, q, i);
-    lam_lv_m3_store(Sp, S, i);
-    flags[i] = LAM_LV_POLAR_FLAGS(fl, n3);
+    lam_lv_q_put(lam_lv_polar_one(lam_lv_m3_get(TK, j), &Sp, &fl, &n3), Tq, j);
+    lam_lv_m3_put(Sp, TS, j);
+    Tf[j] = LAM_LV_POLAR_FLAGS(fl, n3);
   }
+  lam_lv_chunk_out(Tq, 4, lo, n, q);
+  lam_lv_chunk_out(TS, 9, lo, n, S);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
 /* the Jacobi polar of every triangle (the host's redo of LAM_LV_NEAR3 ones) */
 __kernel void lam_lv_polar_jacobi(__global const double *restrict K, __global double *restrict q,
                                   __global double *restrict S, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
+  LAM_LV_CHUNK_START(lo, n);
+  double TK[72], Tq[32], TS[72];
+  lam_lv_chunk_in(K, 9, lo, n, TK);
+  LAM_LV_LANES(j) {
     lam_lv_m3 Sp;
     int fl;
-    lam_lv_q qp = lam_lv_polar_jacobi_one(lam_lv_m3_load(K, i), &Sp, &fl);
-    lam_lv_q_store(qp, q, i);
-    lam_lv_m3_store(Sp, S, i);
+    lam_lv_q_put(lam_lv_polar_jacobi_one(lam_lv_m3_get(TK, j), &Sp, &fl), Tq, j);
+    lam_lv_m3_put(Sp, TS, j);
   }
+  lam_lv_chunk_out(Tq, 4, lo, n, q);
+  lam_lv_chunk_out(TS, 9, lo, n, S);
 }
 
 /* ---- weight: H = delta R^a ((1-a) I + a S) + (1 - delta) I --------------- */
@@ -673,13 +866,18 @@ __kernel void lam_lv_weight(__global const double *restrict q, __global const do
                             const double a, __global const double *restrict a_t, const int has_at,
                             const int invert, __global const uchar *restrict mask,
                             const int has_mask, __global double *restrict H, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    lam_lv_q qp = {q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]};
-    /* the dummy arrays of absent inputs have one element: index 0 */
-    double ai = has_at ? a_t[has_at ? i : 0] : a;
-    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
-    lam_lv_m3_store(lam_lv_weight_one(qp, lam_lv_m3_load(S, i), ai, invert != 0, delta), H, i);
+  LAM_LV_CHUNK_START(lo, n);
+  double Tq[32], TS[72], TH[72], Ta[8];
+  int Tm[8];
+  lam_lv_chunk_in(q, 4, lo, n, Tq);
+  lam_lv_chunk_in(S, 9, lo, n, TS);
+  lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
+  LAM_LV_LANES(j) {
+    lam_lv_m3 H = lam_lv_weight_one(lam_lv_q_get(Tq, j), lam_lv_m3_get(TS, j), Ta[j],
+                                    invert != 0, Tm[j]);
+    lam_lv_m3_put(H, TH, j);
   }
+  lam_lv_chunk_out(TH, 9, lo, n, H);
 }
 
 __kernel void lam_lv_polar_weight(__global const double *restrict K, const double a,
@@ -687,15 +885,21 @@ __kernel void lam_lv_polar_weight(__global const double *restrict K, const doubl
                                   const int invert, __global const uchar *restrict mask,
                                   const int has_mask, __global double *restrict H,
                                   __global uchar *restrict flags, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
+  LAM_LV_CHUNK_START(lo, n);
+  double TK[72], TH[72], Ta[8];
+  int Tm[8];
+  uchar Tf[8];
+  lam_lv_chunk_in(K, 9, lo, n, TK);
+  lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
+  LAM_LV_LANES(j) {
     lam_lv_m3 Sp;
     int fl, n3;
-    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_load(K, i), &Sp, &fl, &n3);
-    double ai = has_at ? a_t[has_at ? i : 0] : a;
-    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
-    lam_lv_m3_store(lam_lv_weight_one(qp, Sp, ai, invert != 0, delta), H, i);
-    flags[i] = LAM_LV_POLAR_FLAGS(fl, n3);
+    lam_lv_q qp = lam_lv_polar_one(lam_lv_m3_get(TK, j), &Sp, &fl, &n3);
+    lam_lv_m3_put(lam_lv_weight_one(qp, Sp, Ta[j], invert != 0, Tm[j]), TH, j);
+    Tf[j] = LAM_LV_POLAR_FLAGS(fl, n3);
   }
+  lam_lv_chunk_out(TH, 9, lo, n, H);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
 /* C <- H C in place: the weight kernel fused with one step of compose (the
@@ -705,13 +909,19 @@ __kernel void lam_lv_weight_mul(__global const double *restrict q, __global cons
                                 const int has_at, const int invert,
                                 __global const uchar *restrict mask, const int has_mask,
                                 __global double *restrict C, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    lam_lv_q qp = {q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]};
-    double ai = has_at ? a_t[has_at ? i : 0] : a;
-    int delta = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
-    lam_lv_m3 H = lam_lv_weight_one(qp, lam_lv_m3_load(S, i), ai, invert != 0, delta);
-    lam_lv_m3_store(lam_lv_m3_mul(H, lam_lv_m3_load(C, i)), C, i);
+  LAM_LV_CHUNK_START(lo, n);
+  double Tq[32], TS[72], TC[72], Ta[8];
+  int Tm[8];
+  lam_lv_chunk_in(q, 4, lo, n, Tq);
+  lam_lv_chunk_in(S, 9, lo, n, TS);
+  lam_lv_chunk_in(C, 9, lo, n, TC);
+  lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
+  LAM_LV_LANES(j) {
+    lam_lv_m3 H = lam_lv_weight_one(lam_lv_q_get(Tq, j), lam_lv_m3_get(TS, j), Ta[j],
+                                    invert != 0, Tm[j]);
+    lam_lv_m3_put(lam_lv_m3_mul(H, lam_lv_m3_get(TC, j)), TC, j);
   }
+  lam_lv_chunk_out(TC, 9, lo, n, C);
 }
 
 /* C <- H_{nk-1} ... H_0 C, H_l = delta_l K_l + (1 - delta_l) I, nk <= 4:
@@ -764,16 +974,33 @@ typedef struct lam_lv_deform_res {
   uint flags;
 } lam_lv_deform_res;
 
-LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(
-    __global const double *restrict Pp, __global const int *restrict F,
-    __global const double *restrict nrm, __global const double *restrict Q0g,
-    __global const double *restrict grad, __global const double *restrict Kg, int mode,
-    size_t i) {
-  lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)F[3 * i]);
-  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)F[3 * i + 1]);
-  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)F[3 * i + 2]);
-  lam_lv_v3 n = lam_lv_v3_load(nrm, i);
-  lam_lv_m3 Q0 = lam_lv_m3_load(Q0g, i), g = lam_lv_m3_load(grad, i), K = lam_lv_m3_load(Kg, i);
+/* the chunk's inputs of deform, rows in private memory */
+typedef struct lam_lv_deform_chunk {
+  int F[24];
+  double n[24], Q0[72], grad[72], K[72];
+} lam_lv_deform_chunk;
+
+LAM_LV_FN void lam_lv_deform_load(__global const int *restrict F,
+                                  __global const double *restrict nrm,
+                                  __global const double *restrict Q0g,
+                                  __global const double *restrict grad,
+                                  __global const double *restrict Kg, size_t lo, size_t n,
+                                  lam_lv_deform_chunk *c) {
+  lam_lv_chunk_in_int(F, 3, lo, n, c->F);
+  lam_lv_chunk_in(nrm, 3, lo, n, c->n);
+  lam_lv_chunk_in(Q0g, 9, lo, n, c->Q0);
+  lam_lv_chunk_in(grad, 9, lo, n, c->grad);
+  lam_lv_chunk_in(Kg, 9, lo, n, c->K);
+}
+
+LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp,
+                                              const lam_lv_deform_chunk *ch, int mode, int j) {
+  lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
+  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[8 + j]);
+  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[16 + j]);
+  lam_lv_v3 n = lam_lv_v3_get(ch->n, j);
+  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j), g = lam_lv_m3_get(ch->grad, j),
+            K = lam_lv_m3_get(ch->K, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
   lam_lv_v3 N = lam_lv_cross(d1, d2);
   double tA = sqrt(lam_lv_dot(N, N));
@@ -837,11 +1064,50 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
                             __global const double *restrict grad, __global const double *restrict Kg,
                             const int mode, __global double *restrict W,
                             __global uchar *restrict flags, const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, F, nrm, Q0g, grad, Kg, mode, i);
-    lam_lv_m3_store(o.W, W, i);
-    flags[i] = (uchar)o.flags;
+  LAM_LV_CHUNK_START(lo, n);
+  lam_lv_deform_chunk ch;
+  double TW[72];
+  uchar Tf[8];
+  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  LAM_LV_LANES(j) {
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
+    lam_lv_m3_put(o.W, TW, j);
+    Tf[j] = (uchar)o.flags;
   }
+  lam_lv_chunk_out(TW, 9, lo, n, W);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
+}
+
+/* The corner terms B[3i+c] = W g_c of the divergence (g: the domain's
+ * divergence rows; lam_lv_dot is the divergence kernel's order) and flags:
+ * the rebuild's field without W. */
+__kernel void lam_lv_deform_div(__global const double *restrict Pp, __global const int *restrict F,
+                                __global const double *restrict nrm,
+                                __global const double *restrict Q0g,
+                                __global const double *restrict grad,
+                                __global const double *restrict Kg, const int mode,
+                                __global const double *restrict gdiv, __global double *restrict B,
+                                __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_START(lo, n);
+  lam_lv_deform_chunk ch;
+  double Tg[72], TB[72];
+  uchar Tf[8];
+  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
+  LAM_LV_LANES(j) {
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
+    lam_lv_m3 g = lam_lv_m3_get(Tg, j);
+    lam_lv_v3 w0 = {o.W.m00, o.W.m01, o.W.m02}, w1 = {o.W.m10, o.W.m11, o.W.m12},
+              w2 = {o.W.m20, o.W.m21, o.W.m22};
+    lam_lv_v3 g0 = {g.m00, g.m01, g.m02}, g1 = {g.m10, g.m11, g.m12}, g2 = {g.m20, g.m21, g.m22};
+    lam_lv_m3 Bt = {lam_lv_dot(w0, g0), lam_lv_dot(w1, g0), lam_lv_dot(w2, g0),
+                    lam_lv_dot(w0, g1), lam_lv_dot(w1, g1), lam_lv_dot(w2, g1),
+                    lam_lv_dot(w0, g2), lam_lv_dot(w1, g2), lam_lv_dot(w2, g2)};
+    lam_lv_m3_put(Bt, TB, j);
+    Tf[j] = (uchar)o.flags;
+  }
+  lam_lv_chunk_out(TB, 9, lo, n, B);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
 /* W, Q', D and flags (pin offsets too). Two kernels rather than stores
@@ -854,11 +1120,20 @@ __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global con
                                 __global double *restrict W, __global double *restrict Qpg,
                                 __global double *restrict Dg, __global uchar *restrict flags,
                                 const int n) {
-  LAM_LV_CHUNK_LOOP(i, n) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, F, nrm, Q0g, grad, Kg, mode, i);
-    lam_lv_m3_store(o.W, W, i);
-    lam_lv_m3_store(o.Q, Qpg, i);
-    lam_lv_m3_store(o.D, Dg, i);
-    flags[i] = (uchar)o.flags;
+  LAM_LV_CHUNK_START(lo, n);
+  lam_lv_deform_chunk ch;
+  double TW[72], TQ[72], TD[72];
+  uchar Tf[8];
+  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  LAM_LV_LANES(j) {
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
+    lam_lv_m3_put(o.W, TW, j);
+    lam_lv_m3_put(o.Q, TQ, j);
+    lam_lv_m3_put(o.D, TD, j);
+    Tf[j] = (uchar)o.flags;
   }
+  lam_lv_chunk_out(TW, 9, lo, n, W);
+  lam_lv_chunk_out(TQ, 9, lo, n, Qpg);
+  lam_lv_chunk_out(TD, 9, lo, n, Dg);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
 }

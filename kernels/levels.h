@@ -170,7 +170,13 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
  * P' (R then turns n by about pi): a flip is not visible per triangle.
  * A zero-area deformed triangle is marked LAM_LV_DEGENERATE (n' := n,
  * t' := Q0's t, s = 0), and det A <= 0 from rounding on a near-zero area
- * LAM_LV_FLIPPED; *nflagged counts triangles with any flag. */
+ * LAM_LV_FLIPPED; *nflagged counts triangles with any flag.
+ * The rebuild asks for the divergence's corner terms B instead of W:
+ * B[3f+c] = W_f g_{f,c} (3-vectors, g the domain's divergence rows), which
+ * lam__k_corner_sum (kernels.h) adds per vertex into the divergence of W,
+ * bitwise. W never goes to memory then: the per-vertex pass reads 24 bytes
+ * per corner instead of a whole W and g row (measured: divergence 27-57 ns
+ * per triangle, corner sum 7-19, on icospheres of 82 k - 1.3 M triangles). */
 typedef struct lam__deform_in {
   int32_t nv;
   const double *P;      /* #V by 3: deformed base P' */
@@ -182,13 +188,16 @@ typedef struct lam__deform_in {
   const double *K;      /* #F by 9: composite detail, base frame */
   int mode;             /* lam_deform_mode: LAM_DEFORM_AREA (0, s =
                            sqrt|det G|), _NONE (1, s = 1), _LINEAR (2) */
+  const double *g;      /* #F by 9: domain divergence rows; only with B */
 } lam__deform_in;
 
 typedef struct lam__deform_out {
-  double *W;            /* #F by 9, required */
+  double *W;            /* #F by 9; exactly one of W and B */
   double *Qp;           /* #F by 9: Q' = R Q0, nullable */
   double *D;            /* #F by 9: pin-offset factor D, nullable */
   uint8_t *flags;       /* #F, nullable */
+  double *B;            /* #F by 9: corner terms W_f g_{f,c} (needs in->g;
+                           not with Qp or D) */
 } lam__deform_out;
 
 int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,

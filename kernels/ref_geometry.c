@@ -149,3 +149,16 @@ void lam__ref_divergence(int32_t nv, int32_t nf, const int32_t *vt_off,
     b[3 * (size_t)v + 2] = s[2];
   }
 }
+
+void lam__ref_corner_sum(int32_t nv, const int32_t *vt_off, const int32_t *vt,
+                         const double *B, double *b, int threads) {
+#pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
+  for (int32_t v = 0; v < nv; v++) {
+    double s[3] = {0, 0, 0};
+    for (int32_t i = vt_off[v]; i < vt_off[v + 1]; i++) {
+      const double *t = B + 3 * (size_t)vt[i];
+      for (int r = 0; r < 3; r++) s[r] += t[r];
+    }
+    for (int r = 0; r < 3; r++) b[3 * (size_t)v + r] = s[r];
+  }
+}

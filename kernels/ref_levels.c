@@ -725,8 +725,15 @@ int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
     num_threads(threads > 0 ? threads : 1)
   for (int32_t f = 0; f < in->nf; f++) {
     size_t i = (size_t)f;
-    double Qp[9], D[9];
-    uint8_t fl = deform_one(in, i, out->W + 9 * i, Qp, D);
+    double Qp[9], D[9], Wl[9];
+    double *W = out->W ? out->W + 9 * i : Wl;
+    uint8_t fl = deform_one(in, i, W, Qp, D);
+    if (out->B) /* the divergence's dot products, in its order */
+      for (int c = 0; c < 3; c++) {
+        const double *gc = in->g + 9 * i + 3 * c;
+        for (int r = 0; r < 3; r++)
+          out->B[9 * i + 3 * c + r] = W[3 * r] * gc[0] + W[3 * r + 1] * gc[1] + W[3 * r + 2] * gc[2];
+      }
     if (out->Qp)
       for (int e = 0; e < 9; e++) out->Qp[9 * i + e] = Qp[e];
     if (out->D)

@@ -1,5 +1,6 @@
 /* test_k_divergence.c — the lam_divergence kernel: equal to its C twin to
- * 1e-12 relative on generated and CGAL meshes; and on its own terms: the b_v
+ * 1e-12 relative on generated and CGAL meshes, and bitwise to the sum of its
+ * corner terms (lam_corner_sum) on both devices; and on its own terms: the b_v
  * sum to zero, dropped triangles contribute nothing, vertices on no triangle
  * get 0, and div(J(P)) is the cotangent Laplacian of the positions (computed
  * here from angles), which vanishes inside a flat grid. */
@@ -47,6 +48,24 @@ static void test_agreement(void **state) {
       }
     for (int r = 0; r < 3; r++)
       assert_true(fabs(s[r]) <= 1e-12 * fmax(mag, 1e-300));
+    /* split in two (corner terms B[3f+c] = W_f g_{f,c}, then their sum per
+     * vertex) it is the same divergence bitwise, on both devices */
+    double *B = malloc(sizeof(double) * 9 * nf), *bs = malloc(sizeof(double) * 3 * nv);
+    assert_non_null(B);
+    assert_non_null(bs);
+    for (size_t f = 0; f < nf; f++)
+      for (int c = 0; c < 3; c++)
+        for (int r = 0; r < 3; r++) {
+          const double *w = W + 9 * f + 3 * r, *gc = G->o.g + 9 * f + 3 * c;
+          B[9 * f + 3 * c + r] = w[0] * gc[0] + w[1] * gc[1] + w[2] * gc[2];
+        }
+    for (int d = 0; d < 2; d++) {
+      lam_ctx *ctx = kf_ctx(d ? LAM_DEVICE_CL : LAM_DEVICE_C);
+      assert_int_equal(lam__k_corner_sum(ctx, m->nv, m->nf, off, vt, B, bs), LAM_OK);
+      assert_memory_equal(bs, d ? a : b, sizeof(double) * 3 * nv);
+    }
+    free(B);
+    free(bs);
     /* dropped triangles have g = 0: changing their W changes nothing */
     int changed = 0;
     for (size_t f = 0; f < nf; f++)

@@ -316,10 +316,10 @@ static void test_agree_deform(void **state) {
   for (int b = 0; b < 3; b++)
     for (int mode = 0; mode < 3; mode++) {
       lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
-                           K, mode};
+                           K, mode, x->g.g};
       int32_t cnt[2];
       for (int d = 0; d < 2; d++) {
-        lam__deform_out o = {out[d][0], out[d][1], out[d][2], fl[d]};
+        lam__deform_out o = {out[d][0], out[d][1], out[d][2], fl[d], NULL};
         assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &o, &cnt[d]), LAM_OK);
       }
       check("deform W", out[1][0], out[0][0], 9 * nf);
@@ -328,9 +328,23 @@ static void test_agree_deform(void **state) {
       check_flags("deform", fl[1], fl[0], nf, cnt[1], cnt[0]);
       if (b == 2) assert_true(cnt[0] >= 1);
       /* W alone (no Q', D, flags) is the same W */
-      lam__deform_out o1 = {out[1][1], NULL, NULL, NULL};
+      lam__deform_out o1 = {out[1][1], NULL, NULL, NULL, NULL};
       assert_int_equal(lam__k_deform(x->cl, &in, &o1, NULL), LAM_OK);
       assert_true(fx_maxabs(out[1][1], out[1][0], 9 * nf) == 0);
+      /* the divergence's corner terms instead of W: the twin's, and W_f
+       * g_{f,c} in the divergence's order, bitwise */
+      for (int d = 0; d < 2; d++) {
+        lam__deform_out ob = {NULL, NULL, NULL, fl[d], out[d][1]};
+        assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &ob, NULL), LAM_OK);
+      }
+      assert_memory_equal(out[1][1], out[0][1], sizeof(double) * 9 * nf);
+      for (size_t f = 0; f < nf; f++)
+        for (int c = 0; c < 3; c++)
+          for (int r = 0; r < 3; r++) {
+            const double *w = out[0][0] + 9 * f + 3 * r, *gc = x->g.g + 9 * f + 3 * c;
+            double t = w[0] * gc[0] + w[1] * gc[1] + w[2] * gc[2];
+            assert_true(memcmp(&t, &out[0][1][9 * f + 3 * c + r], sizeof t) == 0);
+          }
     }
   for (int d = 0; d < 2; d++) {
     for (int k = 0; k < 3; k++) free(out[d][k]);
