@@ -10,10 +10,11 @@
  * the best of --reps runs after one warm-up (the machines are shared: the
  * best run is the one least disturbed), and their speed ratio. The
  * rebuild pipeline per level of detail, as engine/stack.c runs it, is
- *   weighting fused with the product (weight*C; the level's polar comes
- *   from its cache after the first compose, polar too on that one; a
- *   level of weight 1 needs neither: mask*C) -> deform, writing the
- *   divergence's corner terms B -> their sum per vertex,
+ *   a=1:    mask*C (no polar, no weighting) -> deform, writing the
+ *           divergence's corner terms B -> their sum per vertex;
+ *   cached: the weighting and product fused into that deform (the level's
+ *           polar from its cache) -> the sum;
+ *   1st:    the same after the polar (the first compose of the level),
  * each line against the target of 60 ns/triangle on one thread. The former
  * pipeline (polar+weight -> compose -> deform (W) -> divergence of W) is kept
  * for comparison.
@@ -59,21 +60,25 @@ typedef struct bench {
 } bench;
 
 enum { K_ENCODE, K_POLAR, K_WEIGHT, K_POLAR_WEIGHT, K_COMPOSE1, K_COMPOSE3, K_WEIGHT_MUL,
-       K_MASK_MUL1, K_MASK_MUL3, K_DEFORM, K_DEFORM_ALL, K_DEFORM_DIV, K_DIVERGENCE,
+       K_MASK_MUL1, K_MASK_MUL3, K_DEFORM, K_DEFORM_ALL, K_DEFORM_DIV, K_DEFORM_W, K_DIVERGENCE,
        K_CORNER_SUM, K_COUNT };
 static const char *kname[K_COUNT] = {"encode",         "polar (q, S)",  "weight (q, S -> H)",
                                      "polar+weight",   "compose 1 level", "compose 3 levels",
                                      "weight*C",       "mask*C 1 level", "mask*C 3 levels",
                                      "deform (W)",     "deform (W, Q', D)", "deform (B)",
+                                     "weight*C+deform (B)",
                                      "divergence (W)", "corner sum (B)"};
 
 static void run(lam_ctx *ctx, bench *b, int k) {
   int st = LAM_OK;
   lam__weight w = {0.8, NULL, 0, NULL};
   lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.normal, b->g.frame, b->g.grad,
-                       b->Kc, LAM_DEFORM_AREA, b->g.g};
-  lam__deform_out o = {k == K_DEFORM_DIV ? NULL : b->W, k == K_DEFORM_ALL ? b->Qp : NULL,
-                       k == K_DEFORM_ALL ? b->D : NULL, b->flags, k == K_DEFORM_DIV ? b->Bc : NULL};
+                       b->Kc, LAM_DEFORM_AREA, b->g.g, NULL};
+  int wantB = k == K_DEFORM_DIV || k == K_DEFORM_W;
+  lam__deform_level lev = {b->q, b->S, w};
+  if (k == K_DEFORM_W) in.lev = &lev; /* the weighting of weight*C fused in */
+  lam__deform_out o = {wantB ? NULL : b->W, k == K_DEFORM_ALL ? b->Qp : NULL,
+                       k == K_DEFORM_ALL ? b->D : NULL, b->flags, wantB ? b->Bc : NULL};
   switch (k) {
   case K_ENCODE:
     st = lam__k_encode(ctx, b->nv, b->A->V, b->B->V, b->nf, b->A->F, b->g.frame, 1e-8, b->K,
@@ -216,8 +221,8 @@ int main(int argc, char **argv) {
     int k[4];
   } pipe[] = {
       {"pipeline a=1", {K_MASK_MUL1, K_DEFORM_DIV, K_CORNER_SUM, -1}},
-      {"pipeline cached", {K_WEIGHT_MUL, K_DEFORM_DIV, K_CORNER_SUM, -1}},
-      {"pipeline 1st", {K_POLAR, K_WEIGHT_MUL, K_DEFORM_DIV, K_CORNER_SUM}},
+      {"pipeline cached", {K_DEFORM_W, K_CORNER_SUM, -1, -1}},
+      {"pipeline 1st", {K_POLAR, K_DEFORM_W, K_CORNER_SUM, -1}},
       {"former pipeline", {K_POLAR_WEIGHT, K_COMPOSE1, K_DEFORM, K_DIVERGENCE}},
   };
   for (int p = 0; p < 4; p++) {

@@ -185,7 +185,7 @@ int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail, co
                      NULL, &ndeg);
   if (st >= 0) {
     lam__deform_in in = {m->nv,    P ? P : m->V, m->nf, m->F,     d->normal,
-                         d->frame, d->grad,      K,     (int)mode, NULL};
+                         d->frame, d->grad,      K,     (int)mode, NULL, NULL};
     lam__deform_out o = {W, NULL, NULL, NULL, NULL};
     st = lam__k_deform(ctx, &in, &o, NULL);
   }

@@ -908,6 +908,8 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
   int mode = opts ? (int)opts->deform : (int)LAM_DEFORM_AREA;
   int *act = NULL, nact = 0;
   double *Kc = NULL;
+  lam__deform_level fused, *lev = NULL; /* the last level, weighted in deform */
+  void *own = NULL;                     /* its weighting's scratch */
   double *sub = NULL; /* reference-triangle deform: n, Q0, grad, K, W, Qp, D */
   int32_t *subF = NULL, *slot = NULL, *uniq = NULL;
   uint8_t *flags = NULL;
@@ -931,17 +933,32 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
 
   double t0 = lam__now_ms();
   if (!Kc_in) {
-    int32_t nfl = 0;
-    LAM_TRY(st = compose_levels(ctx, s, act, nact, Kc, &nfl));
+    /* a weighted last level (dense, stack order everywhere) is weighted and
+     * multiplied inside the deform kernel: the composite of the others
+     * never goes to memory twice */
+    int32_t nfl = 0, ncomp = nact;
+    lam__level *last = nact > 0 ? &s->lev[act[nact - 1]] : NULL;
+    int ranked = 0;
+    for (int k = 0; k < nact; k++)
+      ranked |= s->lev[act[k]].rank != NULL;
+    if (B && last && !ranked && !last->sparse && !level_unweighted(last)) {
+      LAM_TRY(st = level_polar(ctx, last, &fused.q, &fused.S, &nfl));
+      LAM_TRY(st = level_weighting(ctx, last, &fused.w, &own));
+      lev = &fused;
+      ncomp--;
+    }
+    if (ncomp > 0 || !lev) {
+      LAM_TRY(st = compose_levels(ctx, s, act, ncomp, Kc, &nfl));
+      Kc_in = Kc;
+    }
     cs->flipped += nfl;
     cs->compose_ms = lam__now_ms() - t0;
-    Kc_in = Kc;
   }
 
   t0 = lam__now_ms();
   lam__deform_in in = {
       nv, P,   nf, m->F, lam_domain_normals(d), lam_domain_frames(d), lam_domain_gradients(d),
-      Kc_in, mode, d->g};
+      Kc_in, mode, d->g, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   for (int32_t f = 0; f < nf; f++)
@@ -993,7 +1010,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       memcpy(sg + 9 * (size_t)i, g0 + 9 * f, 9 * sizeof(double));
       memcpy(sK + 9 * (size_t)i, ident9, sizeof ident9);
     }
-    lam__deform_in rin = {nv, P, nu, subF, sn, sQ, sg, sK, mode, NULL};
+    lam__deform_in rin = {nv, P, nu, subF, sn, sQ, sg, sK, mode, NULL, NULL};
     lam__deform_out rout = {sW, sQp, sD, NULL, NULL};
     LAM_TRY(st = lam__k_deform(ctx, &rin, &rout, NULL));
     Qp = sQp;
@@ -1026,6 +1043,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
 cleanup:
   free(act);
   free(Kc);
+  free(own);
   free(flags);
   free(sub);
   free(subF);

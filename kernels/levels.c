@@ -307,8 +307,9 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
                   const lam__deform_out *out, int32_t *nflagged) {
   int st = check_nf(ctx, in->nf);
   if (st) return st;
-  assert(in->P && in->F && in->n && in->Q0 && in->grad && in->K);
+  assert(in->P && in->F && in->n && in->Q0 && in->grad && (in->K || in->lev));
   assert(!out->W != !out->B && (!out->B || (in->g && !out->Qp && !out->D)));
+  assert(!in->lev || (out->B && in->lev->q && in->lev->S));
   if (in->mode < LAM_DEFORM_AREA || in->mode > LAM_DEFORM_LINEAR)
     return LAM_ERROR(ctx, LAM_EINVAL, "deforming-factor mode %d is not area (0), none (1) "
                      "or linear (2)", in->mode);
@@ -323,6 +324,28 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   uint8_t *scratch, *fl = flags_buf(ctx, out->flags, n, &scratch);
   if (!fl) return LAM_ENOMEM;
   int mode = in->mode, nf = in->nf;
+  if (in->lev) {
+    const lam__deform_level *lv = in->lev;
+    weight_args wa;
+    weight_args_init(&wa, &lv->w);
+    int has_C = in->K != NULL;
+    double dummy_C = 0;
+    lam__clarg b[] = {
+        LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
+        LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
+        LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9),
+        has_C ? LAM__IN(in->K, m9) : LAM__IN(&dummy_C, sizeof dummy_C), LAM__SCALAR(&has_C),
+        LAM__IN(lv->q, sizeof(double) * 4 * n), LAM__IN(lv->S, m9), LAM__SCALAR(&wa.a),
+        wa.has_at ? LAM__IN(lv->w.a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
+        LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
+        wa.has_mask ? LAM__IN(lv->w.mask, n) : LAM__IN(&wa.dummy_mask, 1),
+        LAM__SCALAR(&wa.has_mask), LAM__SCALAR(&mode), LAM__IN(in->g, m9),
+        LAM__OUT(out->B, m9), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
+    st = lam__cl_launch(ctx, "lam_lv_deform_div_w", chunks(n), b, NARGS(b));
+    if (st >= 0 && nflagged) *nflagged = count_flags(fl, n);
+    free(scratch);
+    return st;
+  }
   lam__clarg a[14] = {
       LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
       LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),

@@ -175,13 +175,16 @@ LAM_LV_FN void lam_lv_transpose8(double8 *v) {
 }
 
 /* T[e * 8 + j] = p[k (lo + j) + e] for the chunk at lo, k entries per
- * triangle (k = 9: the shuffle network on a full chunk) */
+ * triangle (k = 9: the shuffle network on a full chunk; for k = 3 and 4
+ * one measured no faster than the entry-by-entry copy) */
 LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t lo, size_t n,
                                double *T) {
+  /* k cache lines per chunk of 8 triangles */
+  for (int r = 0; r < k; r++)
+    __builtin_prefetch(p + (size_t)k * (lo + LAM_LV_NCHUNK * LAM_LV_PREFETCH) + 8 * r);
   if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
     __global const double *b = p + 9 * lo;
     double8 u[9], v[8];
-    for (int r = 0; r < 9; r++) __builtin_prefetch(b + 72 * LAM_LV_PREFETCH + 8 * r);
     for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
     v[0] = u[0];
     v[1] = LAM_LV_SHUF(u[1], u[2], 1, 2, 3, 4, 5, 6, 7, 8);
@@ -249,6 +252,8 @@ LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
  * the padding 0 is a vertex of every mesh) */
 LAM_LV_FN void lam_lv_chunk_in_int(__global const int *restrict p, int k, size_t lo, size_t n,
                                    int *T) {
+  for (int r = 0; r < k; r += 2)
+    __builtin_prefetch(p + (size_t)k * (lo + LAM_LV_NCHUNK * LAM_LV_PREFETCH) + 8 * r);
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     for (int e = 0; e < k; e++)
       T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0;
@@ -977,30 +982,28 @@ typedef struct lam_lv_deform_res {
 /* the chunk's inputs of deform, rows in private memory */
 typedef struct lam_lv_deform_chunk {
   int F[24];
-  double n[24], Q0[72], grad[72], K[72];
+  double n[24], Q0[72], grad[72];
 } lam_lv_deform_chunk;
 
 LAM_LV_FN void lam_lv_deform_load(__global const int *restrict F,
                                   __global const double *restrict nrm,
                                   __global const double *restrict Q0g,
-                                  __global const double *restrict grad,
-                                  __global const double *restrict Kg, size_t lo, size_t n,
+                                  __global const double *restrict grad, size_t lo, size_t n,
                                   lam_lv_deform_chunk *c) {
   lam_lv_chunk_in_int(F, 3, lo, n, c->F);
   lam_lv_chunk_in(nrm, 3, lo, n, c->n);
   lam_lv_chunk_in(Q0g, 9, lo, n, c->Q0);
   lam_lv_chunk_in(grad, 9, lo, n, c->grad);
-  lam_lv_chunk_in(Kg, 9, lo, n, c->K);
 }
 
 LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp,
-                                              const lam_lv_deform_chunk *ch, int mode, int j) {
+                                              const lam_lv_deform_chunk *ch, lam_lv_m3 K,
+                                              int mode, int j) {
   lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
   lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[8 + j]);
   lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[16 + j]);
   lam_lv_v3 n = lam_lv_v3_get(ch->n, j);
-  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j), g = lam_lv_m3_get(ch->grad, j),
-            K = lam_lv_m3_get(ch->K, j);
+  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j), g = lam_lv_m3_get(ch->grad, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
   lam_lv_v3 N = lam_lv_cross(d1, d2);
   double tA = sqrt(lam_lv_dot(N, N));
@@ -1066,11 +1069,12 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
                             __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TW[72];
+  double TK[72], TW[72];
   uchar Tf[8];
-  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
     lam_lv_m3_put(o.W, TW, j);
     Tf[j] = (uchar)o.flags;
   }
@@ -1078,9 +1082,18 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
   lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
-/* The corner terms B[3i+c] = W g_c of the divergence (g: the domain's
- * divergence rows; lam_lv_dot is the divergence kernel's order) and flags:
- * the rebuild's field without W. */
+/* B[3i+c] = W g_c: the divergence's corner terms of one triangle (g: its
+ * divergence rows; lam_lv_dot is the divergence kernel's order) */
+LAM_LV_FN lam_lv_m3 lam_lv_corner_terms(lam_lv_m3 W, lam_lv_m3 g) {
+  lam_lv_v3 w0 = {W.m00, W.m01, W.m02}, w1 = {W.m10, W.m11, W.m12}, w2 = {W.m20, W.m21, W.m22};
+  lam_lv_v3 g0 = {g.m00, g.m01, g.m02}, g1 = {g.m10, g.m11, g.m12}, g2 = {g.m20, g.m21, g.m22};
+  lam_lv_m3 B = {lam_lv_dot(w0, g0), lam_lv_dot(w1, g0), lam_lv_dot(w2, g0),
+                 lam_lv_dot(w0, g1), lam_lv_dot(w1, g1), lam_lv_dot(w2, g1),
+                 lam_lv_dot(w0, g2), lam_lv_dot(w1, g2), lam_lv_dot(w2, g2)};
+  return B;
+}
+
+/* The corner terms and flags: the rebuild's field without W. */
 __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global const int *restrict F,
                                 __global const double *restrict nrm,
                                 __global const double *restrict Q0g,
@@ -1090,20 +1103,58 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
                                 __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double Tg[72], TB[72];
+  double TK[72], Tg[72], TB[72];
   uchar Tf[8];
-  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_chunk_in(Kg, 9, lo, n, TK);
   lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
-    lam_lv_m3 g = lam_lv_m3_get(Tg, j);
-    lam_lv_v3 w0 = {o.W.m00, o.W.m01, o.W.m02}, w1 = {o.W.m10, o.W.m11, o.W.m12},
-              w2 = {o.W.m20, o.W.m21, o.W.m22};
-    lam_lv_v3 g0 = {g.m00, g.m01, g.m02}, g1 = {g.m10, g.m11, g.m12}, g2 = {g.m20, g.m21, g.m22};
-    lam_lv_m3 Bt = {lam_lv_dot(w0, g0), lam_lv_dot(w1, g0), lam_lv_dot(w2, g0),
-                    lam_lv_dot(w0, g1), lam_lv_dot(w1, g1), lam_lv_dot(w2, g1),
-                    lam_lv_dot(w0, g2), lam_lv_dot(w1, g2), lam_lv_dot(w2, g2)};
-    lam_lv_m3_put(Bt, TB, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
+    lam_lv_m3_put(lam_lv_corner_terms(o.W, lam_lv_m3_get(Tg, j)), TB, j);
+    Tf[j] = (uchar)o.flags;
+  }
+  lam_lv_chunk_out(TB, 9, lo, n, B);
+  lam_lv_chunk_flags(Tf, lo, n, flags);
+}
+
+/* The same with the last level's weighting fused in (the rebuild of a
+ * weighted level): K = H C, H = the weighting of (q, S) as lam_lv_weight_mul
+ * applies it, C the composite of the other levels (has_C = 0: I), so the
+ * composite never goes to memory. Bitwise lam_lv_weight_mul, then
+ * lam_lv_deform_div. */
+__kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global const int *restrict F,
+                                  __global const double *restrict nrm,
+                                  __global const double *restrict Q0g,
+                                  __global const double *restrict grad,
+                                  __global const double *restrict Cg, const int has_C,
+                                  __global const double *restrict q,
+                                  __global const double *restrict S, const double a,
+                                  __global const double *restrict a_t, const int has_at,
+                                  const int invert, __global const uchar *restrict mask,
+                                  const int has_mask, const int mode,
+                                  __global const double *restrict gdiv, __global double *restrict B,
+                                  __global uchar *restrict flags, const int n) {
+  LAM_LV_CHUNK_START(lo, n);
+  lam_lv_deform_chunk ch;
+  double TC[72], Tq[32], TS[72], Ta[8], Tg[72], TB[72];
+  int Tm[8];
+  uchar Tf[8];
+  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  if (has_C) {
+    lam_lv_chunk_in(Cg, 9, lo, n, TC);
+  } else {
+    for (int j = 0; j < LAM_LV_NCHUNK; j++) lam_lv_m3_put(lam_lv_m3_ident(), TC, j);
+  }
+  lam_lv_chunk_in(q, 4, lo, n, Tq);
+  lam_lv_chunk_in(S, 9, lo, n, TS);
+  lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
+  lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
+  LAM_LV_LANES(j) {
+    lam_lv_m3 H = lam_lv_weight_one(lam_lv_q_get(Tq, j), lam_lv_m3_get(TS, j), Ta[j],
+                                    invert != 0, Tm[j]);
+    lam_lv_m3 K = lam_lv_m3_mul(H, lam_lv_m3_get(TC, j));
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, K, mode, j);
+    lam_lv_m3_put(lam_lv_corner_terms(o.W, lam_lv_m3_get(Tg, j)), TB, j);
     Tf[j] = (uchar)o.flags;
   }
   lam_lv_chunk_out(TB, 9, lo, n, B);
@@ -1122,11 +1173,12 @@ __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global con
                                 const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TW[72], TQ[72], TD[72];
+  double TK[72], TW[72], TQ[72], TD[72];
   uchar Tf[8];
-  lam_lv_deform_load(F, nrm, Q0g, grad, Kg, lo, n, &ch);
+  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
     lam_lv_m3_put(o.W, TW, j);
     lam_lv_m3_put(o.Q, TQ, j);
     lam_lv_m3_put(o.D, TD, j);

@@ -177,6 +177,16 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
  * bitwise. W never goes to memory then: the per-vertex pass reads 24 bytes
  * per corner instead of a whole W and g row (measured: divergence 27-57 ns
  * per triangle, corner sum 7-19, on icospheres of 82 k - 1.3 M triangles). */
+/* A weighted level fused into deform (the rebuild's last level): the
+ * kernel's composite is then K = H C, H the weighting w of (q, S) as
+ * lam__k_weight_mul applies it and C = lam__deform_in.K (NULL: I), bitwise
+ * lam__k_weight_mul then lam__k_deform; C never goes to memory. Only with
+ * out->B. */
+typedef struct lam__deform_level {
+  const double *q, *S;  /* #F by 4, #F by 9: the level's polar */
+  lam__weight w;
+} lam__deform_level;
+
 typedef struct lam__deform_in {
   int32_t nv;
   const double *P;      /* #V by 3: deformed base P' */
@@ -185,10 +195,12 @@ typedef struct lam__deform_in {
   const double *n;      /* #F by 3: domain unit normals (0 = dropped) */
   const double *Q0;     /* #F by 9: domain frames */
   const double *grad;   /* #F by 9: domain hat gradients (rows) */
-  const double *K;      /* #F by 9: composite detail, base frame */
+  const double *K;      /* #F by 9: composite detail, base frame
+                           (with lev: the other levels', nullable) */
   int mode;             /* lam_deform_mode: LAM_DEFORM_AREA (0, s =
                            sqrt|det G|), _NONE (1, s = 1), _LINEAR (2) */
   const double *g;      /* #F by 9: domain divergence rows; only with B */
+  const lam__deform_level *lev; /* nullable */
 } lam__deform_in;
 
 typedef struct lam__deform_out {

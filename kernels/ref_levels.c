@@ -638,13 +638,12 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
 
 /* ---- deform ------------------------------------------------------------- */
 
-static uint8_t deform_one(const lam__deform_in *in, size_t i, double W[9],
+static uint8_t deform_one(const lam__deform_in *in, size_t i, const double *K, double W[9],
                           double Qp[9], double D[9]) {
   const int32_t *t = in->F + 3 * i;
   const double *p0 = in->P + 3 * (size_t)t[0], *p1 = in->P + 3 * (size_t)t[1],
                *p2 = in->P + 3 * (size_t)t[2];
-  const double *n = in->n + 3 * i, *Q0 = in->Q0 + 9 * i, *g = in->grad + 9 * i,
-               *K = in->K + 9 * i;
+  const double *n = in->n + 3 * i, *Q0 = in->Q0 + 9 * i, *g = in->grad + 9 * i;
   double d1[3], d2[3], N[3];
   sub3(d1, p1, p0);
   sub3(d2, p2, p0);
@@ -725,9 +724,22 @@ int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
     num_threads(threads > 0 ? threads : 1)
   for (int32_t f = 0; f < in->nf; f++) {
     size_t i = (size_t)f;
-    double Qp[9], D[9], Wl[9];
+    double Qp[9], D[9], Wl[9], Kl[9];
     double *W = out->W ? out->W + 9 * i : Wl;
-    uint8_t fl = deform_one(in, i, W, Qp, D);
+    const double *K = in->K ? in->K + 9 * i : NULL;
+    if (in->lev) { /* lam__ref_weight_mul's product, onto I without a composite */
+      const lam__weight *w = &in->lev->w;
+      double H[9], C[9];
+      if (K)
+        for (int e = 0; e < 9; e++) C[e] = K[e];
+      else
+        ident33(C);
+      weight_one(in->lev->q + 4 * i, in->lev->S + 9 * i, w->a_t ? w->a_t[i] : w->a,
+                 w->invert != 0, w->mask ? w->mask[i] != 0 : 1, H);
+      mul33(Kl, H, C);
+      K = Kl;
+    }
+    uint8_t fl = deform_one(in, i, K, W, Qp, D);
     if (out->B) /* the divergence's dot products, in its order */
       for (int c = 0; c < 3; c++) {
         const double *gc = in->g + 9 * i + 3 * c;

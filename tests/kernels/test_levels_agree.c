@@ -316,7 +316,7 @@ static void test_agree_deform(void **state) {
   for (int b = 0; b < 3; b++)
     for (int mode = 0; mode < 3; mode++) {
       lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
-                           K, mode, x->g.g};
+                           K, mode, x->g.g, NULL};
       int32_t cnt[2];
       for (int d = 0; d < 2; d++) {
         lam__deform_out o = {out[d][0], out[d][1], out[d][2], fl[d], NULL};
@@ -346,6 +346,39 @@ static void test_agree_deform(void **state) {
             assert_true(memcmp(&t, &out[0][1][9 * f + 3 * c + r], sizeof t) == 0);
           }
     }
+  /* a weighted level fused in (per-triangle weights past 1 and below 0, a
+   * mask, inverted; onto the composite K or onto I): bitwise weight_mul,
+   * then the corner terms, on either device */
+  double *q = malloc(sizeof(double) * 4 * nf), *S = malloc(sizeof(double) * 9 * nf);
+  double *at = malloc(sizeof(double) * nf), *C = malloc(sizeof(double) * 9 * nf);
+  uint8_t *mask = malloc(nf);
+  assert_int_equal(lam__k_polar(x->c, x->nf, Km, q, S, NULL, NULL), LAM_OK);
+  for (size_t f = 0; f < nf; f++) {
+    at[f] = -0.7 + 2.9 * (double)(f % 13) / 12.0;
+    mask[f] = f % 5 != 0;
+  }
+  for (int withC = 0; withC < 2; withC++) {
+    lam__deform_level lev = {q, S, {0.6, withC ? at : NULL, withC, withC ? mask : NULL}};
+    if (withC)
+      memcpy(C, K, sizeof(double) * 9 * nf);
+    else
+      for (size_t f = 0; f < nf; f++)
+        for (int e = 0; e < 9; e++) C[9 * f + e] = e % 4 == 0;
+    assert_int_equal(lam__k_weight_mul(x->c, x->nf, q, S, &lev.w, C), LAM_OK);
+    lam__deform_in in = {x->nv, x->Y, x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
+                         C, LAM_DEFORM_AREA, x->g.g, NULL};
+    lam__deform_out ob = {NULL, NULL, NULL, fl[0], out[0][0]};
+    assert_int_equal(lam__k_deform(x->c, &in, &ob, NULL), LAM_OK);
+    in.K = withC ? K : NULL;
+    in.lev = &lev;
+    for (int d = 0; d < 2; d++) {
+      lam__deform_out of = {NULL, NULL, NULL, fl[1], out[d][1]};
+      assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &of, NULL), LAM_OK);
+      assert_memory_equal(out[d][1], out[0][0], sizeof(double) * 9 * nf);
+      assert_memory_equal(fl[1], fl[0], nf);
+    }
+  }
+  free(q); free(S); free(at); free(C); free(mask);
   for (int d = 0; d < 2; d++) {
     for (int k = 0; k < 3; k++) free(out[d][k]);
     free(fl[d]);
