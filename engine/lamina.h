@@ -567,6 +567,9 @@ typedef struct lam_compose_opts {
 } lam_compose_opts;
 
 typedef struct lam_compose_stats {
+  /* compose_ms: the levels' product (a weighted last level is weighted
+   * inside deform and counts there); deform_ms: the field with its
+   * divergence terms; divergence_ms: their sum per vertex */
   double compose_ms, deform_ms, divergence_ms, solve_ms, factor_ms;
   double residual;
   int32_t flipped;      /* triangles with det <= 0 met in polar decompositions */

@@ -5,7 +5,11 @@
  *   compose -> deform -> divergence -> one 3-column back-substitution
  * with the Poisson factor the stack holds (made at the first compose and
  * reused by every later one: the domain is always the stack's base, also
- * when a deformed base P' is given, DESIGN §5).
+ * when a deformed base P' is given, DESIGN §5). For speed the kernels cut
+ * it differently: a weighted last level is weighted inside the deform
+ * kernel, which writes the divergence's per-corner terms instead of the
+ * field W, and the divergence is their sum per vertex (both bitwise the
+ * same as the plain steps; kernels/levels.h).
  *
  * Gauge (DESIGN §3). A Poisson solve fixes translation only through pins.
  *  - Pins are the base domain's default pins (lam_domain_pins): the lowest
@@ -947,7 +951,11 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       lev = &fused;
       ncomp--;
     }
-    if (ncomp > 0 || !lev) {
+    lam__level *one = ncomp == 1 ? &s->lev[act[0]] : NULL;
+    if (one && !one->sparse && !one->mask && !one->rank && level_unweighted(one)) {
+      Kc_in = one->K; /* the product of one plain level is the level */
+      nfl += level_nflip(ctx, one);
+    } else if (ncomp > 0 || !lev) {
       LAM_TRY(st = compose_levels(ctx, s, act, ncomp, Kc, &nfl));
       Kc_in = Kc;
     }
