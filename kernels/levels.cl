@@ -387,11 +387,6 @@ LAM_LV_FN lam_lv_sc lam_lv_sincos(double x) {
   return sc;
 }
 
-LAM_LV_FN double lam_lv_sinc_of(double x, double sinx) {
-  double r = sinx / (x != 0 ? x : 1.0);
-  return x != 0 ? r : 1.0;
-}
-
 /* ---- encode: K = Q0^T E_B E_A^-1 Q0 -------------------------------------- */
 
 #define LAM_LV_HE(r, c) (eb1.r * (r1.c * iA) + eb2.r * (r2.c * iA) + nB.r * nA.c)
@@ -857,8 +852,8 @@ LAM_LV_FN lam_lv_m3 lam_lv_weight_one(lam_lv_q q, lam_lv_m3 S, double a, int inv
   double vn = sqrt(x * x + y * y + z * z);
   double phi = lam_lv_atan2p(vn, w);
   double ap = a * phi;
-  lam_lv_sc sp = lam_lv_sincos(phi), sa = lam_lv_sincos(ap);
-  double f = a * lam_lv_sinc_of(ap, sa.s) / lam_lv_sinc_of(phi, sp.s);
+  lam_lv_sc sa = lam_lv_sincos(ap);
+  double f = vn > 0 ? sa.s / (vn > 0 ? vn : 1.0) : a; /* sin(a phi) / |v| (the twin's) */
   lam_lv_q qa = {sa.c, f * x, f * y, f * z};
   lam_lv_m3 Ra = lam_lv_quat_to_rot(qa);
   lam_lv_m3 B = {a * S.m00 + (1 - a), a * S.m01 + 0.0,     a * S.m02 + 0.0,

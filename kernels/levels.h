@@ -88,10 +88,11 @@ int32_t lam__ref_polar(int32_t nf, const double *K, double *q, double *S,
 /* ---- weight, invert, mask (DESIGN §4) -----------------------------------
  * From (q, S): invert => q -> conj(q) (R -> R^T), S unchanged; then
  * K^a = R^a ((1-a) I + a S), R^a the rotation by a*theta about R's axis
- * (quaternion power, a*sinc(a phi)/sinc(phi) with phi = theta/2: exact at
- * theta = 0, stable at theta = pi; q with w < 0 is taken as -q); H = delta
- * K^a + (1 - delta) I. atan2, sin, cos are branch-free polynomials (fdlibm's
- * coefficients; <= 3 ulp), accurate for |a theta| <= 1e8. */
+ * (quaternion power: q^a = (cos a phi, v sin(a phi) / |v|), phi = theta/2
+ * = atan2(|v|, w), a at |v| = 0: exact at theta = 0, stable at theta = pi;
+ * q with w < 0 is taken as -q); H = delta K^a + (1 - delta) I. atan2, sin,
+ * cos are branch-free polynomials (fdlibm's coefficients; <= 3 ulp),
+ * accurate for |a theta| <= 1e8. */
 typedef struct lam__weight {
   double a;             /* weight of every triangle when a_t is NULL */
   const double *a_t;    /* #F per-triangle weights, nullable */

@@ -60,11 +60,6 @@ static inline void mul33tn(double C[9], const double A[9], const double B[9]) {
 static inline void ident33(double M[9]) {
   for (int k = 0; k < 9; k++) M[k] = (k % 4 == 0) ? 1.0 : 0.0;
 }
-/* sin(x)/x from sinx = sin(x); 1 at 0 (x/0 is never formed) */
-static inline double sinc_of(double x, double sinx) {
-  double r = sinx / (x != 0 ? x : 1.0);
-  return x != 0 ? r : 1.0;
-}
 
 /* Branch-free atan2 and sincos with polynomial kernels (the coefficients of
  * fdlibm's atan, __kernel_sin, __kernel_cos), written out here and in
@@ -522,11 +517,11 @@ static void weight_one(const double q[4], const double S[9], double a, int inver
   double w = q[0] * sw, x = q[1] * sg, y = q[2] * sg, z = q[3] * sg;
   double vn = sqrt(x * x + y * y + z * z);
   double phi = atan2p(vn, w); /* theta / 2, in [0, pi/2] for w >= 0 */
-  double ap = a * phi, sp, cp, sa, ca;
-  sincos_p(phi, &sp, &cp);
+  double ap = a * phi, sa, ca;
   sincos_p(ap, &sa, &ca);
-  /* sin(a phi) / sin(phi) = a sinc(a phi) / sinc(phi): a at phi = 0 */
-  double f = a * sinc_of(ap, sa) / sinc_of(phi, sp);
+  /* sin(a phi) / sin(phi), sin(phi) = |v| (q is a unit quaternion): a at
+   * phi = 0; no cancellation at small phi (sin(a phi) ~ a |v|) */
+  double f = vn > 0 ? sa / (vn > 0 ? vn : 1.0) : a;
   double qa[4] = {ca, f * x, f * y, f * z};
   double Ra[9], B[9], Ka[9];
   quat_to_rot(Ra, qa);
