@@ -185,7 +185,7 @@ LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t 
   if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
     __global const double *b = p + 9 * lo;
     double8 u[9], v[8];
-    for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
+    _Pragma("unroll") for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
     v[0] = u[0];
     v[1] = LAM_LV_SHUF(u[1], u[2], 1, 2, 3, 4, 5, 6, 7, 8);
     v[2] = LAM_LV_SHUF(u[2], u[3], 2, 3, 4, 5, 6, 7, 8, 9);
@@ -195,7 +195,7 @@ LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t 
     v[6] = LAM_LV_SHUF(u[6], u[7], 6, 7, 8, 9, 10, 11, 12, 13);
     v[7] = LAM_LV_SHUF(u[7], u[8], 7, 8, 9, 10, 11, 12, 13, 14);
     lam_lv_transpose8(v);
-    for (int e = 0; e < 8; e++) vstore8(v[e], e, T);
+    _Pragma("unroll") for (int e = 0; e < 8; e++) vstore8(v[e], e, T);
     /* entry 8 of triangle j: lane j of u[j + 1] */
     double8 c = u[1];
     c = LAM_LV_SHUF(c, u[2], 0, 9, 2, 3, 4, 5, 6, 7);
@@ -206,6 +206,12 @@ LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t 
     c = LAM_LV_SHUF(c, u[7], 0, 1, 2, 3, 4, 5, 14, 7);
     c = LAM_LV_SHUF(c, u[8], 0, 1, 2, 3, 4, 5, 6, 15);
     vstore8(c, 8, T);
+    return;
+  }
+  if (lo + LAM_LV_NCHUNK <= n) { /* full: no bounds to check */
+    __global const double *b = p + (size_t)k * lo;
+    _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
+      _Pragma("unroll") for (int e = 0; e < k; e++) T[e * LAM_LV_NCHUNK + j] = b[k * j + e];
     return;
   }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
@@ -243,6 +249,12 @@ LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
                         0, 1, 2, 3, 4, 5, 6, 15), 8, b);
     return;
   }
+  if (lo + LAM_LV_NCHUNK <= n) {
+    __global double *b = p + (size_t)k * lo;
+    _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
+      _Pragma("unroll") for (int e = 0; e < k; e++) b[k * j + e] = T[e * LAM_LV_NCHUNK + j];
+    return;
+  }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     if (lo + j < n)
       for (int e = 0; e < k; e++) p[(size_t)k * (lo + j) + e] = T[e * LAM_LV_NCHUNK + j];
@@ -254,6 +266,12 @@ LAM_LV_FN void lam_lv_chunk_in_int(__global const int *restrict p, int k, size_t
                                    int *T) {
   for (int r = 0; r < k; r += 2)
     __builtin_prefetch(p + (size_t)k * (lo + LAM_LV_NCHUNK * LAM_LV_PREFETCH) + 8 * r);
+  if (lo + LAM_LV_NCHUNK <= n) {
+    __global const int *b = p + (size_t)k * lo;
+    _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
+      _Pragma("unroll") for (int e = 0; e < k; e++) T[e * LAM_LV_NCHUNK + j] = b[k * j + e];
+    return;
+  }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     for (int e = 0; e < k; e++)
       T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0;
@@ -263,14 +281,19 @@ LAM_LV_FN void lam_lv_chunk_in_int(__global const int *restrict p, int k, size_t
 LAM_LV_FN void lam_lv_chunk_weights(double a, __global const double *restrict a_t, int has_at,
                                     __global const uchar *restrict mask, int has_mask,
                                     size_t lo, size_t n, double *Ta, int *Tm) {
-  for (int j = 0; j < LAM_LV_NCHUNK; j++) {
-    size_t i = min(lo + j, n - 1);
+  size_t last = lo + LAM_LV_NCHUNK <= n ? LAM_LV_NCHUNK - 1 : n - 1 - lo;
+  _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++) {
+    size_t i = lo + min((size_t)j, last);
     Ta[j] = has_at ? a_t[has_at ? i : 0] : a;
     Tm[j] = has_mask ? mask[has_mask ? i : 0] != 0 : 1;
   }
 }
 LAM_LV_FN void lam_lv_chunk_flags(const uchar *T, size_t lo, size_t n,
                                   __global uchar *restrict flags) {
+  if (lo + LAM_LV_NCHUNK <= n) {
+    _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++) flags[lo + j] = T[j];
+    return;
+  }
   for (int j = 0; j < LAM_LV_NCHUNK; j++)
     if (lo + j < n) flags[lo + j] = T[j];
 }

@@ -151,7 +151,7 @@ static void test_agree_polar(void **state) {
   agree *x = *state;
   if (!x) skip();
   double *Km = mesh_levels(x);
-  int nr = 60000;
+  int nr = 60005; /* not a multiple of LAM_LV_CHUNK: a partial last chunk */
   double *Kr = random_K(nr, 43);
   const double *sets[2] = {Km, Kr};
   const int sizes[2] = {2 * x->nf, nr};
@@ -177,7 +177,7 @@ static void test_agree_weight(void **state) {
   agree *x = *state;
   if (!x) skip();
   double *Km = mesh_levels(x);
-  int nr = 30000;
+  int nr = 30003;
   double *Kr = random_K(nr, 47);
   const double *sets[2] = {Km, Kr};
   const int sizes[2] = {2 * x->nf, nr};
@@ -240,7 +240,7 @@ static void test_agree_compose(void **state) {
 static void test_agree_weight_mul(void **state) {
   agree *x = *state;
   if (!x) skip();
-  int nr = 30000;
+  int nr = 30001;
   size_t n = (size_t)nr;
   double *K = random_K(nr, 61), *C0 = random_K(nr, 67);
   double *q = malloc(sizeof(double) * 4 * n), *S = malloc(sizeof(double) * 9 * n);
@@ -371,11 +371,18 @@ static void test_agree_deform(void **state) {
     assert_int_equal(lam__k_deform(x->c, &in, &ob, NULL), LAM_OK);
     in.K = withC ? K : NULL;
     in.lev = &lev;
-    for (int d = 0; d < 2; d++) {
-      lam__deform_out of = {NULL, NULL, NULL, fl[1], out[d][1]};
-      assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &of, NULL), LAM_OK);
-      assert_memory_equal(out[d][1], out[0][0], sizeof(double) * 9 * nf);
-      assert_memory_equal(fl[1], fl[0], nf);
+    /* all triangles, then a prefix that ends in a partial chunk */
+    for (int part = 0; part < 2; part++) {
+      size_t m = part ? nf - 5 : nf;
+      in.nf = (int32_t)m;
+      for (int d = 0; d < 2; d++) {
+        memset(out[d][1], 0, sizeof(double) * 9 * nf);
+        lam__deform_out of = {NULL, NULL, NULL, fl[1], out[d][1]};
+        assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &of, NULL), LAM_OK);
+        assert_memory_equal(out[d][1], out[0][0], sizeof(double) * 9 * m);
+        assert_memory_equal(fl[1], fl[0], m);
+        for (size_t e = 9 * m; e < 9 * nf; e++) assert_true(out[d][1][e] == 0);
+      }
     }
   }
   free(q); free(S); free(at); free(C); free(mask);
