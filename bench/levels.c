@@ -215,7 +215,7 @@ int main(int argc, char **argv) {
     printf("%-20s %12.1f %12.1f %10.2f\n", kname[k], tc[k], tl[k], tc[k] / tl[k]);
   }
   /* per level: the weighting (+ product), then one deform and divergence */
-  const char *target = "   (target <= 60 ns/tri on PoCL, one thread)";
+  const char *target = "   (target <= 60 ns/tri on PoCL, one thread, and >= 0.8x C)";
   struct {
     const char *name;
     int k[4];
@@ -231,7 +231,9 @@ int main(int argc, char **argv) {
       pc += tc[pipe[p].k[j]];
       pl += tl[pipe[p].k[j]];
     }
-    printf("%-20s %12.1f %12.1f %10.2f%s\n", pipe[p].name, pc, pl, pc / pl, p == 0 ? target : "");
+    const char *verdict = threads > 1 ? "" : pl <= 60 && pc / pl >= 0.8 ? ": met" : ": missed";
+    printf("%-20s %12.1f %12.1f %10.2f%s%s\n", pipe[p].name, pc, pl, pc / pl,
+           p < 3 ? target : "", p < 3 ? verdict : "");
   }
   double p3c = 3 * tc[K_POLAR_WEIGHT] + tc[K_COMPOSE3] + tc[K_DEFORM];
   double p3l = 3 * tl[K_POLAR_WEIGHT] + tl[K_COMPOSE3] + tl[K_DEFORM];
