@@ -615,6 +615,10 @@ int lam_stack_write(lam_ctx *ctx, const lam_stack *s, const char *path,
  * LAM_EUNSUPPORTED (newer version), LAM_ENOMEM; LAM_WDEGENERATE passed on
  * from rebuilding the domain (as lam_stack_new). */
 int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path);
+/* The level count and base face count of a stack file, from its header
+ * alone (the datasets are not read, hence not verified): what a job plans
+ * with. Errors as lam_stack_read's for a foreign or damaged header. */
+int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nfaces);
 /* Writes a surface (#V by 3 positions on the stack's connectivity) as a
  * ParaView-readable VTKHDF file (io/FORMAT.md says which layout and why);
  * the path must end in .hdf (what ParaView 5.11 accepts). LAM_OK, LAM_EIO,

@@ -1153,10 +1153,12 @@ static int rd_root(rd *r, hid_t file) {
   return LAM_OK;
 }
 
-int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
-  *out = NULL;
-  int st = LAM_OK;
-  rd r = {ctx, path, 0};
+/* Opens a stack file for reading (with HDF5's messages quieted by the
+ * caller): a regular HDF5 file with lamina's root attributes. r->fsize is
+ * set; *fapl and *file are to be closed by the caller, also on failure. */
+static int rd_open(rd *r, hid_t *fapl, hid_t *file) {
+  lam_ctx *ctx = r->ctx;
+  const char *path = r->path;
   struct stat sb;
   int fd = open(path, O_RDONLY | O_CLOEXEC);
   if (fd < 0)
@@ -1166,18 +1168,71 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
     close(fd);
     return LAM_ERROR_BACKEND(ctx, LAM_EIO, err, "%s: not a regular file", path);
   }
-  r.fsize = (uint64_t)sb.st_size;
+  r->fsize = (uint64_t)sb.st_size;
   /* HDF5's signature, at 0 or after a user block of 512 * 2^k bytes. Checked
    * here rather than by H5Fis_hdf5, which opens the file with locking and
    * can fail for that reason alone on NFS. */
   static const unsigned char sig[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
   int is5 = 0;
-  for (uint64_t at = 0; at + 8 <= r.fsize && !is5; at = at ? 2 * at : 512) {
+  for (uint64_t at = 0; at + 8 <= r->fsize && !is5; at = at ? 2 * at : 512) {
     unsigned char b[8];
     is5 = pread(fd, b, 8, (off_t)at) == 8 && memcmp(b, sig, 8) == 0;
   }
   close(fd);
+  if (!is5)
+    return LAM_ERROR(ctx, LAM_EFORMAT, "%s: not an HDF5 file, hence not a lamina stack file", path);
+  if ((*fapl = lam__h5_fapl(0)) < 0 || (*file = H5Fopen(path, H5F_ACC_RDONLY, *fapl)) < 0) {
+    lam__h5err e;
+    lam__h5_lasterr(&e);
+    return e.checksum ? LAM_ERROR(ctx, LAM_EFORMAT, "%s: checksum mismatch in the file's "
+                                  "superblock (the file is corrupt)", path)
+                      : LAM_ERROR(ctx, LAM_EFORMAT, "%s: damaged or truncated HDF5 file: %s",
+                                  path, e.msg);
+  }
+  return rd_root(r, *file);
+}
 
+int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nfaces) {
+  rd r = {ctx, path, 0};
+  lam__h5quiet q;
+  lam__h5_quiet(&q);
+  hid_t fapl = -1, file = -1, d = -1, sp = -1, levels = -1;
+  int64_t count = 0;
+  hsize_t dims[2] = {0, 0};
+  int st = rd_open(&r, &fapl, &file);
+  if (st) goto cleanup;
+  if ((d = H5Dopen2(file, "domain/faces", H5P_DEFAULT)) < 0 || (sp = H5Dget_space(d)) < 0 ||
+      H5Sget_simple_extent_ndims(sp) != 2 || H5Sget_simple_extent_dims(sp, dims, NULL) < 0 ||
+      dims[1] != 3) {
+    st = rfail_h5(&r, "/domain/faces", "missing, or not #F by 3");
+    goto cleanup;
+  }
+  if ((levels = H5Gopen2(file, "levels", H5P_DEFAULT)) < 0) {
+    st = rfail_h5(&r, "/levels", "cannot open the group");
+    goto cleanup;
+  }
+  if ((st = rd_attr_num(&r, levels, "/levels", "count", 1, NULL, &count))) goto cleanup;
+  if (count < 0 || count > LAM__LEVELS_MAX) {
+    st = LAM_ERROR(ctx, LAM_EFORMAT, "%s: /levels: count = %lld out of range", path,
+                   (long long)count);
+    goto cleanup;
+  }
+  *nlevels = (int32_t)count;
+  *nfaces = (int64_t)dims[0];
+cleanup:
+  if (levels >= 0) H5Gclose(levels);
+  if (sp >= 0) H5Sclose(sp);
+  if (d >= 0) H5Dclose(d);
+  if (file >= 0) H5Fclose(file);
+  if (fapl >= 0) H5Pclose(fapl);
+  lam__h5_loud(&q);
+  return st;
+}
+
+int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
+  *out = NULL;
+  int st = LAM_OK;
+  rd r = {ctx, path, 0};
   lam__h5quiet q;
   lam__h5_quiet(&q);
   hid_t fapl = -1, file = -1, dom = -1, levels = -1;
@@ -1186,20 +1241,7 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
   links L = {0};
   int32_t npins = 0;
 
-  if (!is5) {
-    st = LAM_ERROR(ctx, LAM_EFORMAT, "%s: not an HDF5 file, hence not a lamina stack file", path);
-    goto cleanup;
-  }
-  if ((fapl = lam__h5_fapl(0)) < 0 || (file = H5Fopen(path, H5F_ACC_RDONLY, fapl)) < 0) {
-    lam__h5err e;
-    lam__h5_lasterr(&e);
-    st = e.checksum ? LAM_ERROR(ctx, LAM_EFORMAT, "%s: checksum mismatch in the file's "
-                                "superblock (the file is corrupt)", path)
-                    : LAM_ERROR(ctx, LAM_EFORMAT, "%s: damaged or truncated HDF5 file: %s", path,
-                                e.msg);
-    goto cleanup;
-  }
-  LAM_TRY(st = rd_root(&r, file));
+  LAM_TRY(st = rd_open(&r, &fapl, &file));
 
   /* The base mesh and its gauge. */
   s = lam__calloc(ctx, 1, sizeof *s, "stack");

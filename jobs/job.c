@@ -669,6 +669,7 @@ static int v_source(vctx *v, const json_t *o, const char *mesh_pat) {
   if (v_object(v, o, "source", keys)) return -1;
   s->present = 1;
   s->nlevels = -1;
+  s->nf = -1;
   const char *mesh = NULL, *stack = NULL, *out = "source.h5", *dout = NULL;
   if (v_str(v, o, "mesh", "source", 0, &mesh) || v_str(v, o, "stack", "source", 0, &stack) ||
       v_str(v, o, "output", "source", 0, &out) ||
@@ -687,6 +688,22 @@ static int v_source(vctx *v, const json_t *o, const char *mesh_pat) {
     s->stack = resolve(v->j->dir, stack);
     if (!is_file(s->stack)) return verr(v, "source.stack", "'%s' does not exist or is not a file", s->stack);
     if (!lam_cli_ends_with(s->stack, ".h5")) return verr(v, "source.stack", "'%s' is not a .h5 stack", s->stack);
+    /* its size and levels for the memory plan, and a foreign or damaged
+     * file refused before any work starts */
+    lam_ctx_opts co;
+    lam_ctx_opts_default(&co);
+    co.device = LAM_DEVICE_C;
+    lam_ctx *ctx = NULL;
+    if (lam_ctx_new(&ctx, &co) != LAM_OK) return verr(v, "source.stack", "out of memory");
+    int32_t nl = 0;
+    int st = lam_stack_peek(ctx, s->stack, &nl, &s->nf);
+    if (st < 0) {
+      int r = verr(v, "source.stack", "%s", lam_errmsg(ctx));
+      lam_ctx_free(ctx);
+      return r;
+    }
+    lam_ctx_free(ctx);
+    s->nlevels = nl;
   }
   json_t *ed = json_object_get(o, "edits");
   if (ed) {
@@ -1006,6 +1023,7 @@ static void predict(lam_job *j, job_task *t) {
     char e[64];
     if (!lam__builtin_check(j->src.mesh, &snf, e, sizeof e) && (double)snf > nf) nf = (double)snf;
   }
+  if (j->src.present && (double)j->src.nf > nf) nf = (double)j->src.nf;
   t->mem_mb = MEM_FIXED_MB + nf * (MEM_FACE_BYTES + MEM_LEVEL_FACE_BYTES * levels) / 1e6;
 }
 

@@ -68,6 +68,7 @@ typedef struct job_source {
   char *out_stack;       /* prepare outputs (absolute), NULL if no prepare */
   char *out_deformed;
   int nlevels;           /* levels after the edits (-1 unknown) */
+  int64_t nf;            /* faces of the given stack's base (-1 unknown) */
 } job_source;
 
 typedef struct job_task {

@@ -62,7 +62,12 @@ static void test_malformed(void **state) {
   mkdir(job_path(d, "sub"), 0777);
   write_mesh_file(ctx, m, d, "sub/a.off");
   write_text(d, "list.txt", "a.off\n# comment\n\nmissing.off\n");
-  int n = 4; /* a.off sub list.txt job.json */
+  lam_stack *st = NULL; /* a given source stack of 2 levels, and a foreign one */
+  assert_true(lam_decompose_implicit(ctx, &st, m, 2, 1.0) >= 0);
+  assert_int_equal(lam_stack_write(ctx, st, job_path(d, "s.h5"), NULL), LAM_OK);
+  lam_stack_free(st);
+  write_text(d, "bad.h5", "not a stack\n");
+  int n = 6; /* a.off sub list.txt s.h5 bad.h5 job.json */
   char buf[4096], path[4096];
   /* syntax: file:line:column */
   expect_error(d, "{\n  \"inputs\": [\"a.off\",\n  ]\n}\n", "job.json:3:3:", n);
@@ -112,6 +117,11 @@ static void test_malformed(void **state) {
   expect_error(d, buf, "job.json: output.pattern: '{stem}.ply' has no {variant} but step 'retarget' has 2 variants", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
                "job.json: steps[0]: retarget needs a \"source\" section", n);
+  /* a given source stack is read for its header before any work */
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"stack\": \"bad.h5\"}, \"steps\": [{\"kind\": \"retarget\"}]}",
+               "bad.h5: not an HDF5 file", n);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"stack\": \"s.h5\"}, \"steps\": [{\"kind\": \"retarget\", \"levels\": [2]}]}",
+               "job.json: steps[0].levels[0]: level 2 out of range (the stack has 2 levels)", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"compose\"}]}",
                "job.json: steps[0]: a compose step needs a stack", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.{nope}.ply\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
@@ -435,6 +445,9 @@ static void test_retarget_round_trip(void **state) {
                        "\"output\": {\"dir\": \"out\", \"pattern\": \"{stem}.{step}.{variant}.ply\"}, "
                        "\"steps\": [{\"kind\": \"retarget\", \"name\": \"src\", \"variants\": [{\"name\": \"full\"}, {\"name\": \"coarse\", \"levels\": [0]}]},"
                        "{\"kind\": \"retarget\", \"name\": \"tgt\", \"domain\": \"target\"}]}");
+  /* planned with the given stack's 2 levels (read from its header) */
+  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + (double)m->nf * (900 + 190 * 2) / 1e6)) <
+              1e-9);
   const char *const *outs;
   assert_int_equal(lam_job_prepare_outputs(j, &outs), 0);
   lam_job_worker *w = NULL;
