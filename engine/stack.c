@@ -927,9 +927,8 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
                          i / 3);
 
   act = lam__alloc(ctx, (size_t)s->nlev + 1, sizeof *act, "active levels");
-  if (!Kc_in) Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
   flags = lam__alloc(ctx, (size_t)nf, 1, "deform flags");
-  if (!act || !(Kc_in || Kc) || !flags) {
+  if (!act || !flags) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
@@ -956,6 +955,10 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       Kc_in = one->K; /* the product of one plain level is the level */
       nfl += level_nflip(ctx, one);
     } else if (ncomp > 0 || !lev) {
+      if (!(Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms"))) {
+        st = LAM_ENOMEM;
+        goto cleanup;
+      }
       LAM_TRY(st = compose_levels(ctx, s, act, ncomp, Kc, &nfl));
       Kc_in = Kc;
     }
