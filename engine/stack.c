@@ -920,11 +920,19 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
 
   if (mode != LAM_DEFORM_AREA && mode != LAM_DEFORM_NONE && mode != LAM_DEFORM_LINEAR)
     return LAM_ERROR(ctx, LAM_EINVAL, "unknown deform mode %d", mode);
-  if (P != m->V)
-    for (size_t i = 0; i < 3 * (size_t)nv; i++)
+  if (P != m->V) {
+    /* one parallel pass (the rebuild's cost at 1.3 M faces: ~3 ms alone),
+     * the first bad vertex only when there is one */
+    size_t n3 = 3 * (size_t)nv;
+    int bad = 0;
+#pragma omp parallel for reduction(| : bad) num_threads(ctx->threads) if (n3 > 60000)
+    for (size_t i = 0; i < n3; i++)
+      bad |= !isfinite(P[i]);
+    for (size_t i = 0; bad && i < n3; i++)
       if (!isfinite(P[i]))
         return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the deformed base is not finite",
                          i / 3);
+  }
 
   act = lam__alloc(ctx, (size_t)s->nlev + 1, sizeof *act, "active levels");
   flags = lam__alloc(ctx, (size_t)nf, 1, "deform flags");
@@ -972,8 +980,11 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       Kc_in, mode, d->g, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
+  int32_t nflip = 0;
+#pragma omp parallel for reduction(+ : nflip) num_threads(ctx->threads) if (nf > 20000)
   for (int32_t f = 0; f < nf; f++)
-    cs->flipped += (flags[f] & LAM_LV_FLIPPED) != 0;
+    nflip += (flags[f] & LAM_LV_FLIPPED) != 0;
+  cs->flipped += nflip;
 
   /* pins: position on the current base plus the levels' offsets */
   const double *Q0 = lam_domain_frames(d);
