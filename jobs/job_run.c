@@ -81,6 +81,22 @@ static int write_mesh(run *r, const lam_mesh *m, const char *path) {
   return st;
 }
 
+/* A stack file read: io, but for the rebuild of its domain, which counts
+ * as kernels (per-triangle geometry) and other (topology and L). */
+static int read_stack(run *r, const char *path, lam_stack **s) {
+  double t0 = lam_cli_now_ms();
+  int st = lam_stack_read(r->w->ctx, s, path);
+  double ms = lam_cli_now_ms() - t0, *stage = r->res->stage_ms;
+  if (st >= 0) {
+    lam_domain_info di;
+    lam_domain_get_info(lam_stack_domain(*s), &di);
+    ms = fmax(0, ms - di.geometry_ms - di.assemble_ms);
+    stage[LAM_STAGE_KERNELS] += di.geometry_ms;
+  }
+  stage[LAM_STAGE_IO] += ms;
+  return st;
+}
+
 static int write_stack(run *r, const lam_stack *s, const char *path, int f32) {
   lam_stack_write_opts wo = {f32, 4};
   double t0 = lam_cli_now_ms();
@@ -239,9 +255,7 @@ static int get_source(run *r, lam_stack **out) {
   lam_job_worker *w = r->w;
   if (!w->src) {
     const char *p = w->j->src.out_stack ? w->j->src.out_stack : w->j->src.stack;
-    double t0 = lam_cli_now_ms();
-    int st = lam_stack_read(w->ctx, &w->src, p);
-    r->res->stage_ms[LAM_STAGE_IO] += lam_cli_now_ms() - t0;
+    int st = read_stack(r, p, &w->src);
     if (st < 0) {
       char m[700];
       snprintf(m, sizeof m, "%s", lam_errmsg(w->ctx));
@@ -430,9 +444,7 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
   int st = mkdirs(&r, j->outdir), o = 0, warn = 0;
   if (st < 0) goto done;
   if (tk->is_stack) {
-    double t0 = lam_cli_now_ms();
-    st = lam_stack_read(ctx, &own, tk->input);
-    res->stage_ms[LAM_STAGE_IO] += lam_cli_now_ms() - t0;
+    st = read_stack(&r, tk->input, &own);
     if (st >= 0) res->triangles = lam_domain_mesh(lam_stack_domain(own))->nf;
   } else {
     st = read_mesh(&r, tk->input, &in);
@@ -509,9 +521,7 @@ int lam_job_prepare_run(lam_job_worker *w, lam_task_result *res) {
     res->triangles = m->nf;
     st = lam_recipe_run(ctx, src->recipe, m, &s);
   } else {
-    double t0 = lam_cli_now_ms();
-    st = lam_stack_read(ctx, &s, src->stack);
-    res->stage_ms[LAM_STAGE_IO] += lam_cli_now_ms() - t0;
+    st = read_stack(&r, src->stack, &s);
   }
   for (int k = 0; k < src->nedits && st >= 0; k++)
     if ((st = apply_edit(&r, s, &src->edits[k])) < 0) {
