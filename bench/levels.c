@@ -2,7 +2,9 @@
  * bench/levels.c — the level kernels (encode, polar, weight, polar+weight,
  * compose, deform; kernels/levels.h) in OpenCL on PoCL against their C
  * twins, on an icosphere (default level 8 = 1310720 faces) with a bumpy copy
- * as the detail surface and a twisted, tapered copy as the deformed base.
+ * as the detail surface, or on a mesh file (--mesh: a CGAL mesh, say) with a
+ * copy bumped along its vertex normals, and a twisted, tapered copy as the
+ * deformed base.
  *
  * Reported: program build time (this process; PoCL's disk cache may hold
  * the binary already) and, per kernel, ns per triangle for the C twin and
@@ -19,7 +21,7 @@
  * pipeline (polar+weight -> compose -> deform (W) -> divergence of W) is kept
  * for comparison.
  *
- * usage: bench_levels [--reps N] [--level L] [--threads T]
+ * usage: bench_levels [--reps N] [--level L | --mesh FILE] [--threads T]
  *   --threads: OpenMP threads of the C twins and PoCL's pthread count
  *              (default 1; set before the device is opened)
  */
@@ -112,6 +114,54 @@ static void run(lam_ctx *ctx, bench *b, int k) {
   if (st < 0) die(ctx, st, kname[k]);
 }
 
+/* The detail surface of a mesh file: its vertices moved along their
+ * (area-weighted) normals by bumps of 2 % of the bounding radius; also
+ * the bounding sphere (centre of the box, largest distance to it). */
+static void bumped(lam_ctx *ctx, const lam_mesh *A, double ctr[3], double *rad, lam_mesh **out) {
+  size_t nv = (size_t)A->nv, nf = (size_t)A->nf;
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  for (size_t v = 0; v < nv; v++)
+    for (int k = 0; k < 3; k++) {
+      lo[k] = fmin(lo[k], A->V[3 * v + k]);
+      hi[k] = fmax(hi[k], A->V[3 * v + k]);
+    }
+  double r2 = 0;
+  for (int k = 0; k < 3; k++) ctr[k] = 0.5 * (lo[k] + hi[k]);
+  for (size_t v = 0; v < nv; v++) {
+    double d2 = 0;
+    for (int k = 0; k < 3; k++) d2 += (A->V[3 * v + k] - ctr[k]) * (A->V[3 * v + k] - ctr[k]);
+    r2 = fmax(r2, d2);
+  }
+  *rad = r2 > 0 ? sqrt(r2) : 1;
+  double *n = calloc(3 * nv, sizeof *n);
+  if (!n || lam_mesh_copy(ctx, out, A)) {
+    fprintf(stderr, "bench_levels: out of memory\n");
+    exit(2);
+  }
+  for (size_t f = 0; f < nf; f++) {
+    const int32_t *t = A->F + 3 * f;
+    const double *p0 = A->V + 3 * (size_t)t[0], *p1 = A->V + 3 * (size_t)t[1],
+                 *p2 = A->V + 3 * (size_t)t[2];
+    double e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+      e1[k] = p1[k] - p0[k];
+      e2[k] = p2[k] - p0[k];
+    }
+    double N[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                   e1[0] * e2[1] - e1[1] * e2[0]};
+    for (int c = 0; c < 3; c++)
+      for (int k = 0; k < 3; k++) n[3 * (size_t)t[c] + k] += N[k];
+  }
+  for (size_t v = 0; v < nv; v++) {
+    double *p = (*out)->V + 3 * v, *nn = n + 3 * v;
+    double l = sqrt(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2]);
+    double h = 0.02 * *rad * sin(9 * (p[0] - ctr[0]) / *rad) * sin(9 * (p[1] - ctr[1]) / *rad) *
+               sin(9 * (p[2] - ctr[2]) / *rad);
+    for (int k = 0; k < 3; k++) p[k] += l > 0 ? h * nn[k] / l : 0;
+  }
+  free(n);
+}
+
 static double time_ns(lam_ctx *ctx, bench *b, int k, int reps) {
   run(ctx, b, k); /* warm-up: first launch compiles the work-group function */
   double t[64];
@@ -127,12 +177,14 @@ static double time_ns(lam_ctx *ctx, bench *b, int k, int reps) {
 
 int main(int argc, char **argv) {
   int reps = 5, level = 8, threads = 1;
+  const char *mesh = NULL;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--level") && i + 1 < argc) level = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--mesh") && i + 1 < argc) mesh = argv[++i];
     else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
     else {
-      fprintf(stderr, "usage: bench_levels [--reps N] [--level L] [--threads T]\n");
+      fprintf(stderr, "usage: bench_levels [--reps N] [--level L | --mesh FILE] [--threads T]\n");
       return 2;
     }
   }
@@ -155,18 +207,25 @@ int main(int argc, char **argv) {
 
   bench b;
   memset(&b, 0, sizeof b);
-  if ((st = lam_mesh_sphere(c, &b.A, level, 1.0))) die(c, st, "sphere");
-  if ((st = lam_mesh_bumpy_sphere(c, &b.B, level, 0.2))) die(c, st, "bumpy sphere");
+  double ctr[3] = {0, 0, 0}, rad = 1; /* the unit sphere's */
+  if (mesh) {
+    if ((st = lam_mesh_read(c, &b.A, mesh, LAM_FMT_AUTO, NULL)) < 0) die(c, st, mesh);
+    bumped(c, b.A, ctr, &rad, &b.B);
+  } else {
+    if ((st = lam_mesh_sphere(c, &b.A, level, 1.0))) die(c, st, "sphere");
+    if ((st = lam_mesh_bumpy_sphere(c, &b.B, level, 0.2))) die(c, st, "bumpy sphere");
+  }
   b.nf = b.A->nf;
   b.nv = b.A->nv;
   size_t nf = (size_t)b.nf, nv = (size_t)b.nv, m9 = sizeof(double) * 9 * nf;
   b.Y = xmalloc(sizeof(double) * 3 * nv);
-  for (size_t v = 0; v < nv; v++) {
-    const double *p = b.A->V + 3 * v;
+  for (size_t v = 0; v < nv; v++) { /* in units of the bounding sphere */
+    double p[3];
+    for (int k = 0; k < 3; k++) p[k] = (b.A->V[3 * v + k] - ctr[k]) / rad;
     double a = 1.1 * p[2], cs = cos(a), sn = sin(a), sc = 1 + 0.3 * p[2];
-    b.Y[3 * v] = sc * (cs * p[0] - sn * p[1]);
-    b.Y[3 * v + 1] = sc * (sn * p[0] + cs * p[1]);
-    b.Y[3 * v + 2] = 1.2 * p[2];
+    b.Y[3 * v] = ctr[0] + rad * sc * (cs * p[0] - sn * p[1]);
+    b.Y[3 * v + 1] = ctr[1] + rad * sc * (sn * p[0] + cs * p[1]);
+    b.Y[3 * v + 2] = ctr[2] + rad * 1.2 * p[2];
   }
   b.g.area = xmalloc(sizeof(double) * nf);
   b.g.normal = xmalloc(sizeof(double) * 3 * nf);
@@ -201,8 +260,13 @@ int main(int argc, char **argv) {
   run(c, &b, K_DEFORM);
   run(c, &b, K_DEFORM_DIV);
 
-  printf("bench_levels: icosphere level %d, %d triangles, %d thread%s, device %s\n", level,
-         b.nf, threads, threads > 1 ? "s" : "", lam_ctx_cl_device_name(cl));
+  char what[300];
+  if (mesh)
+    snprintf(what, sizeof what, "%s", mesh);
+  else
+    snprintf(what, sizeof what, "icosphere level %d", level);
+  printf("bench_levels: %s, %d triangles, %d thread%s, device %s\n", what, b.nf, threads,
+         threads > 1 ? "s" : "", lam_ctx_cl_device_name(cl));
   printf("OpenCL program build (this process): %.0f ms\n\n", build_ms);
   printf("%-20s %12s %12s %10s\n", "kernel", "C ns/tri", "CL ns/tri", "C / CL");
   double tc[K_COUNT], tl[K_COUNT];
