@@ -789,8 +789,6 @@ static int32_t level_key(const lam_stack *s, int j, int32_t f) {
   return l->rank ? l->rank[f] : (int32_t)j;
 }
 
-/* Kc = product of the levels act[0..nact) (stack indices, increasing) with
- * their attributes, in each triangle's logical order. Kc is #F by 9. */
 /* The stack's compose workspace, grown to at least n doubles. */
 static double *stack_ws(lam_ctx *ctx, lam_stack *s, size_t n) {
   if (n > s->ws_len) {
@@ -801,15 +799,22 @@ static double *stack_ws(lam_ctx *ctx, lam_stack *s, size_t n) {
   return s->ws;
 }
 
+/* Whether any of the levels act[0..nact) has a per-triangle order. */
+static int any_ranked(const lam_stack *s, const int *act, int nact) {
+  for (int k = 0; k < nact; k++)
+    if (s->lev[act[k]].rank) return 1;
+  return 0;
+}
+
+/* Kc = product of the levels act[0..nact) (stack indices, increasing) with
+ * their attributes, in each triangle's logical order. Kc is #F by 9. */
 static int compose_levels(lam_ctx *ctx, lam_stack *s, const int *act, int nact, double *Kc,
                           int32_t *nflipped) {
   int st = LAM_OK;
   int32_t nf = s->base->nf;
   double *H = NULL;
   int8_t *order = NULL;
-  int ranked = 0;
-  for (int k = 0; k < nact; k++)
-    ranked |= s->lev[act[k]].rank != NULL;
+  int ranked = any_ranked(s, act, nact);
   if (ranked && nact > 127)
     return LAM_ERROR(ctx, LAM_EINVAL,
                      "%d levels with per-triangle ranks take part; at most 127 can", nact);
@@ -949,10 +954,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
      * never goes to memory twice */
     int32_t nfl = 0, ncomp = nact;
     lam__level *last = nact > 0 ? &s->lev[act[nact - 1]] : NULL;
-    int ranked = 0;
-    for (int k = 0; k < nact; k++)
-      ranked |= s->lev[act[k]].rank != NULL;
-    if (B && last && !ranked && !last->sparse && !level_unweighted(last)) {
+    if (B && last && !any_ranked(s, act, nact) && !last->sparse && !level_unweighted(last)) {
       LAM_TRY(st = level_polar(ctx, last, &fused.q, &fused.S, &nfl));
       LAM_TRY(st = level_weighting(ctx, last, &fused.w, &own));
       lev = &fused;

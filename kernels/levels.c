@@ -150,13 +150,23 @@ typedef struct weight_args {
   uint8_t dummy_mask;
 } weight_args;
 
-static void weight_args_init(weight_args *wa, const lam__weight *w) {
+/* Fills wa and writes the six kernel arguments a, a_t, has_at, invert,
+ * mask, has_mask (in the kernels' order) to dst; returns 6. wa must live
+ * until the launch. */
+static int weight_clargs(lam__clarg *dst, weight_args *wa, const lam__weight *w, size_t n) {
   wa->a = w->a;
   wa->has_at = w->a_t != NULL;
   wa->invert = w->invert != 0;
   wa->has_mask = w->mask != NULL;
   wa->dummy_a = 0;
   wa->dummy_mask = 1;
+  dst[0] = LAM__SCALAR(&wa->a);
+  dst[1] = wa->has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa->dummy_a, sizeof(double));
+  dst[2] = LAM__SCALAR(&wa->has_at);
+  dst[3] = LAM__SCALAR(&wa->invert);
+  dst[4] = wa->has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa->dummy_mask, 1);
+  dst[5] = LAM__SCALAR(&wa->has_mask);
+  return 6;
 }
 
 /* The weighting of (q, S) on the device: into H (lam_lv_weight) or, with
@@ -165,18 +175,11 @@ static int weight_launch(lam_ctx *ctx, int32_t nf, const double *q, const double
                          const lam__weight *w, double *out, int mul) {
   size_t n = (size_t)nf;
   weight_args wa;
-  weight_args_init(&wa, w);
-  lam__clarg a[] = {
-      LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n),
-      LAM__SCALAR(&wa.a),
-      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
-      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
-      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
-      LAM__SCALAR(&wa.has_mask),
-      mul ? LAM__INOUT(out, sizeof(double) * 9 * n) : LAM__OUT(out, sizeof(double) * 9 * n),
-      LAM__SCALAR(&nf)};
-  return lam__cl_launch(ctx, mul ? "lam_lv_weight_mul" : "lam_lv_weight", chunks(n), a,
-                        NARGS(a));
+  lam__clarg a[10] = {LAM__IN(q, sizeof(double) * 4 * n), LAM__IN(S, sizeof(double) * 9 * n)};
+  int na = 2 + weight_clargs(a + 2, &wa, w, n);
+  a[na++] = mul ? LAM__INOUT(out, sizeof(double) * 9 * n) : LAM__OUT(out, sizeof(double) * 9 * n);
+  a[na++] = LAM__SCALAR(&nf);
+  return lam__cl_launch(ctx, mul ? "lam_lv_weight_mul" : "lam_lv_weight", chunks(n), a, na);
 }
 
 int lam__k_weight(lam_ctx *ctx, int32_t nf, const double *q, const double *S,
@@ -208,15 +211,12 @@ int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
   uint8_t *scratch, *fl = flags_buf(ctx, flags, n, &scratch);
   if (!fl) return LAM_ENOMEM;
   weight_args wa;
-  weight_args_init(&wa, w);
-  lam__clarg a[] = {
-      LAM__IN(K, sizeof(double) * 9 * n), LAM__SCALAR(&wa.a),
-      wa.has_at ? LAM__IN(w->a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
-      LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
-      wa.has_mask ? LAM__IN(w->mask, n) : LAM__IN(&wa.dummy_mask, 1),
-      LAM__SCALAR(&wa.has_mask), LAM__OUT(H, sizeof(double) * 9 * n), LAM__OUT(fl, n),
-      LAM__SCALAR(&nf)};
-  st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, NARGS(a));
+  lam__clarg a[10] = {LAM__IN(K, sizeof(double) * 9 * n)};
+  int na = 1 + weight_clargs(a + 1, &wa, w, n);
+  a[na++] = LAM__OUT(H, sizeof(double) * 9 * n);
+  a[na++] = LAM__OUT(fl, n);
+  a[na++] = LAM__SCALAR(&nf);
+  st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, na);
   if (st >= 0) st = polar_redo(ctx, n, K, fl, NULL, NULL, w, H);
   if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
   free(scratch);
@@ -323,51 +323,45 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   size_t n = (size_t)in->nf, m9 = sizeof(double) * 9 * n;
   uint8_t *scratch, *fl = flags_buf(ctx, out->flags, n, &scratch);
   if (!fl) return LAM_ENOMEM;
-  int mode = in->mode, nf = in->nf;
-  if (in->lev) {
-    const lam__deform_level *lv = in->lev;
-    weight_args wa;
-    weight_args_init(&wa, &lv->w);
-    int has_C = in->K != NULL;
-    double dummy_C = 0;
-    lam__clarg b[] = {
-        LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
-        LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
-        LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9),
-        has_C ? LAM__IN(in->K, m9) : LAM__IN(&dummy_C, sizeof dummy_C), LAM__SCALAR(&has_C),
-        LAM__IN(lv->q, sizeof(double) * 4 * n), LAM__IN(lv->S, m9), LAM__SCALAR(&wa.a),
-        wa.has_at ? LAM__IN(lv->w.a_t, sizeof(double) * n) : LAM__IN(&wa.dummy_a, sizeof(double)),
-        LAM__SCALAR(&wa.has_at), LAM__SCALAR(&wa.invert),
-        wa.has_mask ? LAM__IN(lv->w.mask, n) : LAM__IN(&wa.dummy_mask, 1),
-        LAM__SCALAR(&wa.has_mask), LAM__SCALAR(&mode), LAM__IN(in->g, m9),
-        LAM__OUT(out->B, m9), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
-    st = lam__cl_launch(ctx, "lam_lv_deform_div_w", chunks(n), b, NARGS(b));
-    if (st >= 0 && nflagged) *nflagged = count_flags(fl, n);
-    free(scratch);
-    return st;
-  }
-  lam__clarg a[14] = {
+  int mode = in->mode, nf = in->nf, has_C = in->K != NULL;
+  double dummy_C = 0;
+  weight_args wa;
+  lam__clarg a[24] = {
       LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
       LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
-      LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9), LAM__IN(in->K, m9),
-      LAM__SCALAR(&mode), out->B ? LAM__IN(in->g, m9) : LAM__OUT(out->W, m9)};
-  int na = 8;
+      LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9)};
+  int na = 5;
   double *extra = NULL; /* Q' or D when only the other one is wanted */
   const char *kname = "lam_lv_deform";
+  if (in->lev) {
+    kname = "lam_lv_deform_div_w";
+    a[na++] = has_C ? LAM__IN(in->K, m9) : LAM__IN(&dummy_C, sizeof dummy_C);
+    a[na++] = LAM__SCALAR(&has_C);
+    a[na++] = LAM__IN(in->lev->q, sizeof(double) * 4 * n);
+    a[na++] = LAM__IN(in->lev->S, m9);
+    na += weight_clargs(a + na, &wa, &in->lev->w, n);
+  } else {
+    a[na++] = LAM__IN(in->K, m9);
+  }
+  a[na++] = LAM__SCALAR(&mode);
   if (out->B) {
-    kname = "lam_lv_deform_div";
+    if (!in->lev) kname = "lam_lv_deform_div";
+    a[na++] = LAM__IN(in->g, m9);
     a[na++] = LAM__OUT(out->B, m9);
-  } else if (out->Qp || out->D) {
-    kname = "lam_lv_deform_pin";
-    if (!out->Qp || !out->D) {
-      extra = lam__alloc(ctx, n, 9 * sizeof(double), "deform scratch");
-      if (!extra) {
-        free(scratch);
-        return LAM_ENOMEM;
+  } else {
+    a[na++] = LAM__OUT(out->W, m9);
+    if (out->Qp || out->D) {
+      kname = "lam_lv_deform_pin";
+      if (!out->Qp || !out->D) {
+        extra = lam__alloc(ctx, n, 9 * sizeof(double), "deform scratch");
+        if (!extra) {
+          free(scratch);
+          return LAM_ENOMEM;
+        }
       }
+      a[na++] = LAM__OUT(out->Qp ? out->Qp : extra, m9);
+      a[na++] = LAM__OUT(out->D ? out->D : extra, m9);
     }
-    a[na++] = LAM__OUT(out->Qp ? out->Qp : extra, m9);
-    a[na++] = LAM__OUT(out->D ? out->D : extra, m9);
   }
   a[na++] = LAM__OUT(fl, n);
   a[na++] = LAM__SCALAR(&nf);
