@@ -15,7 +15,8 @@
  * then stays scalar ("instruction return type cannot be vectorized").
  * Hence each work-item runs an explicit loop over LAM_LV_CHUNK consecutive
  * triangles, which LLVM's loop vectorizer (run before SLP) turns into 8-wide
- * AVX-512 code across triangles; global size = ceil(n / CHUNK). For that the
+ * AVX-512 code across triangles, two vectors interleaved (LAM_LV_LANES);
+ * global size = ceil(n / CHUNK). For that the
  * loop body is plain scalars and structs of scalars, fixed-count loops are
  * unrolled, branches are ternary selects (the has_ flags are the same for
  * every triangle), no store is conditional (one keeps the vectorizer out:
@@ -24,8 +25,8 @@
  * widen), the same as the twins'. The loop reads and writes the #F by k
  * arrays through private rows (lam_lv_chunk_in/out below), not directly:
  * directly they become gathers and scatters, which cost weight*C half its
- * time (measured 68 -> 33 ns per triangle) and polar+weight a third. compose and mask_mul keep their loop over
- * a run-time number of levels innermost and stay scalar, one work-item per
+ * time (measured 68 -> 33 ns per triangle) and polar+weight a third.
+ * compose and mask_mul keep their loop over a run-time number of levels innermost and stay scalar, one work-item per
  * triangle (bound by memory traffic; vectorized, their #F by 9 loads become
  * interleave shuffles that cost more than the products).
  */
@@ -35,7 +36,9 @@
  * flags of kernels/levels.h */
 #define LAM_LV_NSWEEPS 5
 #define LAM_LV_NNEAR3 1e-2
-#define LAM_LV_NCHUNK 8
+#define LAM_LV_NCHUNK 16
+/* 8-wide vectors (AVX-512 lanes), LAM_LV_NSUB per chunk */
+#define LAM_LV_NSUB 2
 /* every helper inlined: one call left in a kernel keeps it scalar ("call
  * instruction cannot be vectorized"), and LLVM's inliner gives up on the
  * fused polar+weight kernel without this */
@@ -130,23 +133,27 @@ LAM_LV_FN lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
  * loop vectorizer makes that a gather (a scatter for stores), which on
  * these machines costs more than the arithmetic of weight*C. So a chunk's
  * rows go through a private array T[e * CHUNK + j] (entry e of the chunk's
- * triangle j), which the loop reads with unit stride: a full chunk of a #F
- * by 9 array is 9 contiguous vector loads and a shuffle network (triangle
- * j's entries 0..7 sit in rows j and j+1 of the 72 doubles, an 8x8
- * transpose follows, entry 8 is lane j of row j+1), and the reverse for
+ * triangle j), which the loop reads with unit stride: each 8 triangles of
+ * a full chunk of a #F by 9 array are 9 contiguous vector loads and a
+ * shuffle network (triangle j's entries 0..7 sit in rows j and j+1 of the
+ * 72 doubles, an 8x8 transpose follows, entry 8 is lane j of row j+1), and
+ * the reverse for
  * stores; other widths and the last, partial chunk are copied entry by
  * entry (the partial chunk padded with zeros, its extra lanes computed and
  * dropped). The loads of a chunk come in one burst before its arithmetic,
  * so each full #F by 9 load also prefetches the chunk LAM_LV_PREFETCH
  * work-items ahead (the work-items of a group run in order): deform 46 ->
- * 40 ns per triangle on 82 k triangles (2: the same, 8 and 16: worse). */
+ * 40 ns per triangle on 82 k triangles (measured with chunks of 8, 32
+ * triangles ahead; 16 the same, 64 and 128 worse). */
 #define LAM_LV_SHUF __builtin_shufflevector
 #ifndef LAM_LV_PREFETCH
-#define LAM_LV_PREFETCH 4
+#define LAM_LV_PREFETCH 2
 #endif
 /* an entry-by-entry copy: kept scalar (vectorized, it becomes scatters into
  * the private rows) */
 #define LAM_LV_SCALAR _Pragma("clang loop vectorize(disable)")
+/* entry e of the chunk's triangle j in its private rows */
+#define LAM_LV_R(e, j) ((e) * LAM_LV_NCHUNK + (j))
 LAM_LV_FN void lam_lv_transpose8(double8 *v) {
   double8 t0 = LAM_LV_SHUF(v[0], v[1], 0, 8, 2, 10, 4, 12, 6, 14);
   double8 t1 = LAM_LV_SHUF(v[0], v[1], 1, 9, 3, 11, 5, 13, 7, 15);
@@ -174,107 +181,118 @@ LAM_LV_FN void lam_lv_transpose8(double8 *v) {
   v[7] = LAM_LV_SHUF(s3, s7, 4, 5, 6, 7, 12, 13, 14, 15);
 }
 
-/* T[e * 8 + j] = p[k (lo + j) + e] for the chunk at lo, k entries per
- * triangle (k = 9: the shuffle network on a full chunk; for k = 3 and 4
- * one measured no faster than the entry-by-entry copy) */
+/* the shuffle network of one full sub-chunk of 8 triangles of a #F by 9
+ * array at b: T[e * CHUNK + j] = b[9 j + e], j < 8 */
+LAM_LV_FN void lam_lv_sub9_in(__global const double *restrict b, double *T) {
+  double8 u[9], v[8];
+  _Pragma("unroll") for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
+  v[0] = u[0];
+  v[1] = LAM_LV_SHUF(u[1], u[2], 1, 2, 3, 4, 5, 6, 7, 8);
+  v[2] = LAM_LV_SHUF(u[2], u[3], 2, 3, 4, 5, 6, 7, 8, 9);
+  v[3] = LAM_LV_SHUF(u[3], u[4], 3, 4, 5, 6, 7, 8, 9, 10);
+  v[4] = LAM_LV_SHUF(u[4], u[5], 4, 5, 6, 7, 8, 9, 10, 11);
+  v[5] = LAM_LV_SHUF(u[5], u[6], 5, 6, 7, 8, 9, 10, 11, 12);
+  v[6] = LAM_LV_SHUF(u[6], u[7], 6, 7, 8, 9, 10, 11, 12, 13);
+  v[7] = LAM_LV_SHUF(u[7], u[8], 7, 8, 9, 10, 11, 12, 13, 14);
+  lam_lv_transpose8(v);
+  _Pragma("unroll") for (int e = 0; e < 8; e++) vstore8(v[e], 0, T + e * LAM_LV_NCHUNK);
+  /* entry 8 of triangle j: lane j of u[j + 1] */
+  double8 c = u[1];
+  c = LAM_LV_SHUF(c, u[2], 0, 9, 2, 3, 4, 5, 6, 7);
+  c = LAM_LV_SHUF(c, u[3], 0, 1, 10, 3, 4, 5, 6, 7);
+  c = LAM_LV_SHUF(c, u[4], 0, 1, 2, 11, 4, 5, 6, 7);
+  c = LAM_LV_SHUF(c, u[5], 0, 1, 2, 3, 12, 5, 6, 7);
+  c = LAM_LV_SHUF(c, u[6], 0, 1, 2, 3, 4, 13, 6, 7);
+  c = LAM_LV_SHUF(c, u[7], 0, 1, 2, 3, 4, 5, 14, 7);
+  c = LAM_LV_SHUF(c, u[8], 0, 1, 2, 3, 4, 5, 6, 15);
+  vstore8(c, 0, T + 8 * LAM_LV_NCHUNK);
+}
+
+/* the reverse: b[9 j + e] = T[e * CHUNK + j], j < 8 */
+LAM_LV_FN void lam_lv_sub9_out(const double *T, __global double *restrict b) {
+  double8 v[8];
+  for (int e = 0; e < 8; e++) v[e] = vload8(0, T + e * LAM_LV_NCHUNK);
+  double8 c = vload8(0, T + 8 * LAM_LV_NCHUNK);
+  lam_lv_transpose8(v); /* v[j]: entries 0..7 of triangle j */
+  /* row r of the 72 doubles: the tail of triangle r-1 (entry 8 from c)
+   * and the head of triangle r */
+  vstore8(v[0], 0, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[0], v[1], 8, 8, 9, 10, 11, 12, 13, 14), c,
+                      8, 1, 2, 3, 4, 5, 6, 7), 1, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[1], v[2], 7, 9, 8, 9, 10, 11, 12, 13), c,
+                      0, 9, 2, 3, 4, 5, 6, 7), 2, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[2], v[3], 6, 7, 9, 8, 9, 10, 11, 12), c,
+                      0, 1, 10, 3, 4, 5, 6, 7), 3, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[3], v[4], 5, 6, 7, 9, 8, 9, 10, 11), c,
+                      0, 1, 2, 11, 4, 5, 6, 7), 4, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[4], v[5], 4, 5, 6, 7, 9, 8, 9, 10), c,
+                      0, 1, 2, 3, 12, 5, 6, 7), 5, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[5], v[6], 3, 4, 5, 6, 7, 9, 8, 9), c,
+                      0, 1, 2, 3, 4, 13, 6, 7), 6, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[6], v[7], 2, 3, 4, 5, 6, 7, 9, 8), c,
+                      0, 1, 2, 3, 4, 5, 14, 7), 7, b);
+  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[7], v[7], 1, 2, 3, 4, 5, 6, 7, 0), c,
+                      0, 1, 2, 3, 4, 5, 6, 15), 8, b);
+}
+
+/* T[e * CHUNK + j] = p[k (lo + j) + e] for the chunk at lo, k entries per
+ * triangle (k = 9: the shuffle network per sub-chunk of 8 on a full chunk;
+ * for k = 3 and 4 one measured no faster than the entry-by-entry copy) */
 LAM_LV_FN void lam_lv_chunk_in(__global const double *restrict p, int k, size_t lo, size_t n,
                                double *T) {
-  /* k cache lines per chunk of 8 triangles */
-  for (int r = 0; r < k; r++)
+  /* k cache lines per 8 triangles */
+  for (int r = 0; r < k * LAM_LV_NSUB; r++)
     __builtin_prefetch(p + (size_t)k * (lo + LAM_LV_NCHUNK * LAM_LV_PREFETCH) + 8 * r);
   if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
-    __global const double *b = p + 9 * lo;
-    double8 u[9], v[8];
-    _Pragma("unroll") for (int r = 0; r < 9; r++) u[r] = vload8(r, b);
-    v[0] = u[0];
-    v[1] = LAM_LV_SHUF(u[1], u[2], 1, 2, 3, 4, 5, 6, 7, 8);
-    v[2] = LAM_LV_SHUF(u[2], u[3], 2, 3, 4, 5, 6, 7, 8, 9);
-    v[3] = LAM_LV_SHUF(u[3], u[4], 3, 4, 5, 6, 7, 8, 9, 10);
-    v[4] = LAM_LV_SHUF(u[4], u[5], 4, 5, 6, 7, 8, 9, 10, 11);
-    v[5] = LAM_LV_SHUF(u[5], u[6], 5, 6, 7, 8, 9, 10, 11, 12);
-    v[6] = LAM_LV_SHUF(u[6], u[7], 6, 7, 8, 9, 10, 11, 12, 13);
-    v[7] = LAM_LV_SHUF(u[7], u[8], 7, 8, 9, 10, 11, 12, 13, 14);
-    lam_lv_transpose8(v);
-    _Pragma("unroll") for (int e = 0; e < 8; e++) vstore8(v[e], e, T);
-    /* entry 8 of triangle j: lane j of u[j + 1] */
-    double8 c = u[1];
-    c = LAM_LV_SHUF(c, u[2], 0, 9, 2, 3, 4, 5, 6, 7);
-    c = LAM_LV_SHUF(c, u[3], 0, 1, 10, 3, 4, 5, 6, 7);
-    c = LAM_LV_SHUF(c, u[4], 0, 1, 2, 11, 4, 5, 6, 7);
-    c = LAM_LV_SHUF(c, u[5], 0, 1, 2, 3, 12, 5, 6, 7);
-    c = LAM_LV_SHUF(c, u[6], 0, 1, 2, 3, 4, 13, 6, 7);
-    c = LAM_LV_SHUF(c, u[7], 0, 1, 2, 3, 4, 5, 14, 7);
-    c = LAM_LV_SHUF(c, u[8], 0, 1, 2, 3, 4, 5, 6, 15);
-    vstore8(c, 8, T);
+    _Pragma("unroll") for (int c = 0; c < LAM_LV_NSUB; c++)
+      lam_lv_sub9_in(p + 9 * (lo + 8 * c), T + 8 * c);
     return;
   }
   if (lo + LAM_LV_NCHUNK <= n) { /* full: no bounds to check */
     __global const double *b = p + (size_t)k * lo;
     _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
-      _Pragma("unroll") for (int e = 0; e < k; e++) T[e * LAM_LV_NCHUNK + j] = b[k * j + e];
+      _Pragma("unroll") for (int e = 0; e < k; e++) T[LAM_LV_R(e, j)] = b[k * j + e];
     return;
   }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     for (int e = 0; e < k; e++)
-      T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0.0;
+      T[LAM_LV_R(e, j)] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0.0;
 }
 
-/* p[k (lo + j) + e] = T[e * 8 + j] for the chunk's triangles below n */
+/* p[k (lo + j) + e] = T[e * CHUNK + j] for the chunk's triangles below n */
 LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
                                 __global double *restrict p) {
   if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
-    __global double *b = p + 9 * lo;
-    double8 v[8];
-    for (int e = 0; e < 8; e++) v[e] = vload8(e, T);
-    double8 c = vload8(8, T);
-    lam_lv_transpose8(v); /* v[j]: entries 0..7 of triangle j */
-    /* row r of the 72 doubles: the tail of triangle r-1 (entry 8 from c)
-     * and the head of triangle r */
-    vstore8(v[0], 0, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[0], v[1], 8, 8, 9, 10, 11, 12, 13, 14), c,
-                        8, 1, 2, 3, 4, 5, 6, 7), 1, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[1], v[2], 7, 9, 8, 9, 10, 11, 12, 13), c,
-                        0, 9, 2, 3, 4, 5, 6, 7), 2, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[2], v[3], 6, 7, 9, 8, 9, 10, 11, 12), c,
-                        0, 1, 10, 3, 4, 5, 6, 7), 3, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[3], v[4], 5, 6, 7, 9, 8, 9, 10, 11), c,
-                        0, 1, 2, 11, 4, 5, 6, 7), 4, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[4], v[5], 4, 5, 6, 7, 9, 8, 9, 10), c,
-                        0, 1, 2, 3, 12, 5, 6, 7), 5, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[5], v[6], 3, 4, 5, 6, 7, 9, 8, 9), c,
-                        0, 1, 2, 3, 4, 13, 6, 7), 6, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[6], v[7], 2, 3, 4, 5, 6, 7, 9, 8), c,
-                        0, 1, 2, 3, 4, 5, 14, 7), 7, b);
-    vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[7], v[7], 1, 2, 3, 4, 5, 6, 7, 0), c,
-                        0, 1, 2, 3, 4, 5, 6, 15), 8, b);
+    _Pragma("unroll") for (int c = 0; c < LAM_LV_NSUB; c++)
+      lam_lv_sub9_out(T + 8 * c, p + 9 * (lo + 8 * c));
     return;
   }
   if (lo + LAM_LV_NCHUNK <= n) {
     __global double *b = p + (size_t)k * lo;
     _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
-      _Pragma("unroll") for (int e = 0; e < k; e++) b[k * j + e] = T[e * LAM_LV_NCHUNK + j];
+      _Pragma("unroll") for (int e = 0; e < k; e++) b[k * j + e] = T[LAM_LV_R(e, j)];
     return;
   }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     if (lo + j < n)
-      for (int e = 0; e < k; e++) p[(size_t)k * (lo + j) + e] = T[e * LAM_LV_NCHUNK + j];
+      for (int e = 0; e < k; e++) p[(size_t)k * (lo + j) + e] = T[LAM_LV_R(e, j)];
 }
 
-/* T[e * 8 + j] = p[k (lo + j) + e] for an int array (F: vertex numbers;
+/* T[e * CHUNK + j] = p[k (lo + j) + e] for an int array (F: vertex numbers;
  * the padding 0 is a vertex of every mesh) */
 LAM_LV_FN void lam_lv_chunk_in_int(__global const int *restrict p, int k, size_t lo, size_t n,
                                    int *T) {
-  for (int r = 0; r < k; r += 2)
+  for (int r = 0; r < k * LAM_LV_NSUB; r += 2)
     __builtin_prefetch(p + (size_t)k * (lo + LAM_LV_NCHUNK * LAM_LV_PREFETCH) + 8 * r);
   if (lo + LAM_LV_NCHUNK <= n) {
     __global const int *b = p + (size_t)k * lo;
     _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
-      _Pragma("unroll") for (int e = 0; e < k; e++) T[e * LAM_LV_NCHUNK + j] = b[k * j + e];
+      _Pragma("unroll") for (int e = 0; e < k; e++) T[LAM_LV_R(e, j)] = b[k * j + e];
     return;
   }
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     for (int e = 0; e < k; e++)
-      T[e * LAM_LV_NCHUNK + j] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0;
+      T[LAM_LV_R(e, j)] = lo + j < n ? p[(size_t)k * (lo + j) + e] : 0;
 }
 /* per-triangle weight and mask of the chunk: a_t or the scalar a, mask
  * (nonzero = 1) or all 1 (the absent arrays are one-element dummies) */
@@ -300,45 +318,49 @@ LAM_LV_FN void lam_lv_chunk_flags(const uchar *T, size_t lo, size_t n,
 
 /* the chunk's rows of T as a 3x3 / quaternion (j: the loop's lane) */
 LAM_LV_FN lam_lv_m3 lam_lv_m3_get(const double *T, int j) {
-  lam_lv_m3 m = {T[j],      T[8 + j],  T[16 + j], T[24 + j], T[32 + j],
-                 T[40 + j], T[48 + j], T[56 + j], T[64 + j]};
+  lam_lv_m3 m = {T[LAM_LV_R(0, j)], T[LAM_LV_R(1, j)], T[LAM_LV_R(2, j)],
+                 T[LAM_LV_R(3, j)], T[LAM_LV_R(4, j)], T[LAM_LV_R(5, j)],
+                 T[LAM_LV_R(6, j)], T[LAM_LV_R(7, j)], T[LAM_LV_R(8, j)]};
   return m;
 }
 LAM_LV_FN void lam_lv_m3_put(lam_lv_m3 m, double *T, int j) {
-  T[j] = m.m00;
-  T[8 + j] = m.m01;
-  T[16 + j] = m.m02;
-  T[24 + j] = m.m10;
-  T[32 + j] = m.m11;
-  T[40 + j] = m.m12;
-  T[48 + j] = m.m20;
-  T[56 + j] = m.m21;
-  T[64 + j] = m.m22;
+  T[LAM_LV_R(0, j)] = m.m00;
+  T[LAM_LV_R(1, j)] = m.m01;
+  T[LAM_LV_R(2, j)] = m.m02;
+  T[LAM_LV_R(3, j)] = m.m10;
+  T[LAM_LV_R(4, j)] = m.m11;
+  T[LAM_LV_R(5, j)] = m.m12;
+  T[LAM_LV_R(6, j)] = m.m20;
+  T[LAM_LV_R(7, j)] = m.m21;
+  T[LAM_LV_R(8, j)] = m.m22;
 }
 LAM_LV_FN lam_lv_q lam_lv_q_get(const double *T, int j) {
-  lam_lv_q q = {T[j], T[8 + j], T[16 + j], T[24 + j]};
+  lam_lv_q q = {T[LAM_LV_R(0, j)], T[LAM_LV_R(1, j)], T[LAM_LV_R(2, j)], T[LAM_LV_R(3, j)]};
   return q;
 }
 LAM_LV_FN void lam_lv_q_put(lam_lv_q q, double *T, int j) {
-  T[j] = q.w;
-  T[8 + j] = q.x;
-  T[16 + j] = q.y;
-  T[24 + j] = q.z;
+  T[LAM_LV_R(0, j)] = q.w;
+  T[LAM_LV_R(1, j)] = q.x;
+  T[LAM_LV_R(2, j)] = q.y;
+  T[LAM_LV_R(3, j)] = q.z;
 }
 LAM_LV_FN lam_lv_v3 lam_lv_v3_get(const double *T, int j) {
-  lam_lv_v3 v = {T[j], T[8 + j], T[16 + j]};
+  lam_lv_v3 v = {T[LAM_LV_R(0, j)], T[LAM_LV_R(1, j)], T[LAM_LV_R(2, j)]};
   return v;
 }
 /* this work-item's chunk: triangles [lo, min(lo + CHUNK, n)) */
 #define LAM_LV_CHUNK_START(lo, n)                     \
   size_t lo = get_global_id(0) * LAM_LV_NCHUNK;       \
   if (lo >= (size_t)(n)) return; /* rounded-up launch */
-/* the chunk loop over private rows: j = 0..CHUNK-1, one 8-wide vector
- * iteration (AVX-512 lanes; LLVM would pick 4-wide ymm: measured 1.5-1.8x
- * slower on the polar kernel, which is bound by the latency of its sqrt/div
- * chain) */
+/* the chunk loop over private rows: j = 0..CHUNK-1, two 8-wide vectors
+ * (AVX-512 lanes) interleaved. The polar and the weighting are chains of
+ * dependent sqrt/div and polynomials: one vector of 8 triangles per
+ * work-item left the core waiting on them, two independent ones in the
+ * same instruction stream hide that (measured on 82 k triangles, one
+ * thread: polar 42 -> 32 ns per triangle, weight 18.6 -> 12.5; four: no
+ * better than two). LLVM would pick 4-wide ymm: 1.5-1.8x slower. */
 #define LAM_LV_LANES(j) \
-  _Pragma("clang loop vectorize_width(8) interleave_count(1)") \
+  _Pragma("clang loop vectorize_width(8) interleave_count(2)") \
   for (int j = 0; j < LAM_LV_NCHUNK; j++)
 
 /* ---- polynomial atan2 / sincos (the twins' atan2p / sincos_p) ------------ */
@@ -419,13 +441,13 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
                             const double eps, __global double *restrict K,
                             __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  int TF[24];
-  double TQ[72], TK[72];
-  uchar Tf[8];
+  int TF[3 * LAM_LV_NCHUNK];
+  double TQ[9 * LAM_LV_NCHUNK], TK[9 * LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_chunk_in_int(F, 3, lo, n, TF);
   lam_lv_chunk_in(Q0, 9, lo, n, TQ);
   LAM_LV_LANES(j) {
-    size_t t0 = (size_t)TF[j], t1 = (size_t)TF[8 + j], t2 = (size_t)TF[16 + j];
+    size_t t0 = (size_t)TF[j], t1 = (size_t)TF[LAM_LV_NCHUNK + j], t2 = (size_t)TF[2 * LAM_LV_NCHUNK + j];
     lam_lv_v3 a0 = lam_lv_v3_load(A, t0), a1 = lam_lv_v3_load(A, t1), a2 = lam_lv_v3_load(A, t2);
     lam_lv_v3 b0 = lam_lv_v3_load(B, t0), b1 = lam_lv_v3_load(B, t1), b2 = lam_lv_v3_load(B, t2);
     lam_lv_v3 ea1 = lam_lv_sub(a1, a0), ea2 = lam_lv_sub(a2, a0), ea3 = lam_lv_sub(a2, a1);
@@ -835,8 +857,8 @@ LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *n
 __kernel void lam_lv_polar(__global const double *restrict K, __global double *restrict q,
                            __global double *restrict S, __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  double TK[72], Tq[32], TS[72];
-  uchar Tf[8];
+  double TK[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_chunk_in(K, 9, lo, n, TK);
   LAM_LV_LANES(j) {
     lam_lv_m3 Sp;
@@ -854,7 +876,7 @@ __kernel void lam_lv_polar(__global const double *restrict K, __global double *r
 __kernel void lam_lv_polar_jacobi(__global const double *restrict K, __global double *restrict q,
                                   __global double *restrict S, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  double TK[72], Tq[32], TS[72];
+  double TK[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK];
   lam_lv_chunk_in(K, 9, lo, n, TK);
   LAM_LV_LANES(j) {
     lam_lv_m3 Sp;
@@ -890,8 +912,8 @@ __kernel void lam_lv_weight(__global const double *restrict q, __global const do
                             const int invert, __global const uchar *restrict mask,
                             const int has_mask, __global double *restrict H, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  double Tq[32], TS[72], TH[72], Ta[8];
-  int Tm[8];
+  double Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], TH[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK];
+  int Tm[LAM_LV_NCHUNK];
   lam_lv_chunk_in(q, 4, lo, n, Tq);
   lam_lv_chunk_in(S, 9, lo, n, TS);
   lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
@@ -909,9 +931,9 @@ __kernel void lam_lv_polar_weight(__global const double *restrict K, const doubl
                                   const int has_mask, __global double *restrict H,
                                   __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  double TK[72], TH[72], Ta[8];
-  int Tm[8];
-  uchar Tf[8];
+  double TK[9 * LAM_LV_NCHUNK], TH[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK];
+  int Tm[LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_chunk_in(K, 9, lo, n, TK);
   lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
   LAM_LV_LANES(j) {
@@ -933,8 +955,8 @@ __kernel void lam_lv_weight_mul(__global const double *restrict q, __global cons
                                 __global const uchar *restrict mask, const int has_mask,
                                 __global double *restrict C, const int n) {
   LAM_LV_CHUNK_START(lo, n);
-  double Tq[32], TS[72], TC[72], Ta[8];
-  int Tm[8];
+  double Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], TC[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK];
+  int Tm[LAM_LV_NCHUNK];
   lam_lv_chunk_in(q, 4, lo, n, Tq);
   lam_lv_chunk_in(S, 9, lo, n, TS);
   lam_lv_chunk_in(C, 9, lo, n, TC);
@@ -999,8 +1021,8 @@ typedef struct lam_lv_deform_res {
 
 /* the chunk's inputs of deform, rows in private memory */
 typedef struct lam_lv_deform_chunk {
-  int F[24];
-  double n[24], Q0[72], grad[72];
+  int F[3 * LAM_LV_NCHUNK];
+  double n[3 * LAM_LV_NCHUNK], Q0[9 * LAM_LV_NCHUNK], grad[9 * LAM_LV_NCHUNK];
 } lam_lv_deform_chunk;
 
 LAM_LV_FN void lam_lv_deform_load(__global const int *restrict F,
@@ -1018,8 +1040,8 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
                                               const lam_lv_deform_chunk *ch, lam_lv_m3 K,
                                               int mode, int j) {
   lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
-  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[8 + j]);
-  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[16 + j]);
+  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_NCHUNK + j]);
+  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[2 * LAM_LV_NCHUNK + j]);
   lam_lv_v3 n = lam_lv_v3_get(ch->n, j);
   lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j), g = lam_lv_m3_get(ch->grad, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
@@ -1087,8 +1109,8 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
                             __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TK[72], TW[72];
-  uchar Tf[8];
+  double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
@@ -1121,8 +1143,8 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
                                 __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TK[72], Tg[72], TB[72];
-  uchar Tf[8];
+  double TK[9 * LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
@@ -1154,9 +1176,9 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
                                   __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TC[72], Tq[32], TS[72], Ta[8], Tg[72], TB[72];
-  int Tm[8];
-  uchar Tf[8];
+  double TC[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
+  int Tm[LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
   if (has_C) {
     lam_lv_chunk_in(Cg, 9, lo, n, TC);
@@ -1191,8 +1213,8 @@ __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global con
                                 const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TK[72], TW[72], TQ[72], TD[72];
-  uchar Tf[8];
+  double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK], TQ[9 * LAM_LV_NCHUNK], TD[9 * LAM_LV_NCHUNK];
+  uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {

@@ -48,7 +48,7 @@
 
 /* Triangles per OpenCL work-item (an explicit loop the vectorizer turns
  * into SIMD code across triangles; kernels/levels.cl says why). */
-#define LAM_LV_CHUNK 8
+#define LAM_LV_CHUNK 16
 
 /* ---- encode (DESIGN §3) -------------------------------------------------
  * K = Q0^T (E_B E_A^-1) Q0 per triangle, E_X = [x1-x0, x2-x0, n_X] (columns,

@@ -240,7 +240,7 @@ static void test_agree_compose(void **state) {
 static void test_agree_weight_mul(void **state) {
   agree *x = *state;
   if (!x) skip();
-  int nr = 30001;
+  int nr = 30013; /* a partial last chunk of 13: one full vector of 8 in it */
   size_t n = (size_t)nr;
   double *K = random_K(nr, 61), *C0 = random_K(nr, 67);
   double *q = malloc(sizeof(double) * 4 * n), *S = malloc(sizeof(double) * 9 * n);
