@@ -68,39 +68,51 @@ int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
   return st;
 }
 
-/* The CL polar kernels mark with LAM_LV_NEAR3 the triangles whose closed
- * form is unreliable (a near-triple top eigenvalue, levels.h): redo those
- * with the Jacobi kernel, as the C twin does in place, writing q and S
- * (when q is given) or H of weighting w (when w is given) over the
- * kernel's values, and clear the mark. They are rare (K ~ -c R), so the
- * gather/scatter costs nothing measurable. */
-static int polar_redo(lam_ctx *ctx, size_t n, const double *K, uint8_t *fl, double *q,
-                      double *S, const lam__weight *w, double *H) {
+/* The CL polar kernels take the closed form's common case alone (a simple
+ * top eigenvalue of Horn's matrix) and mark the other triangles
+ * LAM_LV_REDO: those are redone here by the whole closed form
+ * (lam_lv_polar_closed), which marks LAM_LV_NEAR3 the ones it cannot take
+ * (a near-triple top eigenvalue, levels.h), redone in turn by the Jacobi
+ * kernel: the C twin's choices, made per triangle. The redone values
+ * overwrite the kernel's q and S (when q is given) or its H of weighting w
+ * (when w is given), and the mark is cleared. Such triangles are rare
+ * (K near a half-turn, or extrapolated through det 0), so the gather and
+ * scatter cost nothing measurable. */
+static int polar_redo(lam_ctx *ctx, size_t n, const double *K, uint8_t *fl, uint8_t mark,
+                      double *q, double *S, const lam__weight *w, double *H) {
   size_t m = 0;
-  for (size_t i = 0; i < n; i++) m += (fl[i] & LAM_LV_NEAR3) != 0;
+  for (size_t i = 0; i < n; i++) m += (fl[i] & mark) != 0;
   if (m == 0) return LAM_OK;
   int st = LAM_OK;
   int32_t mi = (int32_t)m;
   size_t *idx = lam__alloc(ctx, m, sizeof *idx, "polar redo indices");
   double *buf = lam__alloc(ctx, m, (9 + 4 + 9 + 9 + 1) * sizeof(double), "polar redo");
+  uint8_t *fs = lam__alloc(ctx, m, 1, "polar redo flags");
   uint8_t *mk = w && w->mask ? lam__alloc(ctx, m, 1, "polar redo mask") : NULL;
-  if (!idx || !buf || (w && w->mask && !mk)) {
+  if (!idx || !buf || !fs || (w && w->mask && !mk)) {
     st = LAM_ENOMEM;
     goto cleanup;
   }
   double *Ks = buf, *qs = Ks + 9 * m, *Ss = qs + 4 * m, *Hs = Ss + 9 * m, *as = Hs + 9 * m;
   m = 0;
   for (size_t i = 0; i < n; i++)
-    if (fl[i] & LAM_LV_NEAR3) {
-      fl[i] &= (uint8_t)~LAM_LV_NEAR3;
+    if (fl[i] & mark) {
+      fl[i] &= (uint8_t)~mark;
       memcpy(Ks + 9 * m, K + 9 * i, 9 * sizeof(double));
       if (w && w->a_t) as[m] = w->a_t[i];
       if (mk) mk[m] = w->mask[i];
       idx[m++] = i;
     }
-  lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
-                    LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__SCALAR(&mi)};
-  LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_jacobi", chunks(m), a, NARGS(a)));
+  if (mark == LAM_LV_REDO) {
+    lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
+                      LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__OUT(fs, m), LAM__SCALAR(&mi)};
+    LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_closed", chunks(m), a, NARGS(a)));
+    LAM_TRY(st = polar_redo(ctx, m, Ks, fs, LAM_LV_NEAR3, qs, Ss, NULL, NULL));
+  } else {
+    lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
+                      LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__SCALAR(&mi)};
+    LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_jacobi", chunks(m), a, NARGS(a)));
+  }
   if (q)
     for (size_t j = 0; j < m; j++) {
       memcpy(q + 4 * idx[j], qs + 4 * j, 4 * sizeof(double));
@@ -114,6 +126,7 @@ static int polar_redo(lam_ctx *ctx, size_t n, const double *K, uint8_t *fl, doub
 cleanup:
   free(idx);
   free(buf);
+  free(fs);
   free(mk);
   return st;
 }
@@ -136,7 +149,7 @@ int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
   lam__clarg a[] = {LAM__IN(K, sizeof(double) * 9 * n), LAM__OUT(q, sizeof(double) * 4 * n),
                     LAM__OUT(S, sizeof(double) * 9 * n), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
   st = lam__cl_launch(ctx, "lam_lv_polar", chunks(n), a, NARGS(a));
-  if (st >= 0) st = polar_redo(ctx, n, K, fl, q, S, NULL, NULL);
+  if (st >= 0) st = polar_redo(ctx, n, K, fl, LAM_LV_REDO, q, S, NULL, NULL);
   if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
   free(scratch);
   return st;
@@ -217,7 +230,7 @@ int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
   a[na++] = LAM__OUT(fl, n);
   a[na++] = LAM__SCALAR(&nf);
   st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, na);
-  if (st >= 0) st = polar_redo(ctx, n, K, fl, NULL, NULL, w, H);
+  if (st >= 0) st = polar_redo(ctx, n, K, fl, LAM_LV_REDO, NULL, NULL, w, H);
   if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
   free(scratch);
   return st;

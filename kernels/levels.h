@@ -32,6 +32,9 @@
 #define LAM_LV_NEAR3      4u /* internal to the polar dispatchers (never
                                 returned): the CL kernel's closed form asks
                                 for the Jacobi redo of this triangle */
+#define LAM_LV_REDO       8u /* internal too: the CL kernel's common case
+                                of the closed form (a simple top eigenvalue)
+                                asks for the whole closed form */
 
 /* Polar decomposition (ref_levels.c says how): closed form, except where
  * the top eigenvalue of Horn's matrix is near triple (K ~ -c R: its two

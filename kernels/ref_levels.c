@@ -477,10 +477,8 @@ static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
   double x = up ? rh + rd : rb, y = up ? rb : rh - rd;
   /* x = y = 0: e and f are eigenvectors of one eigenvalue; keep e */
   two &= (x != 0) | (y != 0);
-  x = two ? x : 1.0;
-  y = two ? y : 0.0;
-  double v0[4] = {x * e[0] + y * f[0], x * e[1] + y * f[1], x * e[2] + y * f[2],
-                  x * e[3] + y * f[3]};
+  double v0[4];
+  for (int r = 0; r < 4; r++) v0[r] = two ? x * e[r] + y * f[r] : e[r];
   double n0 = 1.0 / sqrt(v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2] + v0[3] * v0[3]);
   for (int r = 0; r < 4; r++) v0[r] *= n0;
   polar_finish(v0, 1.0, K, q, S);
