@@ -55,6 +55,7 @@ typedef struct bench {
   lam_mesh *A, *B;
   double *Y;                 /* deformed base */
   lam__geom_out g;           /* domain of A */
+  double *tg;                /* its lam__deform_tgrad */
   double *K, *q, *S, *H, *Kc, *W, *Qp, *D, *C, *Bc, *b; /* Bc: corner terms */
   uint8_t *flags;
   lam_domain *dom;           /* of A: the divergence's incidence */
@@ -74,7 +75,7 @@ static const char *kname[K_COUNT] = {"encode",         "polar (q, S)",  "weight 
 static void run(lam_ctx *ctx, bench *b, int k) {
   int st = LAM_OK;
   lam__weight w = {0.8, NULL, 0, NULL};
-  lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.normal, b->g.frame, b->g.grad,
+  lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.flags, b->g.frame, b->tg,
                        b->Kc, LAM_DEFORM_AREA, b->g.g, NULL};
   int wantB = k == K_DEFORM_DIV || k == K_DEFORM_W;
   lam__deform_level lev = {b->q, b->S, w};
@@ -235,6 +236,8 @@ int main(int argc, char **argv) {
   b.g.g = xmalloc(m9);
   b.g.flags = xmalloc(nf);
   lam__ref_geometry(b.nv, b.A->V, b.nf, b.A->F, 1e-8, 57.29, &b.g, threads);
+  b.tg = xmalloc(sizeof(double) * 4 * nf);
+  lam__deform_tgrad(b.nf, b.g.grad, b.g.frame, b.tg, threads);
   b.K = xmalloc(m9);
   b.q = xmalloc(sizeof(double) * 4 * nf);
   b.S = xmalloc(m9);
@@ -310,7 +313,7 @@ int main(int argc, char **argv) {
   lam_mesh_free(b.B);
   free(b.Y);
   free(b.g.area); free(b.g.normal); free(b.g.grad); free(b.g.frame); free(b.g.cot);
-  free(b.g.g); free(b.g.flags);
+  free(b.g.g); free(b.g.flags); free(b.tg);
   free(b.K); free(b.q); free(b.S); free(b.H); free(b.Kc); free(b.W); free(b.Qp); free(b.D);
   free(b.flags); free(b.C); free(b.Bc); free(b.b);
   lam_domain_free(b.dom);

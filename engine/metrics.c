@@ -184,8 +184,8 @@ int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail, co
   st = lam__k_encode(ctx, m->nv, m->V, detail, m->nf, m->F, d->frame, d->opts.degenerate_eps, K,
                      NULL, &ndeg);
   if (st >= 0) {
-    lam__deform_in in = {m->nv,    P ? P : m->V, m->nf, m->F,     d->normal,
-                         d->frame, d->grad,      K,     (int)mode, NULL, NULL};
+    lam__deform_in in = {m->nv,    P ? P : m->V, m->nf, m->F,     d->kept,
+                         d->frame, d->tgrad,     K,     (int)mode, NULL, NULL};
     lam__deform_out o = {W, NULL, NULL, NULL, NULL};
     st = lam__k_deform(ctx, &in, &o, NULL);
   }

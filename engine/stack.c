@@ -978,8 +978,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
 
   t0 = lam__now_ms();
   lam__deform_in in = {
-      nv, P,   nf, m->F, lam_domain_normals(d), lam_domain_frames(d), lam_domain_gradients(d),
-      Kc_in, mode, d->g, lev};
+      nv, P, nf, m->F, d->kept, lam_domain_frames(d), d->tgrad, Kc_in, mode, d->g, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   int32_t nflip = 0;
@@ -1015,26 +1014,27 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       if (i == nu) uniq[nu++] = s->pin_tri[k];
       slot[k] = i;
     }
-    sub = lam__alloc(ctx, (size_t)nu, (3 + 9 + 9 + 9 + 9 + 9 + 9) * sizeof(double),
+    /* Q0, tg, K, W, Q', D, and a double's room for the kept byte */
+    sub = lam__alloc(ctx, (size_t)nu, (9 + 4 + 9 + 9 + 9 + 9 + 1) * sizeof(double),
                      "reference-triangle deform");
     subF = lam__alloc(ctx, (size_t)nu, 3 * sizeof *subF, "reference-triangle faces");
     if (!sub || !subF) {
       st = LAM_ENOMEM;
       goto cleanup;
     }
-    double *sn = sub, *sQ = sn + 3 * (size_t)nu, *sg = sQ + 9 * (size_t)nu;
-    double *sK = sg + 9 * (size_t)nu, *sW = sK + 9 * (size_t)nu;
+    double *sQ = sub, *sg = sQ + 9 * (size_t)nu;
+    double *sK = sg + 4 * (size_t)nu, *sW = sK + 9 * (size_t)nu;
     double *sQp = sW + 9 * (size_t)nu, *sD = sQp + 9 * (size_t)nu;
-    const double *n0 = lam_domain_normals(d), *g0 = lam_domain_gradients(d);
+    uint8_t *skept = (uint8_t *)(sD + 9 * (size_t)nu);
     for (int32_t i = 0; i < nu; i++) {
       size_t f = (size_t)uniq[i];
       memcpy(subF + 3 * (size_t)i, m->F + 3 * f, 3 * sizeof(int32_t));
-      memcpy(sn + 3 * (size_t)i, n0 + 3 * f, 3 * sizeof(double));
+      skept[i] = d->kept[f];
       memcpy(sQ + 9 * (size_t)i, Q0 + 9 * f, 9 * sizeof(double));
-      memcpy(sg + 9 * (size_t)i, g0 + 9 * f, 9 * sizeof(double));
+      memcpy(sg + 4 * (size_t)i, d->tgrad + 4 * f, 4 * sizeof(double));
       memcpy(sK + 9 * (size_t)i, ident9, sizeof ident9);
     }
-    lam__deform_in rin = {nv, P, nu, subF, sn, sQ, sg, sK, mode, NULL, NULL};
+    lam__deform_in rin = {nv, P, nu, subF, skept, sQ, sg, sK, mode, NULL, NULL};
     lam__deform_out rout = {sW, sQp, sD, NULL, NULL};
     LAM_TRY(st = lam__k_deform(ctx, &rin, &rout, NULL));
     Qp = sQp;

@@ -320,7 +320,7 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
                   const lam__deform_out *out, int32_t *nflagged) {
   int st = check_nf(ctx, in->nf);
   if (st) return st;
-  assert(in->P && in->F && in->n && in->Q0 && in->grad && (in->K || in->lev));
+  assert(in->P && in->F && in->kept && in->Q0 && in->tg && (in->K || in->lev));
   assert(!out->W != !out->B && (!out->B || (in->g && !out->Qp && !out->D)));
   assert(!in->lev || (out->B && in->lev->q && in->lev->S));
   if (in->mode < LAM_DEFORM_AREA || in->mode > LAM_DEFORM_LINEAR)
@@ -341,8 +341,8 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   weight_args wa;
   lam__clarg a[24] = {
       LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
-      LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->n, sizeof(double) * 3 * n),
-      LAM__IN(in->Q0, m9), LAM__IN(in->grad, m9)};
+      LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->kept, n),
+      LAM__IN(in->Q0, m9), LAM__IN(in->tg, sizeof(double) * 4 * n)};
   int na = 5;
   double *extra = NULL; /* Q' or D when only the other one is wanted */
   const char *kname = "lam_lv_deform";

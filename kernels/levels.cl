@@ -1095,19 +1095,21 @@ typedef struct lam_lv_deform_res {
 
 /* the chunk's inputs of deform, rows in private memory */
 typedef struct lam_lv_deform_chunk {
-  int F[3 * LAM_LV_NCHUNK];
-  double n[3 * LAM_LV_NCHUNK], Q0[9 * LAM_LV_NCHUNK], grad[9 * LAM_LV_NCHUNK];
+  int F[3 * LAM_LV_NCHUNK], kept[LAM_LV_NCHUNK];
+  double Q0[9 * LAM_LV_NCHUNK], tg[4 * LAM_LV_NCHUNK];
 } lam_lv_deform_chunk;
 
 LAM_LV_FN void lam_lv_deform_load(__global const int *restrict F,
-                                  __global const double *restrict nrm,
+                                  __global const uchar *restrict kept,
                                   __global const double *restrict Q0g,
-                                  __global const double *restrict grad, size_t lo, size_t n,
+                                  __global const double *restrict tg, size_t lo, size_t n,
                                   lam_lv_deform_chunk *c) {
   lam_lv_chunk_in_int(F, 3, lo, n, c->F);
-  lam_lv_chunk_in(nrm, 3, lo, n, c->n);
+  size_t last = lo + LAM_LV_NCHUNK <= n ? LAM_LV_NCHUNK - 1 : n - 1 - lo;
+  _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
+    c->kept[j] = kept[lo + min((size_t)j, last)] != 0;
   lam_lv_chunk_in(Q0g, 9, lo, n, c->Q0);
-  lam_lv_chunk_in(grad, 9, lo, n, c->grad);
+  lam_lv_chunk_in(tg, 4, lo, n, c->tg);
 }
 
 LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp,
@@ -1116,25 +1118,23 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
   lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
   lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_NCHUNK + j]);
   lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[2 * LAM_LV_NCHUNK + j]);
-  lam_lv_v3 n = lam_lv_v3_get(ch->n, j);
-  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j), g = lam_lv_m3_get(ch->grad, j);
+  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j);
+  lam_lv_q tg = lam_lv_q_get(ch->tg, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
   lam_lv_v3 N = lam_lv_cross(d1, d2);
   double tA = sqrt(lam_lv_dot(N, N));
-  int kept = lam_lv_dot(n, n) > 0.5;
+  int kept = ch->kept[j];
   int degen = !(tA > 0);
   double iA = degen ? 0.0 : 1.0 / tA;
   double il = degen ? 0.0 : 1.0 / sqrt(lam_lv_dot(d1, d1));
-  lam_lv_v3 np = {degen ? n.x : N.x * iA, degen ? n.y : N.y * iA, degen ? n.z : N.z * iA};
+  lam_lv_v3 np = {degen ? Q0.m02 : N.x * iA, degen ? Q0.m12 : N.y * iA,
+                  degen ? Q0.m22 : N.z * iA};
   lam_lv_v3 tp = {degen ? Q0.m00 : d1.x * il, degen ? Q0.m10 : d1.y * il,
                   degen ? Q0.m20 : d1.z * il};
   lam_lv_v3 bp = lam_lv_cross(np, tp);
   /* J u_j for the domain tangents u_j = Q0[:, j]: J = d1 g1^T + d2 g2^T */
-  double g1u0 = g.m10 * Q0.m00 + g.m11 * Q0.m10 + g.m12 * Q0.m20;
-  double g2u0 = g.m20 * Q0.m00 + g.m21 * Q0.m10 + g.m22 * Q0.m20;
+  double g1u0 = tg.w, g2u0 = tg.x, g1u1 = tg.y, g2u1 = tg.z;
   lam_lv_v3 Ju0 = {d1.x * g1u0 + d2.x * g2u0, d1.y * g1u0 + d2.y * g2u0, d1.z * g1u0 + d2.z * g2u0};
-  double g1u1 = g.m10 * Q0.m01 + g.m11 * Q0.m11 + g.m12 * Q0.m21;
-  double g2u1 = g.m20 * Q0.m01 + g.m21 * Q0.m11 + g.m22 * Q0.m21;
   lam_lv_v3 Ju1 = {d1.x * g1u1 + d2.x * g2u1, d1.y * g1u1 + d2.y * g2u1, d1.z * g1u1 + d2.z * g2u1};
   double a00 = lam_lv_dot(tp, Ju0), a01 = lam_lv_dot(tp, Ju1);
   double a10 = lam_lv_dot(bp, Ju0), a11 = lam_lv_dot(bp, Ju1);
@@ -1177,15 +1177,15 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
 
 /* W and flags (the rebuild's field) */
 __kernel void lam_lv_deform(__global const double *restrict Pp, __global const int *restrict F,
-                            __global const double *restrict nrm, __global const double *restrict Q0g,
-                            __global const double *restrict grad, __global const double *restrict Kg,
+                            __global const uchar *restrict kept, __global const double *restrict Q0g,
+                            __global const double *restrict tg, __global const double *restrict Kg,
                             const int mode, __global double *restrict W,
                             __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
     lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
@@ -1209,9 +1209,9 @@ LAM_LV_FN lam_lv_m3 lam_lv_corner_terms(lam_lv_m3 W, lam_lv_m3 g) {
 
 /* The corner terms and flags: the rebuild's field without W. */
 __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global const int *restrict F,
-                                __global const double *restrict nrm,
+                                __global const uchar *restrict kept,
                                 __global const double *restrict Q0g,
-                                __global const double *restrict grad,
+                                __global const double *restrict tg,
                                 __global const double *restrict Kg, const int mode,
                                 __global const double *restrict gdiv, __global double *restrict B,
                                 __global uchar *restrict flags, const int n) {
@@ -1219,7 +1219,7 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
   LAM_LV_LANES(j) {
@@ -1237,9 +1237,9 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
  * composite never goes to memory. Bitwise lam_lv_weight_mul, then
  * lam_lv_deform_div. */
 __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global const int *restrict F,
-                                  __global const double *restrict nrm,
+                                  __global const uchar *restrict kept,
                                   __global const double *restrict Q0g,
-                                  __global const double *restrict grad,
+                                  __global const double *restrict tg,
                                   __global const double *restrict Cg, const int has_C,
                                   __global const double *restrict q,
                                   __global const double *restrict S, const double a,
@@ -1253,7 +1253,7 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
   double TC[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   int Tm[LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
   if (has_C) {
     lam_lv_chunk_in(Cg, 9, lo, n, TC);
   } else {
@@ -1278,9 +1278,9 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
 /* W, Q', D and flags (pin offsets too). Two kernels rather than stores
  * under a flag: a conditional store keeps the loop vectorizer out. */
 __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global const int *restrict F,
-                                __global const double *restrict nrm,
+                                __global const uchar *restrict kept,
                                 __global const double *restrict Q0g,
-                                __global const double *restrict grad,
+                                __global const double *restrict tg,
                                 __global const double *restrict Kg, const int mode,
                                 __global double *restrict W, __global double *restrict Qpg,
                                 __global double *restrict Dg, __global uchar *restrict flags,
@@ -1289,7 +1289,7 @@ __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global con
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK], TQ[9 * LAM_LV_NCHUNK], TD[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, nrm, Q0g, grad, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
     lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);

@@ -168,11 +168,11 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
  * Pin offsets (DESIGN §3) of level i at T are Q'_T D_T d_i times the
  * level's weight, mask and sign: D = s I (area), I (none), diag(U2, s)
  * (linear), output as a 3x3.
- * Triangles dropped on the domain (zero normal) get W = 0, no flags.
+ * Triangles dropped on the domain (kept = 0) get W = 0, no flags.
  * n' being the deformed triangle's own normal, det G = A'/A > 0 for every
  * deformed triangle of nonzero area, also one whose orientation flipped in
  * P' (R then turns n by about pi): a flip is not visible per triangle.
- * A zero-area deformed triangle is marked LAM_LV_DEGENERATE (n' := n,
+ * A zero-area deformed triangle is marked LAM_LV_DEGENERATE (n' := Q0's n,
  * t' := Q0's t, s = 0), and det A <= 0 from rounding on a near-zero area
  * LAM_LV_FLIPPED; *nflagged counts triangles with any flag.
  * The rebuild asks for the divergence's corner terms B instead of W:
@@ -196,9 +196,10 @@ typedef struct lam__deform_in {
   const double *P;      /* #V by 3: deformed base P' */
   int32_t nf;
   const int32_t *F;     /* #F by 3 */
-  const double *n;      /* #F by 3: domain unit normals (0 = dropped) */
+  const uint8_t *kept;  /* #F: nonzero where the domain keeps the triangle
+                           (its 0/1 kept mask or LAM_TRI_* flags) */
   const double *Q0;     /* #F by 9: domain frames */
-  const double *grad;   /* #F by 9: domain hat gradients (rows) */
+  const double *tg;     /* #F by 4: lam__deform_tgrad of the domain */
   const double *K;      /* #F by 9: composite detail, base frame
                            (with lev: the other levels', nullable) */
   int mode;             /* lam_deform_mode: LAM_DEFORM_AREA (0, s =
@@ -215,6 +216,13 @@ typedef struct lam__deform_out {
   double *B;            /* #F by 9: corner terms W_f g_{f,c} (needs in->g;
                            not with Qp or D) */
 } lam__deform_out;
+
+/* The domain's hat gradients of corners 1 and 2 on its frame's tangents
+ * u_j = Q0[:, j]: tg[4f..] = (g1.u0, g2.u0, g1.u1, g2.u1), the only part of
+ * the gradients deform reads (32 bytes a triangle instead of 72; computed
+ * once per domain, in deform's order of operations). */
+void lam__deform_tgrad(int32_t nf, const double *grad, const double *Q0, double *tg,
+                       int threads);
 
 int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
                   const lam__deform_out *out, int32_t *nflagged);

@@ -636,30 +636,27 @@ static uint8_t deform_one(const lam__deform_in *in, size_t i, const double *K, d
   const int32_t *t = in->F + 3 * i;
   const double *p0 = in->P + 3 * (size_t)t[0], *p1 = in->P + 3 * (size_t)t[1],
                *p2 = in->P + 3 * (size_t)t[2];
-  const double *n = in->n + 3 * i, *Q0 = in->Q0 + 9 * i, *g = in->grad + 9 * i;
+  const double *Q0 = in->Q0 + 9 * i, *tg = in->tg + 4 * i;
   double d1[3], d2[3], N[3];
   sub3(d1, p1, p0);
   sub3(d2, p2, p0);
   cross3(N, d1, d2);
   double tA = sqrt(dot3(N, N));
-  int kept = dot3(n, n) > 0.5;
+  int kept = in->kept[i] != 0;
   int degen = !(tA > 0);
   double iA = degen ? 0.0 : 1.0 / tA;
   double il = degen ? 0.0 : 1.0 / sqrt(dot3(d1, d1));
   /* T' = [t', n' x t', n']; the domain frame stands in on a zero-area P' */
   double np[3], tp[3], bp[3];
   for (int r = 0; r < 3; r++) {
-    np[r] = degen ? n[r] : N[r] * iA;
+    np[r] = degen ? Q0[3 * r + 2] : N[r] * iA;
     tp[r] = degen ? Q0[3 * r] : d1[r] * il;
   }
   cross3(bp, np, tp);
   /* J u_j for the domain tangents u_j = Q0[:, j]: J = d1 g1^T + d2 g2^T */
   double Ju[2][3];
-  for (int j = 0; j < 2; j++) {
-    double g1u = g[3] * Q0[j] + g[4] * Q0[3 + j] + g[5] * Q0[6 + j];
-    double g2u = g[6] * Q0[j] + g[7] * Q0[3 + j] + g[8] * Q0[6 + j];
-    for (int r = 0; r < 3; r++) Ju[j][r] = d1[r] * g1u + d2[r] * g2u;
-  }
+  for (int j = 0; j < 2; j++)
+    for (int r = 0; r < 3; r++) Ju[j][r] = d1[r] * tg[2 * j] + d2[r] * tg[2 * j + 1];
   double a00 = dot3(tp, Ju[0]), a01 = dot3(tp, Ju[1]);
   double a10 = dot3(bp, Ju[0]), a11 = dot3(bp, Ju[1]);
   /* 2x2 polar: the rotation (c, s) maximizing tr(R2^T A) */
@@ -708,6 +705,18 @@ static uint8_t deform_one(const lam__deform_in *in, size_t i, const double *K, d
   D[8] = dd;
   unsigned fl = (det > 0 ? 0u : LAM_LV_FLIPPED) | (degen ? LAM_LV_DEGENERATE : 0u);
   return (uint8_t)(kept ? fl : 0u);
+}
+
+void lam__deform_tgrad(int32_t nf, const double *grad, const double *Q0, double *tg,
+                       int threads) {
+#pragma omp parallel for schedule(static) num_threads(threads > 0 ? threads : 1)
+  for (int32_t f = 0; f < nf; f++) {
+    const double *g = grad + 9 * (size_t)f, *Q = Q0 + 9 * (size_t)f;
+    for (int j = 0; j < 2; j++) {
+      tg[4 * (size_t)f + 2 * j] = g[3] * Q[j] + g[4] * Q[3 + j] + g[5] * Q[6 + j];
+      tg[4 * (size_t)f + 2 * j + 1] = g[6] * Q[j] + g[7] * Q[3 + j] + g[8] * Q[6 + j];
+    }
+  }
 }
 
 int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,

@@ -315,7 +315,7 @@ static void test_agree_deform(void **state) {
   const double *bases[3] = {x->S->V, x->Y, Yd};
   for (int b = 0; b < 3; b++)
     for (int mode = 0; mode < 3; mode++) {
-      lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
+      lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.flags, x->g.frame, x->g.tg,
                            K, mode, x->g.g, NULL};
       int32_t cnt[2];
       for (int d = 0; d < 2; d++) {
@@ -365,7 +365,7 @@ static void test_agree_deform(void **state) {
       for (size_t f = 0; f < nf; f++)
         for (int e = 0; e < 9; e++) C[9 * f + e] = e % 4 == 0;
     assert_int_equal(lam__k_weight_mul(x->c, x->nf, q, S, &lev.w, C), LAM_OK);
-    lam__deform_in in = {x->nv, x->Y, x->nf, x->S->F, x->g.normal, x->g.frame, x->g.grad,
+    lam__deform_in in = {x->nv, x->Y, x->nf, x->S->F, x->g.flags, x->g.frame, x->g.tg,
                          C, LAM_DEFORM_AREA, x->g.g, NULL};
     lam__deform_out ob = {NULL, NULL, NULL, fl[0], out[0][0]};
     assert_int_equal(lam__k_deform(x->c, &in, &ob, NULL), LAM_OK);

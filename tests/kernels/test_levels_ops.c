@@ -377,7 +377,7 @@ static void dfx_free(dfx *x) {
 
 static int32_t deform(lam_ctx *ctx, dfx *x, const double *Pp, int mode, double *W, double *Qp,
                       double *D, uint8_t *fl) {
-  lam__deform_in in = {x->P->nv, Pp, x->P->nf, x->P->F, x->g.normal, x->g.frame, x->g.grad,
+  lam__deform_in in = {x->P->nv, Pp, x->P->nf, x->P->F, x->g.flags, x->g.frame, x->g.tg,
                        x->K, mode, NULL, NULL};
   lam__deform_out out = {W, Qp, D, fl, NULL};
   int32_t n = -1;
@@ -615,9 +615,9 @@ static void test_deform_special(void **state) {
       p[c] = 2 * m[c] - p[c];
     }
   }
-  /* domain-dropped triangle 77: zero normal and gradients */
-  memset(x.g.normal + 3 * 77, 0, 3 * sizeof(double));
-  memset(x.g.grad + 9 * 77, 0, 9 * sizeof(double));
+  /* domain-dropped triangle 77: not kept, zero gradients */
+  x.g.flags[77] = 0;
+  memset(x.g.tg + 4 * 77, 0, 4 * sizeof(double));
   for (int mode = 0; mode < 3; mode++) {
     int32_t n = deform(ctx, &x, Y, mode, W, Qp, D, fl);
     int32_t cnt = 0;
@@ -652,7 +652,7 @@ static void test_bad_args(void **state) {
   double K[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, q[4], S[9];
   assert_int_equal(lam__k_polar(ctx, -1, K, q, S, NULL, NULL), LAM_EINVAL);
   assert_int_equal(lam__k_compose(ctx, 1, -2, K, NULL, K), LAM_EINVAL);
-  lam__deform_in in = {3, K, 0, (const int32_t *)K, K, K, K, K, 7, NULL, NULL};
+  lam__deform_in in = {3, K, 0, (const int32_t *)K, (const uint8_t *)K, K, K, K, 7, NULL, NULL};
   lam__deform_out out = {K, NULL, NULL, NULL, NULL};
   assert_int_equal(lam__k_deform(ctx, &in, &out, NULL), LAM_EINVAL);
   assert_non_null(strstr(lam_errmsg(ctx), "mode 7"));

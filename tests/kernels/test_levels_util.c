@@ -172,9 +172,11 @@ void tl_geom_make(tl_geom *g, const lam_mesh *m) {
   g->cot = malloc(sizeof(double) * 3 * n);
   g->g = malloc(sizeof(double) * 9 * n);
   g->flags = malloc(n ? n : 1);
-  assert_true(g->area && g->normal && g->grad && g->frame && g->cot && g->g && g->flags);
+  g->tg = malloc(sizeof(double) * 4 * (n ? n : 1));
+  assert_true(g->area && g->normal && g->grad && g->frame && g->cot && g->g && g->flags && g->tg);
   lam__geom_out o = {g->area, g->normal, g->grad, g->frame, g->cot, g->g, g->flags};
   lam__ref_geometry(m->nv, m->V, m->nf, m->F, 1e-8, 57.28996163075943, &o, 1);
+  lam__deform_tgrad(m->nf, g->grad, g->frame, g->tg, 1);
 }
 
 void tl_geom_free(tl_geom *g) {
@@ -185,4 +187,5 @@ void tl_geom_free(tl_geom *g) {
   free(g->cot);
   free(g->g);
   free(g->flags);
+  free(g->tg);
 }
