@@ -16,19 +16,20 @@
  * Hence each work-item runs an explicit loop over LAM_LV_CHUNK consecutive
  * triangles, which LLVM's loop vectorizer (run before SLP) turns into 8-wide
  * AVX-512 code across triangles, two vectors interleaved (LAM_LV_LANES);
- * global size = ceil(n / CHUNK). For that the
- * loop body is plain scalars and structs of scalars, fixed-count loops are
- * unrolled, branches are ternary selects (the has_ flags are the same for
- * every triangle), no store is conditional (one keeps the vectorizer out:
- * deform has a kernel per output set instead of want_ flags), and
- * atan2/sin/cos are polynomial (PoCL's are calls the vectorizer cannot
- * widen), the same as the twins'. The loop reads and writes the #F by k
- * arrays through private rows (lam_lv_chunk_in/out below), not directly:
- * directly they become gathers and scatters, which cost weight*C half its
- * time (measured 68 -> 33 ns per triangle) and polar+weight a third.
- * compose and mask_mul keep their loop over a run-time number of levels innermost and stay scalar, one work-item per
- * triangle (bound by memory traffic; vectorized, their #F by 9 loads become
- * interleave shuffles that cost more than the products).
+ * global size = ceil(n / CHUNK). For that the loop body is plain scalars
+ * and structs of scalars, fixed-count loops are unrolled, branches are
+ * ternary selects (the has_ flags are the same for every triangle), no
+ * store is conditional (one keeps the vectorizer out: deform has a kernel
+ * per output set instead of want_ flags), and atan2/sin/cos are polynomial
+ * (PoCL's are calls the vectorizer cannot widen), the same as the twins'.
+ * The loop reads and writes the #F by k arrays through private rows
+ * (lam_lv_chunk_in/out below), not directly: directly they become gathers
+ * and scatters, which cost weight*C half its time (measured 68 -> 33 ns
+ * per triangle) and polar+weight a third.
+ * compose and mask_mul keep their loop over a run-time number of levels
+ * innermost and stay scalar, one work-item per triangle (bound by memory
+ * traffic; vectorized, their #F by 9 loads become interleave shuffles that
+ * cost more than the products).
  */
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 
@@ -138,9 +139,8 @@ LAM_LV_FN lam_lv_m3 lam_lv_quat_to_rot(lam_lv_q q) {
  * a full chunk of a #F by 9 array are 9 contiguous vector loads and a
  * shuffle network (triangle j's entries 0..7 sit in rows j and j+1 of the
  * 72 doubles, an 8x8 transpose follows, entry 8 is lane j of row j+1), and
- * the reverse for
- * stores; other widths and the last, partial chunk are copied entry by
- * entry (the partial chunk padded with zeros, its extra lanes computed and
+ * the reverse for stores; other widths and the last, partial chunk are
+ * copied entry by entry (the partial chunk padded with zeros, its extra lanes computed and
  * dropped). The loads of a chunk come in one burst before its arithmetic,
  * so each full #F by 9 load also prefetches the chunk LAM_LV_PREFETCH
  * work-items ahead (the work-items of a group run in order): deform 46 ->
@@ -448,7 +448,8 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
   lam_lv_chunk_in_int(F, 3, lo, n, TF);
   lam_lv_chunk_in(Q0, 9, lo, n, TQ);
   LAM_LV_LANES(j) {
-    size_t t0 = (size_t)TF[j], t1 = (size_t)TF[LAM_LV_NCHUNK + j], t2 = (size_t)TF[2 * LAM_LV_NCHUNK + j];
+    size_t t0 = (size_t)TF[LAM_LV_R(0, j)], t1 = (size_t)TF[LAM_LV_R(1, j)],
+           t2 = (size_t)TF[LAM_LV_R(2, j)];
     lam_lv_v3 a0 = lam_lv_v3_load(A, t0), a1 = lam_lv_v3_load(A, t1), a2 = lam_lv_v3_load(A, t2);
     lam_lv_v3 b0 = lam_lv_v3_load(B, t0), b1 = lam_lv_v3_load(B, t1), b2 = lam_lv_v3_load(B, t2);
     lam_lv_v3 ea1 = lam_lv_sub(a1, a0), ea2 = lam_lv_sub(a2, a0), ea3 = lam_lv_sub(a2, a1);
@@ -746,11 +747,11 @@ LAM_LV_FN lam_lv_q lam_lv_take_orth(lam_lv_q f, lam_lv_q c, lam_lv_q e, double *
   return r;
 }
 
-/* The closed form's start (the twin's polar_scale and horn_spectrum): K
- * scaled, det, spectrum; *pair: the top eigenvalue is not simple enough
- * for adj(N - l1 I); *near3: it is near triple (the Jacobi redo) */
+/* The closed form's start (the twin's polar_scale and horn_spectrum): det
+ * and spectrum of K scaled, Horn's N; pair: the top eigenvalue is not
+ * simple enough for adj(N - l1 I); near3: it is near triple (the Jacobi
+ * redo) */
 typedef struct lam_lv_pstart {
-  lam_lv_m3 k;
   double det;
   lam_lv_spec sp;
   lam_lv_s4 N;
@@ -764,7 +765,6 @@ LAM_LV_FN lam_lv_pstart lam_lv_polar_start(lam_lv_m3 K) {
                    k.m00 * k.m22 - k.m02 * k.m20, k.m01 * k.m20 - k.m00 * k.m21,
                    k.m01 * k.m12 - k.m02 * k.m11, k.m02 * k.m10 - k.m00 * k.m12,
                    k.m00 * k.m11 - k.m01 * k.m10};
-  o.k = k;
   o.det = k.m00 * cof.m00 + k.m01 * cof.m01 + k.m02 * cof.m02;
   o.sp = lam_lv_horn_spectrum(k, cof, o.det);
   double gp = o.sp.s1 - 0.5 * (o.sp.rt + o.sp.ru);
@@ -1116,8 +1116,8 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
                                               const lam_lv_deform_chunk *ch, lam_lv_m3 K,
                                               int mode, int j) {
   lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
-  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_NCHUNK + j]);
-  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[2 * LAM_LV_NCHUNK + j]);
+  lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_R(1, j)]);
+  lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_R(2, j)]);
   lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j);
   lam_lv_q tg = lam_lv_q_get(ch->tg, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
@@ -1177,7 +1177,8 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
 
 /* W and flags (the rebuild's field) */
 __kernel void lam_lv_deform(__global const double *restrict Pp, __global const int *restrict F,
-                            __global const uchar *restrict kept, __global const double *restrict Q0g,
+                            __global const uchar *restrict kept,
+                            __global const double *restrict Q0g,
                             __global const double *restrict tg, __global const double *restrict Kg,
                             const int mode, __global double *restrict W,
                             __global uchar *restrict flags, const int n) {
@@ -1250,7 +1251,8 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
                                   __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TC[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
+  double TC[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK];
+  double Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   int Tm[LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
