@@ -16,7 +16,10 @@
  *           divergence's corner terms B -> their sum per vertex;
  *   cached: the weighting and product fused into that deform (the level's
  *           polar from its cache) -> the sum;
- *   1st:    the same after the polar (the first compose of the level),
+ *   1st:    a weighted level's first rebuild: polar+weight (H, no polar
+ *           kept) -> deform (B) with K = H -> the sum;
+ *   2nd:    its second, which makes the polar cache: polar -> the cached
+ *           line's deform -> the sum,
  * each line against the target of 60 ns/triangle on one thread. The former
  * pipeline (polar+weight -> compose -> deform (W) -> divergence of W) is kept
  * for comparison.
@@ -289,10 +292,11 @@ int main(int argc, char **argv) {
   } pipe[] = {
       {"pipeline a=1", {K_MASK_MUL1, K_DEFORM_DIV, K_CORNER_SUM, -1}},
       {"pipeline cached", {K_DEFORM_W, K_CORNER_SUM, -1, -1}},
-      {"pipeline 1st", {K_POLAR, K_DEFORM_W, K_CORNER_SUM, -1}},
+      {"pipeline 1st", {K_POLAR_WEIGHT, K_DEFORM_DIV, K_CORNER_SUM, -1}},
+      {"pipeline 2nd", {K_POLAR, K_DEFORM_W, K_CORNER_SUM, -1}},
       {"former pipeline", {K_POLAR_WEIGHT, K_COMPOSE1, K_DEFORM, K_DIVERGENCE}},
   };
-  for (int p = 0; p < 4; p++) {
+  for (int p = 0; p < 5; p++) {
     double pc = 0, pl = 0;
     for (int j = 0; j < 4 && pipe[p].k[j] >= 0; j++) {
       pc += tc[pipe[p].k[j]];
@@ -300,7 +304,7 @@ int main(int argc, char **argv) {
     }
     const char *verdict = threads > 1 ? "" : pl <= 60 && pc / pl >= 0.8 ? ": met" : ": missed";
     printf("%-20s %12.1f %12.1f %10.2f%s%s\n", pipe[p].name, pc, pl, pc / pl,
-           p < 3 ? target : "", p < 3 ? verdict : "");
+           p < 4 ? target : "", p < 4 ? verdict : "");
   }
   double p3c = 3 * tc[K_POLAR_WEIGHT] + tc[K_COMPOSE3] + tc[K_DEFORM];
   double p3l = 3 * tl[K_POLAR_WEIGHT] + tl[K_COMPOSE3] + tl[K_DEFORM];

@@ -568,7 +568,7 @@ typedef struct lam_compose_opts {
 
 typedef struct lam_compose_stats {
   /* compose_ms: the levels' product (a weighted last level is weighted
-   * inside deform and counts there); deform_ms: the field with its
+   * inside deform and counts there, but for its first rebuild); deform_ms: the field with its
    * divergence terms; divergence_ms: their sum per vertex */
   double compose_ms, deform_ms, divergence_ms, solve_ms, factor_ms;
   double residual;
@@ -579,7 +579,10 @@ typedef struct lam_compose_stats {
  * base: compose -> deform -> divergence -> one 3-column solve with the
  * factor the stack holds (made at the first call). X is #V by 3. opts and
  * stats may be NULL. A weighted level keeps its polar decomposition (q, S,
- * 104 bytes per triangle) for later composes until its transforms change. */
+ * 104 bytes per triangle) for later composes until its transforms change;
+ * the last level of a rebuild keeps it from its second weighted rebuild on
+ * (the first weights it straight from its transforms, faster; a stack
+ * rebuilt once never needs the cache). */
 int lam_stack_compose(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
                       double *X, lam_compose_stats *stats);
 

@@ -32,10 +32,13 @@ typedef struct lam__level {
    * compose that weights this level (a != 1, inverted or per-triangle
    * weights), or NULL; nflip (valid when nflip_ok): its LAM_LV_FLIPPED
    * count. Dropped by lam__level_drop_polar whenever K changes; never
-   * copied or written to files. */
+   * copied or written to files. The rebuild, whose last level it may be,
+   * makes it at the level's second weighted rebuild (weighted_once): a
+   * stack rebuilt once never needs it (lam__stack_field). */
   double *polar;
   int32_t nflip;
   int nflip_ok;
+  int weighted_once;
 } lam__level;
 
 struct lam_stack {

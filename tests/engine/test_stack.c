@@ -413,6 +413,55 @@ static void test_polar_cache(void **state) {
   lam_mesh_free(d);
 }
 
+/* A weighted last level's first rebuild takes its weighted transforms
+ * straight from K and keeps no polar; the second makes the cache, the third
+ * uses it: the three rebuilds are equal (the same arithmetic in other
+ * kernels), with the level alone and on top of the others, on a twisted
+ * base. */
+static void test_rebuild_first_weighted(void **state) {
+  lam_ctx *ctx = ctx_of(state);
+  lam_mesh *d;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 3, 0.15), LAM_OK);
+  lam_stack *s = NULL;
+  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 3, 1.0));
+  size_t nv = (size_t)s->base->nv;
+  double *P = malloc(sizeof(double) * 3 * nv), *X[3];
+  for (size_t v = 0; v < nv; v++) {
+    const double *p = s->base->V + 3 * v;
+    double a = 0.8 * p[2], c = cos(a), sn = sin(a);
+    P[3 * v] = c * p[0] - sn * p[1];
+    P[3 * v + 1] = sn * p[0] + c * p[1];
+    P[3 * v + 2] = 1.1 * p[2];
+  }
+  for (int k = 0; k < 3; k++) X[k] = malloc(sizeof(double) * 3 * nv);
+  const uint8_t alone[3] = {0, 0, 1};
+  for (int all = 0; all < 2; all++) {
+    drop_caches(s);
+    su_ok(ctx, lam_stack_set_weight(ctx, s, 2, 1.8));
+    su_ok(ctx, lam_stack_set_weight(ctx, s, 0, all ? 0.6 : 1.0));
+    lam_compose_opts o = {all ? NULL : alone, P, LAM_DEFORM_AREA, NULL};
+    int32_t fl[3];
+    for (int k = 0; k < 3; k++) {
+      lam_compose_stats cs;
+      su_ok(ctx, lam_stack_compose(ctx, s, &o, X[k], &cs));
+      fl[k] = cs.flipped;
+      if (k == 0) assert_null(s->lev[2].polar);
+      else assert_non_null(s->lev[2].polar);
+    }
+    assert_memory_equal(X[1], X[2], sizeof(double) * 3 * nv);
+    assert_int_equal(fl[0], fl[1]);
+    assert_int_equal(fl[1], fl[2]);
+    double e = 0;
+    for (size_t i = 0; i < 3 * nv; i++) e = fmax(e, fabs(X[0][i] - X[1][i]));
+    print_message("first weighted rebuild vs cached (%s): %.3g\n", all ? "all levels" : "alone", e);
+    assert_true(e == 0);
+  }
+  for (int k = 0; k < 3; k++) free(X[k]);
+  free(P);
+  lam_stack_free(s);
+  lam_mesh_free(d);
+}
+
 static void test_extract_sphere(void **state) {
   lam_ctx *ctx = ctx_of(state);
   lam_mesh *b, *d;
@@ -784,6 +833,7 @@ int main(void) {
       SU_BOTH(test_collapse_sequential),
       SU_BOTH(test_sparse_dense),
       SU_BOTH(test_polar_cache),
+      SU_BOTH(test_rebuild_first_weighted),
       SU_BOTH(test_extract_sphere),
       SU_BOTH(test_insert_remove_reorder),
       SU_BOTH(test_deform_rigid_and_scale),
