@@ -952,8 +952,8 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
   double t0 = lam__now_ms();
   if (!Kc_in) {
     /* a weighted last level (dense, stack order everywhere) is weighted and
-     * multiplied inside the deform kernel: the composite of the others
-     * never goes to memory twice */
+     * multiplied inside the deform kernel from its cached polar: the
+     * composite of the others never goes to memory twice */
     int32_t nfl = 0, ncomp = nact;
     lam__level *last = nact > 0 ? &s->lev[act[nact - 1]] : NULL;
     double *H = NULL; /* the last level weighted, without its polar kept */
@@ -978,7 +978,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
     }
     lam__level *one = ncomp == 1 ? &s->lev[act[0]] : NULL;
     if (H) {
-      if (ncomp > 0) { /* H times the others' composite, made in place below it */
+      if (ncomp > 0) { /* the others' composite C, then C <- H C */
         double *C = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
         if (!C) {
           st = LAM_ENOMEM;
