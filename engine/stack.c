@@ -977,32 +977,24 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       }
     }
     lam__level *one = ncomp == 1 ? &s->lev[act[0]] : NULL;
-    if (H) {
-      if (ncomp > 0) { /* the others' composite C, then C <- H C */
-        double *C = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
-        if (!C) {
-          st = LAM_ENOMEM;
-          goto cleanup;
-        }
-        st = compose_levels(ctx, s, act, ncomp, C, &nfl);
-        const double *Hl = H;
-        const uint8_t *nomask = NULL;
-        if (st >= 0) st = lam__k_mask_mul(ctx, nf, 1, &Hl, &nomask, 0, C);
-        free(H);
-        Kc = C;
-        Kc_in = C;
-        LAM_TRY(st);
-      }
-    } else if (one && !one->sparse && !one->mask && !one->rank && level_unweighted(one)) {
+    if (!H && one && !one->sparse && !one->mask && !one->rank && level_unweighted(one)) {
       Kc_in = one->K; /* the product of one plain level is the level */
       nfl += level_nflip(ctx, one);
-    } else if (ncomp > 0 || !lev) {
-      if (!(Kc = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms"))) {
+    } else if (ncomp > 0 || (!lev && !H)) {
+      /* the others' composite C, then C <- H C when H */
+      double *C = lam__alloc(ctx, (size_t)nf, 9 * sizeof(double), "composite transforms");
+      if (!C) {
         st = LAM_ENOMEM;
         goto cleanup;
       }
-      LAM_TRY(st = compose_levels(ctx, s, act, ncomp, Kc, &nfl));
-      Kc_in = Kc;
+      st = compose_levels(ctx, s, act, ncomp, C, &nfl);
+      const double *Hl = H;
+      const uint8_t *nomask = NULL;
+      if (st >= 0 && H) st = lam__k_mask_mul(ctx, nf, 1, &Hl, &nomask, 0, C);
+      free(Kc); /* H, or nothing */
+      Kc = C;
+      Kc_in = C;
+      LAM_TRY(st);
     }
     cs->flipped += nfl;
     cs->compose_ms = lam__now_ms() - t0;

@@ -103,16 +103,15 @@ static int polar_redo(lam_ctx *ctx, size_t n, const double *K, uint8_t *fl, uint
       if (mk) mk[m] = w->mask[i];
       idx[m++] = i;
     }
-  if (mark == LAM_LV_REDO) {
-    lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
-                      LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__OUT(fs, m), LAM__SCALAR(&mi)};
-    LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_closed", chunks(m), a, NARGS(a)));
-    LAM_TRY(st = polar_redo(ctx, m, Ks, fs, LAM_LV_NEAR3, qs, Ss, NULL, NULL));
-  } else {
-    lam__clarg a[] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
-                      LAM__OUT(Ss, sizeof(double) * 9 * m), LAM__SCALAR(&mi)};
-    LAM_TRY(st = lam__cl_launch(ctx, "lam_lv_polar_jacobi", chunks(m), a, NARGS(a)));
-  }
+  int closed = mark == LAM_LV_REDO; /* else Jacobi, which has no flags */
+  lam__clarg a[5] = {LAM__IN(Ks, sizeof(double) * 9 * m), LAM__OUT(qs, sizeof(double) * 4 * m),
+                     LAM__OUT(Ss, sizeof(double) * 9 * m)};
+  int na = 3;
+  if (closed) a[na++] = LAM__OUT(fs, m);
+  a[na++] = LAM__SCALAR(&mi);
+  LAM_TRY(st = lam__cl_launch(ctx, closed ? "lam_lv_polar_closed" : "lam_lv_polar_jacobi",
+                              chunks(m), a, na));
+  if (closed) LAM_TRY(st = polar_redo(ctx, m, Ks, fs, LAM_LV_NEAR3, qs, Ss, NULL, NULL));
   if (q)
     for (size_t j = 0; j < m; j++) {
       memcpy(q + 4 * idx[j], qs + 4 * j, 4 * sizeof(double));
