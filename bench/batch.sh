@@ -18,8 +18,6 @@
 # (generated in the worker: no input file is read). Each configuration runs
 # once after a warm-up run that fills the PoCL caches.
 set -eu
-# as jobs/slurm/array.sbatch runs lamina (jobs/RUNNING.md: OpenBLAS threads)
-export OPENBLAS_THREAD_TIMEOUT=${OPENBLAS_THREAD_TIMEOUT:-4}
 B=$(cd "$1" && pwd); N=${2:-32}; L=${3:-7}
 LAMINA=$B/jobs/lamina
 W=$(mktemp -d); trap 'rm -rf "$W"' EXIT

@@ -88,6 +88,14 @@ typedef struct lam_ctx_opts {
                            device, else the first CPU device */
   int verbose;          /* 1: backend notes (device chosen, build times) on
                            stderr */
+  int blas_release;     /* 1: stop OpenBLAS's threads after each
+                           multi-threaded CHOLMOD call: idle, they spin about
+                           0.1 s on the cores the kernels and the solve that
+                           follow need (OPENBLAS_THREAD_TIMEOUT would shorten
+                           that, but only when set before the process
+                           starts). Only for a process in which no other
+                           thread calls the BLAS meanwhile (the CLI and the
+                           job workers set it). */
 } lam_ctx_opts;
 
 /* Fills *opts with the defaults. */

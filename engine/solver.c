@@ -92,6 +92,7 @@ struct lam_solver {
   int32_t *cpl_p;
   double *cpl_x;
   void (*blas_threads)(int);/* openblas_set_num_threads when present */
+  int (*blas_release)(void);/* blas_thread_shutdown_ with opts.blas_release */
   lam_backsolve backsolve;
   double *ws_R, *ws_Y, *ws_X;  /* solve work space (solve_workspace) */
   lam__bsplan *bsplan;        /* schedule of lam__backsolve3, for bsplan_threads */
@@ -158,11 +159,13 @@ static int cm_fail(lam_ctx *ctx, const lam_solver *s, const cm_capture *cap, con
 typedef struct thr_save {
   int levels;
   int changed;
+  int (*release)(void); /* OpenBLAS's threads stopped at the end */
 } thr_save;
 
 static thr_save threads_begin(lam_ctx *ctx, lam_solver *s) {
-  thr_save t = {0, 0};
   int n = lam_ctx_threads(ctx);
+  /* OpenBLAS starts its threads again at its next multi-threaded call */
+  thr_save t = {0, 0, n > 1 ? s->blas_release : NULL};
 #if CHOLMOD_MAIN_VERSION >= 4
   s->cm.nthreads_max = n;
 #endif
@@ -177,6 +180,7 @@ static thr_save threads_begin(lam_ctx *ctx, lam_solver *s) {
 
 static void threads_end(thr_save t) {
   if (t.changed) omp_set_max_active_levels(t.levels);
+  if (t.release) t.release();
 }
 
 /* Memory. On these VMs a factorization spends a large share of its time in
@@ -428,6 +432,8 @@ static int solver_build(lam_ctx *ctx, lam_solver **out, const lam_domain *d, con
 
   /* look the BLAS thread setter up at run time: present only with OpenBLAS */
   *(void **)&s->blas_threads = dlsym(RTLD_DEFAULT, "openblas_set_num_threads");
+  if (ctx->opts.blas_release)
+    *(void **)&s->blas_release = dlsym(RTLD_DEFAULT, "blas_thread_shutdown_");
 
   pthread_once(&lam__alloc_once, install_allocator);
   cholmod_l_start(&s->cm);

@@ -106,6 +106,7 @@ int lam_cli_make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx) {
 
 void lam_cli_common_init(lam_cli_common *c) {
   lam_ctx_opts_default(&c->ctx);
+  c->ctx.blas_release = 1; /* one thread of control calls the BLAS */
   lam_solver_opts_default(&c->solver);
 }
 

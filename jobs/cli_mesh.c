@@ -75,8 +75,7 @@ int lam_cmd_rebuild(int argc, char **argv) {
   const char *path = NULL, *out = NULL;
   int demo_level = 5;
   lam_cli_common c;
-  lam_ctx_opts_default(&c.ctx);
-  lam_solver_opts_default(&c.solver);
+  lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
     const char *a = argv[i];
     int r = lam_cli_common_arg("rebuild", &c, argc, argv, &i);

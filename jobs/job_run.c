@@ -282,6 +282,7 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   lam_ctx_opts o;
   lam_ctx_opts_default(&o);
   o.threads = threads;
+  o.blas_release = 1; /* a worker process: one thread of control */
   int st = lam_ctx_new(&w->ctx, &o);
   /* the OpenCL program is built here, not in the first task's timings */
   if (st >= 0 && lam_ctx_device(w->ctx) == LAM_DEVICE_CL) st = lam_ctx_cl_init(w->ctx, NULL);

@@ -24,9 +24,6 @@ LAMINA=${LAMINA:-lamina}
 # find the kernels compiled.
 # Cluster file systems often refuse HDF5's file locks.
 export HDF5_USE_FILE_LOCKING=${HDF5_USE_FILE_LOCKING:-FALSE}
-# OpenBLAS's idle threads spin after each call unless this is small; it is
-# read when the process starts (jobs/RUNNING.md).
-export OPENBLAS_THREAD_TIMEOUT=${OPENBLAS_THREAD_TIMEOUT:-4}
 
 # --signal=B: sends the warning to this shell, not to lamina: forward it.
 # lamina then finishes (or abandons) the task in flight, writes its report

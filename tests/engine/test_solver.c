@@ -5,6 +5,7 @@
 #include "fixtures.h"
 #include "engine/domain_priv.h"
 
+#include <dlfcn.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -657,6 +658,54 @@ static void test_backsolve(void **state) {
   lam_ctx_free(ctx0);
 }
 
+/* blas_release: OpenBLAS's threads are stopped after each factorization
+ * (its server flag down), start again at the next one, and the factors and
+ * solves are bitwise those of a context that leaves them running. */
+static void test_blas_release(void **state) {
+  (void)state;
+  const int *avail = dlsym(RTLD_DEFAULT, "blas_server_avail");
+  lam_ctx *ctx[2];
+  for (int r = 0; r < 2; r++) {
+    lam_ctx_opts o;
+    lam_ctx_opts_default(&o);
+    o.device = LAM_DEVICE_C;
+    o.threads = 2;
+    o.blas_release = r;
+    assert_int_equal(lam_ctx_new(&ctx[r], &o), LAM_OK);
+  }
+  lam_mesh *m = NULL;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx[0], &m, 5, 0.3), LAM_OK);
+  lam_domain *d = fx_domain(ctx[0], m, NULL);
+  size_t nv = (size_t)m->nv;
+  double *W = malloc(sizeof(double) * 9 * (size_t)m->nf), *Y = malloc(sizeof(double) * 3 * nv);
+  double *X[3] = {malloc(sizeof(double) * 3 * nv), malloc(sizeof(double) * 3 * nv),
+                  malloc(sizeof(double) * 3 * nv)};
+  fx_smooth_field(m, Y);
+  assert_int_equal(lam_domain_jacobian(ctx[0], d, Y, W), LAM_OK);
+  lam_solver_opts so;
+  lam_solver_opts_default(&so);
+  so.kind = LAM_FACTOR_SUPERNODAL; /* the kind that calls the BLAS */
+  /* running, released, then running again (OpenBLAS restarts its threads) */
+  const int order[3] = {0, 1, 0};
+  for (int k = 0; k < 3; k++) {
+    lam_solver *s = solver_of(ctx[order[k]], d, NULL, 0, &so);
+    if (avail && order[k]) assert_int_equal(*avail, 0);
+    assert_int_equal(lam_poisson(ctx[order[k]], s, W, NULL, X[k], NULL), LAM_OK);
+    lam_solver_free(s);
+  }
+  print_message("  OpenBLAS server flag after a released factorization: %s\n",
+                avail ? "down" : "(not OpenBLAS)");
+  assert_memory_equal(X[0], X[1], sizeof(double) * 3 * nv);
+  assert_memory_equal(X[0], X[2], sizeof(double) * 3 * nv);
+  for (int k = 0; k < 3; k++) free(X[k]);
+  free(W);
+  free(Y);
+  lam_domain_free(d);
+  lam_mesh_free(m);
+  lam_ctx_free(ctx[0]);
+  lam_ctx_free(ctx[1]);
+}
+
 #define BOTH(fn) \
   {#fn "/C", fn, NULL, NULL, (void *)&dev_c}, {#fn "/CL", fn, NULL, NULL, (void *)&dev_cl}
 
@@ -669,6 +718,7 @@ int main(void) {
       BOTH(test_columns_together),
       BOTH(test_kinds_orderings),
       {"test_backsolve", test_backsolve, NULL, NULL, (void *)&dev_c}, /* device-free */
+      {"test_blas_release", test_blas_release, NULL, NULL, NULL},
       BOTH(test_refactor),
       BOTH(test_refactor_mismatch),
       BOTH(test_bad_pins),
