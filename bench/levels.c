@@ -58,7 +58,7 @@ typedef struct bench {
   lam_mesh *A, *B;
   double *Y;                 /* deformed base */
   lam__geom_out g;           /* domain of A */
-  double *tg;                /* its lam__deform_tgrad */
+  double *tg, *gt;           /* its lam__deform_tgrad of grad and of g */
   double *K, *q, *S, *H, *Kc, *W, *Qp, *D, *C, *Bc, *b; /* Bc: corner terms */
   uint8_t *flags;
   lam_domain *dom;           /* of A: the divergence's incidence */
@@ -79,7 +79,7 @@ static void run(lam_ctx *ctx, bench *b, int k) {
   int st = LAM_OK;
   lam__weight w = {0.8, NULL, 0, NULL};
   lam__deform_in in = {b->nv, b->Y, b->nf, b->A->F, b->g.flags, b->g.frame, b->tg,
-                       b->Kc, LAM_DEFORM_AREA, b->g.g, NULL};
+                       b->Kc, LAM_DEFORM_AREA, b->gt, NULL};
   int wantB = k == K_DEFORM_DIV || k == K_DEFORM_W;
   lam__deform_level lev = {b->q, b->S, w};
   if (k == K_DEFORM_W) in.lev = &lev; /* the weighting of weight*C fused in */
@@ -241,6 +241,8 @@ int main(int argc, char **argv) {
   lam__ref_geometry(b.nv, b.A->V, b.nf, b.A->F, 1e-8, 57.29, &b.g, threads);
   b.tg = xmalloc(sizeof(double) * 4 * nf);
   lam__deform_tgrad(b.nf, b.g.grad, b.g.frame, b.tg, threads);
+  b.gt = xmalloc(sizeof(double) * 4 * nf);
+  lam__deform_tgrad(b.nf, b.g.g, b.g.frame, b.gt, threads);
   b.K = xmalloc(m9);
   b.q = xmalloc(sizeof(double) * 4 * nf);
   b.S = xmalloc(m9);
@@ -317,7 +319,7 @@ int main(int argc, char **argv) {
   lam_mesh_free(b.B);
   free(b.Y);
   free(b.g.area); free(b.g.normal); free(b.g.grad); free(b.g.frame); free(b.g.cot);
-  free(b.g.g); free(b.g.flags); free(b.tg);
+  free(b.g.g); free(b.g.flags); free(b.tg); free(b.gt);
   free(b.K); free(b.q); free(b.S); free(b.H); free(b.Kc); free(b.W); free(b.Qp); free(b.D);
   free(b.flags); free(b.C); free(b.Bc); free(b.b);
   lam_domain_free(b.dom);

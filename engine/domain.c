@@ -34,6 +34,7 @@ void lam_domain_free(lam_domain *d) {
   free(d->normal);
   free(d->grad);
   free(d->tgrad);
+  free(d->tdiv);
   free(d->frame);
   free(d->cot);
   free(d->g);
@@ -292,11 +293,12 @@ int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
   d->grad = lam__alloc(ctx, nf, 9 * sizeof(double), "hat gradients");
   d->frame = lam__alloc(ctx, nf, 9 * sizeof(double), "triangle frames");
   d->tgrad = lam__alloc(ctx, nf, 4 * sizeof(double), "tangent gradients");
+  d->tdiv = lam__alloc(ctx, nf, 4 * sizeof(double), "tangent divergence rows");
   d->cot = lam__alloc(ctx, nf, 3 * sizeof(double), "cotangents");
   d->g = lam__alloc(ctx, nf, 9 * sizeof(double), "element divergence rows");
   d->flags = lam__alloc(ctx, nf, 1, "triangle flags");
   d->kept = lam__alloc(ctx, nf, 1, "kept mask");
-  if (!d->area || !d->normal || !d->grad || !d->frame || !d->tgrad || !d->cot || !d->g ||
+  if (!d->area || !d->normal || !d->grad || !d->frame || !d->tgrad || !d->tdiv || !d->cot || !d->g ||
       !d->flags || !d->kept) {
     st = LAM_ENOMEM;
     goto cleanup;
@@ -307,6 +309,7 @@ int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
   LAM_TRY(st = lam__k_geometry(ctx, m->nv, d->mesh->V, m->nf, d->mesh->F, o.degenerate_eps,
                                o.cot_max, &go));
   lam__deform_tgrad(m->nf, d->grad, d->frame, d->tgrad, ctx->threads);
+  lam__deform_tgrad(m->nf, d->g, d->frame, d->tdiv, ctx->threads);
   d->info.geometry_ms = lam__now_ms() - t0;
 
   int32_t dropped = 0, clamped = 0;

@@ -21,7 +21,8 @@ struct lam_domain {
   lam_domain_info info;
   /* per triangle (kernels/kernels.h lam__geom_out) */
   double *area, *normal, *grad, *frame, *cot, *g;
-  double *tgrad;           /* #F by 4: lam__deform_tgrad (kernels/levels.h) */
+  double *tgrad, *tdiv;    /* #F by 4: lam__deform_tgrad (kernels/levels.h) of
+                              grad and of g */
   uint8_t *flags;          /* LAM_TRI_* */
   uint8_t *kept;           /* 0/1 */
   /* cotan stiffness: upper triangle (row <= col) in compressed columns,

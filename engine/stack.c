@@ -1002,7 +1002,7 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
 
   t0 = lam__now_ms();
   lam__deform_in in = {
-      nv, P, nf, m->F, d->kept, lam_domain_frames(d), d->tgrad, Kc_in, mode, d->g, lev};
+      nv, P, nf, m->F, d->kept, lam_domain_frames(d), d->tgrad, Kc_in, mode, d->tdiv, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
   int32_t nflip = 0;

@@ -999,7 +999,7 @@ static int64_t faces_of(const char *p, int64_t *bytes) {
  * (process, OpenCL/PoCL runtime) plus bytes per face scaled by the number of
  * levels the task holds. Constants fitted to measured peak RSS. */
 #define MEM_FIXED_MB 100.0
-#define MEM_FACE_BYTES 932.0
+#define MEM_FACE_BYTES 964.0
 #define MEM_LEVEL_FACE_BYTES 190.0
 
 static void predict(lam_job *j, job_task *t) {

@@ -320,7 +320,7 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   int st = check_nf(ctx, in->nf);
   if (st) return st;
   assert(in->P && in->F && in->kept && in->Q0 && in->tg && (in->K || in->lev));
-  assert(!out->W != !out->B && (!out->B || (in->g && !out->Qp && !out->D)));
+  assert(!out->W != !out->B && (!out->B || (in->gt && !out->Qp && !out->D)));
   assert(!in->lev || (out->B && in->lev->q && in->lev->S));
   if (in->mode < LAM_DEFORM_AREA || in->mode > LAM_DEFORM_LINEAR)
     return LAM_ERROR(ctx, LAM_EINVAL, "deforming-factor mode %d is not area (0), none (1) "
@@ -358,7 +358,7 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   a[na++] = LAM__SCALAR(&mode);
   if (out->B) {
     if (!in->lev) kname = "lam_lv_deform_div";
-    a[na++] = LAM__IN(in->g, m9);
+    a[na++] = LAM__IN(in->gt, sizeof(double) * 4 * n);
     a[na++] = LAM__OUT(out->B, m9);
   } else {
     a[na++] = LAM__OUT(out->W, m9);

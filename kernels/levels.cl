@@ -1090,6 +1090,7 @@ __kernel void lam_lv_compose(const int nf, const int nlev, __global const double
 
 typedef struct lam_lv_deform_res {
   lam_lv_m3 W, Q, D;
+  lam_lv_v3 M0, M1; /* W = M0 u0^T + M1 u1^T, u_j = Q0[:, j] (0 when dropped) */
   uint flags;
 } lam_lv_deform_res;
 
@@ -1165,6 +1166,10 @@ LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp
                   qc0 * Q0.m00 + qc1 * Q0.m01, qc0 * Q0.m10 + qc1 * Q0.m11, qc0 * Q0.m20 + qc1 * Q0.m21};
   lam_lv_m3 Z = {0, 0, 0, 0, 0, 0, 0, 0, 0};
   o.W = lam_lv_m3_pick(kept, Wt, Z);
+  lam_lv_v3 M0 = {kept ? qa0 : 0.0, kept ? qb0 : 0.0, kept ? qc0 : 0.0};
+  lam_lv_v3 M1 = {kept ? qa1 : 0.0, kept ? qb1 : 0.0, kept ? qc1 : 0.0};
+  o.M0 = M0;
+  o.M1 = M1;
   double dd = mode == 1 ? 1.0 : sd;
   int lin = mode == 2;
   lam_lv_m3 D = {lin ? u00 : dd, lin ? u01 : 0.0, 0.0, lin ? u01 : 0.0, lin ? u11 : dd, 0.0,
@@ -1197,14 +1202,15 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
   lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
-/* B[3i+c] = W g_c: the divergence's corner terms of one triangle (g: its
- * divergence rows; lam_lv_dot is the divergence kernel's order) */
-LAM_LV_FN lam_lv_m3 lam_lv_corner_terms(lam_lv_m3 W, lam_lv_m3 g) {
-  lam_lv_v3 w0 = {W.m00, W.m01, W.m02}, w1 = {W.m10, W.m11, W.m12}, w2 = {W.m20, W.m21, W.m22};
-  lam_lv_v3 g0 = {g.m00, g.m01, g.m02}, g1 = {g.m10, g.m11, g.m12}, g2 = {g.m20, g.m21, g.m22};
-  lam_lv_m3 B = {lam_lv_dot(w0, g0), lam_lv_dot(w1, g0), lam_lv_dot(w2, g0),
-                 lam_lv_dot(w0, g1), lam_lv_dot(w1, g1), lam_lv_dot(w2, g1),
-                 lam_lv_dot(w0, g2), lam_lv_dot(w1, g2), lam_lv_dot(w2, g2)};
+/* B[3i+c] = W g_c, the divergence's corner terms of one triangle, from
+ * g_c's coordinates on the tangents (gt = g1.u0, g2.u0, g1.u1, g2.u1;
+ * g0 = -(g1 + g2)): W g_c = M0 (g_c.u0) + M1 (g_c.u1), without W */
+LAM_LV_FN lam_lv_m3 lam_lv_corner_terms(const lam_lv_deform_res *o, lam_lv_q gt) {
+  double a1 = gt.w, a2 = gt.x, b1 = gt.y, b2 = gt.z, a0 = -(a1 + a2), b0 = -(b1 + b2);
+  lam_lv_v3 m = o->M0, k = o->M1;
+  lam_lv_m3 B = {m.x * a0 + k.x * b0, m.y * a0 + k.y * b0, m.z * a0 + k.z * b0,
+                 m.x * a1 + k.x * b1, m.y * a1 + k.y * b1, m.z * a1 + k.z * b1,
+                 m.x * a2 + k.x * b2, m.y * a2 + k.y * b2, m.z * a2 + k.z * b2};
   return B;
 }
 
@@ -1214,18 +1220,18 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
                                 __global const double *restrict Q0g,
                                 __global const double *restrict tg,
                                 __global const double *restrict Kg, const int mode,
-                                __global const double *restrict gdiv, __global double *restrict B,
+                                __global const double *restrict gt, __global double *restrict B,
                                 __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
-  double TK[9 * LAM_LV_NCHUNK], Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
+  double TK[9 * LAM_LV_NCHUNK], Tg[4 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
-  lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
+  lam_lv_chunk_in(gt, 4, lo, n, Tg);
   LAM_LV_LANES(j) {
     lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
-    lam_lv_m3_put(lam_lv_corner_terms(o.W, lam_lv_m3_get(Tg, j)), TB, j);
+    lam_lv_m3_put(lam_lv_corner_terms(&o, lam_lv_q_get(Tg, j)), TB, j);
     Tf[j] = (uchar)o.flags;
   }
   lam_lv_chunk_out(TB, 9, lo, n, B);
@@ -1247,12 +1253,12 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
                                   __global const double *restrict a_t, const int has_at,
                                   const int invert, __global const uchar *restrict mask,
                                   const int has_mask, const int mode,
-                                  __global const double *restrict gdiv, __global double *restrict B,
+                                  __global const double *restrict gt, __global double *restrict B,
                                   __global uchar *restrict flags, const int n) {
   LAM_LV_CHUNK_START(lo, n);
   lam_lv_deform_chunk ch;
   double TC[9 * LAM_LV_NCHUNK], Tq[4 * LAM_LV_NCHUNK], TS[9 * LAM_LV_NCHUNK], Ta[LAM_LV_NCHUNK];
-  double Tg[9 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
+  double Tg[4 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   int Tm[LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
   lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
@@ -1264,13 +1270,13 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
   lam_lv_chunk_in(q, 4, lo, n, Tq);
   lam_lv_chunk_in(S, 9, lo, n, TS);
   lam_lv_chunk_weights(a, a_t, has_at, mask, has_mask, lo, n, Ta, Tm);
-  lam_lv_chunk_in(gdiv, 9, lo, n, Tg);
+  lam_lv_chunk_in(gt, 4, lo, n, Tg);
   LAM_LV_LANES(j) {
     lam_lv_m3 H = lam_lv_weight_one(lam_lv_q_get(Tq, j), lam_lv_m3_get(TS, j), Ta[j],
                                     invert != 0, Tm[j]);
     lam_lv_m3 K = lam_lv_m3_mul(H, lam_lv_m3_get(TC, j));
     lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, K, mode, j);
-    lam_lv_m3_put(lam_lv_corner_terms(o.W, lam_lv_m3_get(Tg, j)), TB, j);
+    lam_lv_m3_put(lam_lv_corner_terms(&o, lam_lv_q_get(Tg, j)), TB, j);
     Tf[j] = (uchar)o.flags;
   }
   lam_lv_chunk_out(TB, 9, lo, n, B);

@@ -177,10 +177,15 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
  * LAM_LV_FLIPPED; *nflagged counts triangles with any flag.
  * The rebuild asks for the divergence's corner terms B instead of W:
  * B[3f+c] = W_f g_{f,c} (3-vectors, g the domain's divergence rows), which
- * lam__k_corner_sum (kernels.h) adds per vertex into the divergence of W,
- * bitwise. W never goes to memory then: the per-vertex pass reads 24 bytes
- * per corner instead of a whole W and g row (measured: divergence 27-57 ns
- * per triangle, corner sum 7-19, on icospheres of 82 k - 1.3 M triangles). */
+ * lam__k_corner_sum (kernels.h) adds per vertex into the divergence of W.
+ * W never goes to memory then: the per-vertex pass reads 24 bytes per
+ * corner instead of a whole W and g row (measured: divergence 27-57 ns per
+ * triangle, corner sum 7-19, on icospheres of 82 k - 1.3 M triangles).
+ * Nor is W formed: with W = M0 u0^T + M1 u1^T (the frame's tangents u_j),
+ * W g_c = M0 (g_c.u0) + M1 (g_c.u1), from g's tangent coordinates (gt,
+ * 32 bytes a triangle instead of g's 72) and g0 = -(g1 + g2), which the
+ * rows satisfy up to rounding. So B equals W g_c to rounding, not bitwise
+ * (82 k triangles, 1 thread: deform 21 -> 19 ns a triangle, 1.3 M: 27 -> 26). */
 /* A weighted level fused into deform (the rebuild's last level): the
  * kernel's composite is then K = H C, H the weighting w of (q, S) as
  * lam__k_weight_mul applies it and C = lam__deform_in.K (NULL: I), bitwise
@@ -199,12 +204,14 @@ typedef struct lam__deform_in {
   const uint8_t *kept;  /* #F: nonzero where the domain keeps the triangle
                            (its 0/1 kept mask or LAM_TRI_* flags) */
   const double *Q0;     /* #F by 9: domain frames */
-  const double *tg;     /* #F by 4: lam__deform_tgrad of the domain */
+  const double *tg;     /* #F by 4: lam__deform_tgrad of the domain's hat
+                           gradients */
   const double *K;      /* #F by 9: composite detail, base frame
                            (with lev: the other levels', nullable) */
   int mode;             /* lam_deform_mode: LAM_DEFORM_AREA (0, s =
                            sqrt|det G|), _NONE (1, s = 1), _LINEAR (2) */
-  const double *g;      /* #F by 9: domain divergence rows; only with B */
+  const double *gt;     /* #F by 4: lam__deform_tgrad of its divergence rows;
+                           only with B */
   const lam__deform_level *lev; /* nullable */
 } lam__deform_in;
 
@@ -213,14 +220,15 @@ typedef struct lam__deform_out {
   double *Qp;           /* #F by 9: Q' = R Q0, nullable */
   double *D;            /* #F by 9: pin-offset factor D, nullable */
   uint8_t *flags;       /* #F, nullable */
-  double *B;            /* #F by 9: corner terms W_f g_{f,c} (needs in->g;
+  double *B;            /* #F by 9: corner terms W_f g_{f,c} (needs in->gt;
                            not with Qp or D) */
 } lam__deform_out;
 
-/* The domain's hat gradients of corners 1 and 2 on its frame's tangents
- * u_j = Q0[:, j]: tg[4f..] = (g1.u0, g2.u0, g1.u1, g2.u1), the only part of
- * the gradients deform reads (32 bytes a triangle instead of 72; computed
- * once per domain, in deform's order of operations). */
+/* Corners 1 and 2 of a per-corner vector field (the domain's hat gradients
+ * for lam__deform_in.tg, its divergence rows for .gt) on the frame's
+ * tangents u_j = Q0[:, j]: tg[4f..] = (g1.u0, g2.u0, g1.u1, g2.u1), the
+ * only part deform reads (32 bytes a triangle instead of 72; computed once
+ * per domain, in deform's order of operations). */
 void lam__deform_tgrad(int32_t nf, const double *grad, const double *Q0, double *tg,
                        int threads);
 

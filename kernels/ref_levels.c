@@ -632,7 +632,7 @@ void lam__ref_compose(int32_t nf, int32_t nlev, const double *H,
 /* ---- deform ------------------------------------------------------------- */
 
 static uint8_t deform_one(const lam__deform_in *in, size_t i, const double *K, double W[9],
-                          double Qp[9], double D[9]) {
+                          double M[6], double Qp[9], double D[9]) {
   const int32_t *t = in->F + 3 * i;
   const double *p0 = in->P + 3 * (size_t)t[0], *p1 = in->P + 3 * (size_t)t[1],
                *p2 = in->P + 3 * (size_t)t[2];
@@ -686,6 +686,8 @@ static uint8_t deform_one(const lam__deform_in *in, size_t i, const double *K, d
   for (int r = 0; r < 3; r++) {
     double qm0 = Q[3 * r] * m00 + Q[3 * r + 1] * m10 + Q[3 * r + 2] * m20;
     double qm1 = Q[3 * r] * m01 + Q[3 * r + 1] * m11 + Q[3 * r + 2] * m21;
+    M[2 * r] = kept ? qm0 : 0.0;
+    M[2 * r + 1] = kept ? qm1 : 0.0;
     for (int k = 0; k < 3; k++) {
       double v = qm0 * Q0[3 * k] + qm1 * Q0[3 * k + 1];
       W[3 * r + k] = kept ? v : 0.0;
@@ -726,7 +728,7 @@ int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
     num_threads(threads > 0 ? threads : 1)
   for (int32_t f = 0; f < in->nf; f++) {
     size_t i = (size_t)f;
-    double Qp[9], D[9], Wl[9], Kl[9];
+    double Qp[9], D[9], Wl[9], Kl[9], M[6];
     double *W = out->W ? out->W + 9 * i : Wl;
     const double *K = in->K ? in->K + 9 * i : NULL;
     if (in->lev) { /* lam__ref_weight_mul's product, onto I without a composite */
@@ -741,13 +743,13 @@ int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
       mul33(Kl, H, C);
       K = Kl;
     }
-    uint8_t fl = deform_one(in, i, K, W, Qp, D);
-    if (out->B) /* the divergence's dot products, in its order */
-      for (int c = 0; c < 3; c++) {
-        const double *gc = in->g + 9 * i + 3 * c;
-        for (int r = 0; r < 3; r++)
-          out->B[9 * i + 3 * c + r] = W[3 * r] * gc[0] + W[3 * r + 1] * gc[1] + W[3 * r + 2] * gc[2];
-      }
+    uint8_t fl = deform_one(in, i, K, W, M, Qp, D);
+    if (out->B) { /* W g_c = M0 (g_c.u0) + M1 (g_c.u1), g0 = -(g1 + g2) */
+      const double *gt = in->gt + 4 * i;
+      double a[3] = {-(gt[0] + gt[1]), gt[0], gt[1]}, b[3] = {-(gt[2] + gt[3]), gt[2], gt[3]};
+      for (int c = 0; c < 3; c++)
+        for (int r = 0; r < 3; r++) out->B[9 * i + 3 * c + r] = M[2 * r] * a[c] + M[2 * r + 1] * b[c];
+    }
     if (out->Qp)
       for (int e = 0; e < 9; e++) out->Qp[9 * i + e] = Qp[e];
     if (out->D)

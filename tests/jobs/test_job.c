@@ -182,7 +182,7 @@ static void test_expansion(void **state) {
   assert_string_equal(lam_job_output_dir(j), want);
   assert_int_equal(lam_job_block_size(j), 1);
   /* the sphere's 80 faces, from the OFF header, in the model of FORMAT.md */
-  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + 80 * (932 + 190 * 1) / 1e6)) < 1e-9);
+  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + 80 * (964 + 190 * 1) / 1e6)) < 1e-9);
   char hash[65];
   strcpy(hash, lam_job_hash(j));
   assert_int_equal(strlen(hash), 64);
@@ -446,7 +446,7 @@ static void test_retarget_round_trip(void **state) {
                        "\"steps\": [{\"kind\": \"retarget\", \"name\": \"src\", \"variants\": [{\"name\": \"full\"}, {\"name\": \"coarse\", \"levels\": [0]}]},"
                        "{\"kind\": \"retarget\", \"name\": \"tgt\", \"domain\": \"target\"}]}");
   /* planned with the given stack's 2 levels (read from its header) */
-  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + (double)m->nf * (932 + 190 * 2) / 1e6)) <
+  assert_true(fabs(lam_job_task_mem_mb(j, 0) - (100 + (double)m->nf * (964 + 190 * 2) / 1e6)) <
               1e-9);
   const char *const *outs;
   assert_int_equal(lam_job_prepare_outputs(j, &outs), 0);

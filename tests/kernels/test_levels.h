@@ -46,7 +46,7 @@ lam_ctx *tl_ctx(lam_device dev);
 typedef struct tl_geom {
   int32_t nf;
   double *area, *normal, *grad, *frame, *cot, *g;
-  double *tg; /* lam__deform_tgrad */
+  double *tg, *gt; /* lam__deform_tgrad of grad and of g */
   uint8_t *flags;
 } tl_geom;
 void tl_geom_make(tl_geom *g, const lam_mesh *m);

@@ -316,7 +316,7 @@ static void test_agree_deform(void **state) {
   for (int b = 0; b < 3; b++)
     for (int mode = 0; mode < 3; mode++) {
       lam__deform_in in = {x->nv, bases[b], x->nf, x->S->F, x->g.flags, x->g.frame, x->g.tg,
-                           K, mode, x->g.g, NULL};
+                           K, mode, x->g.gt, NULL};
       int32_t cnt[2];
       for (int d = 0; d < 2; d++) {
         lam__deform_out o = {out[d][0], out[d][1], out[d][2], fl[d], NULL};
@@ -331,20 +331,29 @@ static void test_agree_deform(void **state) {
       lam__deform_out o1 = {out[1][1], NULL, NULL, NULL, NULL};
       assert_int_equal(lam__k_deform(x->cl, &in, &o1, NULL), LAM_OK);
       assert_true(fx_maxabs(out[1][1], out[1][0], 9 * nf) == 0);
-      /* the divergence's corner terms instead of W: the twin's, and W_f
-       * g_{f,c} in the divergence's order, bitwise */
+      /* the divergence's corner terms instead of W: the twin's bitwise, and
+       * W_f g_{f,c} to rounding (|W| |g| scale); 0 on dropped triangles */
       for (int d = 0; d < 2; d++) {
         lam__deform_out ob = {NULL, NULL, NULL, fl[d], out[d][1]};
         assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &ob, NULL), LAM_OK);
       }
       assert_memory_equal(out[1][1], out[0][1], sizeof(double) * 9 * nf);
+      double worst = 0;
       for (size_t f = 0; f < nf; f++)
-        for (int c = 0; c < 3; c++)
+        for (int c = 0; c < 3; c++) {
+          const double *gc = x->g.g + 9 * f + 3 * c;
+          double gn = sqrt(gc[0] * gc[0] + gc[1] * gc[1] + gc[2] * gc[2]);
           for (int r = 0; r < 3; r++) {
-            const double *w = out[0][0] + 9 * f + 3 * r, *gc = x->g.g + 9 * f + 3 * c;
+            const double *w = out[0][0] + 9 * f + 3 * r;
             double t = w[0] * gc[0] + w[1] * gc[1] + w[2] * gc[2];
-            assert_true(memcmp(&t, &out[0][1][9 * f + 3 * c + r], sizeof t) == 0);
+            double wn = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+            double e = fabs(t - out[0][1][9 * f + 3 * c + r]), s = wn * gn;
+            if (!(x->g.flags[f] & LAM_TRI_KEPT)) assert_true(out[0][1][9 * f + 3 * c + r] == 0);
+            if (s > 0 && e / s > worst) worst = e / s;
+            assert_true(e <= 1e-14 * s);
           }
+        }
+      if (b == 0 && mode == 0) printf("  deform B vs W g: worst %.3g of |W| |g|\n", worst);
     }
   /* a weighted level fused in (per-triangle weights past 1 and below 0, a
    * mask, inverted; onto the composite K or onto I): bitwise weight_mul,
@@ -366,7 +375,7 @@ static void test_agree_deform(void **state) {
         for (int e = 0; e < 9; e++) C[9 * f + e] = e % 4 == 0;
     assert_int_equal(lam__k_weight_mul(x->c, x->nf, q, S, &lev.w, C), LAM_OK);
     lam__deform_in in = {x->nv, x->Y, x->nf, x->S->F, x->g.flags, x->g.frame, x->g.tg,
-                         C, LAM_DEFORM_AREA, x->g.g, NULL};
+                         C, LAM_DEFORM_AREA, x->g.gt, NULL};
     lam__deform_out ob = {NULL, NULL, NULL, fl[0], out[0][0]};
     assert_int_equal(lam__k_deform(x->c, &in, &ob, NULL), LAM_OK);
     in.K = withC ? K : NULL;

@@ -173,10 +173,13 @@ void tl_geom_make(tl_geom *g, const lam_mesh *m) {
   g->g = malloc(sizeof(double) * 9 * n);
   g->flags = malloc(n ? n : 1);
   g->tg = malloc(sizeof(double) * 4 * (n ? n : 1));
-  assert_true(g->area && g->normal && g->grad && g->frame && g->cot && g->g && g->flags && g->tg);
+  g->gt = malloc(sizeof(double) * 4 * (n ? n : 1));
+  assert_true(g->area && g->normal && g->grad && g->frame && g->cot && g->g && g->flags && g->tg &&
+              g->gt);
   lam__geom_out o = {g->area, g->normal, g->grad, g->frame, g->cot, g->g, g->flags};
   lam__ref_geometry(m->nv, m->V, m->nf, m->F, 1e-8, 57.28996163075943, &o, 1);
   lam__deform_tgrad(m->nf, g->grad, g->frame, g->tg, 1);
+  lam__deform_tgrad(m->nf, g->g, g->frame, g->gt, 1);
 }
 
 void tl_geom_free(tl_geom *g) {
@@ -188,4 +191,5 @@ void tl_geom_free(tl_geom *g) {
   free(g->g);
   free(g->flags);
   free(g->tg);
+  free(g->gt);
 }
