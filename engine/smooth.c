@@ -109,7 +109,8 @@ static int setup_new(lam_ctx *ctx, sm_setup *s, const lam_mesh *m, const uint8_t
       int32_t v = m->F[3 * (size_t)f + c];
       if (in) {
         in_r[v] = 1;
-        ecnt[t->FE[3 * (size_t)f + c]]++;
+        int32_t e = t->FE[3 * (size_t)f + c];
+        if (e >= 0) ecnt[e]++; /* a face with a repeated vertex has no edges */
       } else {
         out_r[v] = 1;
       }

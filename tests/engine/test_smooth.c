@@ -543,13 +543,27 @@ static void test_decompose_steps(void **state) {
   lam_mesh_free(m);
 }
 
+/* A bumpy sphere plus one face with a repeated vertex (no edges, no area;
+ * it once overran the region's edge counts). */
+static lam_mesh *sphere_with_repeated_vertex(lam_ctx *ctx) {
+  lam_mesh *sp = NULL, *m = NULL;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &sp, 2, 0.2), LAM_OK);
+  assert_int_equal(lam_mesh_new(ctx, &m, sp->nv, sp->nf + 1), LAM_OK);
+  memcpy(m->V, sp->V, sizeof(double) * 3 * (size_t)sp->nv);
+  memcpy(m->F, sp->F, sizeof(int32_t) * 3 * (size_t)sp->nf);
+  const int32_t bad[3] = {0, 0, 1};
+  memcpy(m->F + 3 * (size_t)sp->nf, bad, sizeof bad);
+  lam_mesh_free(sp);
+  return m;
+}
+
 /* Non-manifold and tiny inputs: every smoother with bdy = 1 either works
  * or refuses clearly; the vertices of the non-manifold edge stay. */
 static void test_nonmanifold(void **state) {
   (void)state;
   lam_ctx *ctx = fx_ctx(LAM_DEVICE_C);
-  lam_mesh *ms[3] = {fx_nm_edge(), fx_nm_vertex(), fx_cone()};
-  for (int i = 0; i < 3; i++) {
+  lam_mesh *ms[4] = {fx_nm_edge(), fx_nm_vertex(), fx_cone(), sphere_with_repeated_vertex(ctx)};
+  for (int i = 0; i < 4; i++) {
     lam_mesh *m = ms[i];
     double *Y = malloc(sizeof(double) * 3 * (size_t)m->nv);
     uint8_t *moved = malloc((size_t)m->nv);
