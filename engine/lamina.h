@@ -546,6 +546,11 @@ int lam_stack_collapse(lam_ctx *ctx, lam_stack *s, int j);
 int lam_stack_extract(lam_ctx *ctx, lam_stack *s, int j, const lam_region *r,
                       int at, const char *name);
 
+/* Influence weights (scalar and per triangle) lie in [-LAM_WEIGHT_MAX,
+ * LAM_WEIGHT_MAX]: K^a grows like the stretch to the power a, and beyond
+ * that range doubles overflow on any real detail. */
+#define LAM_WEIGHT_MAX 100.0
+
 /* Attributes of level j. weights / mask / rank arrays are #F (copied; NULL
  * clears). With a per-triangle weight array w, the level's weight at T is
  * a * w[T] (a the scalar weight, 1 unless set). rank: per-triangle logical order key (levels applied in
@@ -635,6 +640,17 @@ int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nf
  * the path must end in .hdf (what ParaView 5.11 accepts). LAM_OK, LAM_EIO,
  * LAM_EUNSUPPORTED, LAM_EINDEX, LAM_ENOMEM. */
 int lam_vtkhdf_write(lam_ctx *ctx, const lam_mesh *m, const char *path);
+/* For programs: HDF5 skips its own clean-up at process exit. After a
+ * corrupt file (or a write that failed on a full disk) HDF5 1.10 keeps
+ * metadata-cache entries it cannot evict, and that clean-up then prints
+ * "infinite loop closing library" or crashes; lamina closes every HDF5
+ * object it opens before it returns, so nothing is lost. Call before any
+ * other lamina call (the CLI does, first thing). */
+void lam_h5_skip_exit_cleanup(void);
+/* For a program's SIGINT/SIGTERM handler (async-signal-safe): removes the
+ * temporary files of the atomic writes in flight; their targets stay as
+ * they were. */
+void lam_atomic_remove_temps(void);
 
 /* ------------------------------------------------------------------------ */
 /* Smoothers and decomposition recipes (engine/smooth.c, DESIGN.md §6)       */

@@ -484,7 +484,9 @@ cleanup:
 int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
-  if (!isfinite(a)) return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of level %d is not finite", a, j);
+  if (!(fabs(a) <= LAM_WEIGHT_MAX))
+    return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of level %d is outside [-%g, %g]", a, j,
+                     LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
   /* unchanged: keep the version, so cached compositions stay valid */
   if (s->lev[j].weight == a) return LAM_OK;
   s->lev[j].weight = a;
@@ -499,8 +501,9 @@ int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w) {
   double *c = NULL;
   if (w) {
     for (size_t f = 0; f < nf; f++)
-      if (!isfinite(w[f]))
-        return LAM_ERROR(ctx, LAM_EINVAL, "weight of triangle %zu (level %d) is not finite", f, j);
+      if (!(fabs(w[f]) <= LAM_WEIGHT_MAX))
+        return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of triangle %zu (level %d) is outside "
+                         "[-%g, %g]", w[f], f, j, LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
     if ((st = dup_array(ctx, (void **)&c, w, nf, sizeof *c, "level weights"))) return st;
   }
   free(s->lev[j].weights);
@@ -1132,7 +1135,16 @@ int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, c
   LAM_TRY(st = lam__k_corner_sum(ctx, d->mesh->nv, d->mesh->nf, d->topo->vt_off, d->topo->vt,
                                  B, b));
   cs->divergence_ms = lam__now_ms() - t0;
-
+  /* an overflow anywhere upstream ends here: say so, not the solver */
+  int bad = 0;
+  size_t n3 = 3 * (size_t)d->mesh->nv;
+#pragma omp parallel for reduction(| : bad) num_threads(ctx->threads) if (n3 > 60000)
+  for (size_t i = 0; i < n3; i++)
+    bad |= !isfinite(b[i]);
+  if (bad)
+    return LAM_ERROR(ctx, LAM_ENONFINITE, "the composed field is not finite (it overflowed: "
+                     "a weight too large for these levels' stretch, or a deformed base too far "
+                     "out of range)");
   if (!s->solver) {
     lam_solver_opts so;
     lam_solver_opts_default(&so);
@@ -1279,9 +1291,16 @@ int lam_encode_base_first(lam_ctx *ctx, lam_stack **out, const lam_mesh *base,
   }
   lam_stack *s = NULL;
   int wst = lam_stack_new(ctx, &s, base, NULL);
-  if (wst < 0) return wst;
+  if (wst < 0) {
+    char m[sizeof ctx->err_msg];
+    snprintf(m, sizeof m, "%s", lam_errmsg(ctx));
+    return LAM_ERROR(ctx, wst, "the base: %s", m);
+  }
   int32_t ndeg = 0;
   int st = insert_encoded(ctx, s, 0, "base-first", base->V, detail->V, &ndeg);
+  if (st >= 0 && ndeg == base->nf)
+    st = LAM_ERROR(ctx, LAM_EEMPTY, "the detail: all %d triangles are degenerate where the base's "
+                   "are not: nothing to encode", (int)ndeg);
   if (st < 0) {
     lam_stack_free(s);
     return st;

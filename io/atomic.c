@@ -3,9 +3,36 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <stdatomic.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
+
+/* The temporary files in flight, for lam_atomic_remove_temps in a signal
+ * handler: lock-free slots (a write beyond them is simply not tracked). */
+#define LAM__TEMPS_MAX 64
+static char *_Atomic lam__temps[LAM__TEMPS_MAX];
+
+static void lam__temp_track(char *tmp) {
+  for (int i = 0; i < LAM__TEMPS_MAX; i++) {
+    char *none = NULL;
+    if (atomic_compare_exchange_strong(&lam__temps[i], &none, tmp)) return;
+  }
+}
+
+static void lam__temp_untrack(char *tmp) {
+  for (int i = 0; i < LAM__TEMPS_MAX; i++) {
+    char *was = tmp;
+    if (atomic_compare_exchange_strong(&lam__temps[i], &was, NULL)) return;
+  }
+}
+
+void lam_atomic_remove_temps(void) {
+  for (int i = 0; i < LAM__TEMPS_MAX; i++) {
+    char *p = atomic_load(&lam__temps[i]);
+    if (p) unlink(p); /* async-signal-safe */
+  }
+}
 
 /* The folder part of path ("." when there is none), in buf. */
 static void lam__dirname(const char *path, char *buf, size_t cap) {
@@ -44,6 +71,7 @@ int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) 
     err = errno;
     if (fd < 0 && err != EEXIST) break;
   }
+  if (fd >= 0) lam__temp_track(a->tmp);
   if (fd < 0) {
     char dir[4096];
     lam__dirname(path, dir, sizeof dir);
@@ -73,7 +101,10 @@ int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) 
 
 void lam__atomic_abort(lam__atomic *a) {
   if (a->fp) fclose(a->fp);
-  if (a->tmp) unlink(a->tmp);
+  if (a->tmp) {
+    unlink(a->tmp);
+    lam__temp_untrack(a->tmp);
+  }
   free(a->tmp);
   free(a->path);
   memset(a, 0, sizeof *a);
@@ -141,6 +172,7 @@ int lam__atomic_batch_commit(lam__atomic_batch *b, char *err, size_t errlen) {
       snprintf(err, errlen, "%s: rename failed: %s", b->path[k], strerror(errno));
       return -1;
     }
+    lam__temp_untrack(b->tmp[k]);
     free(b->tmp[k]);
     b->tmp[k] = NULL;
   }
@@ -162,7 +194,10 @@ int lam__atomic_batch_commit(lam__atomic_batch *b, char *err, size_t errlen) {
 void lam__atomic_batch_free(lam__atomic_batch *b) {
   if (!b) return;
   for (size_t k = 0; k < b->n; k++) {
-    if (b->tmp[k]) unlink(b->tmp[k]);
+    if (b->tmp[k]) {
+      unlink(b->tmp[k]);
+      lam__temp_untrack(b->tmp[k]);
+    }
     free(b->tmp[k]);
     free(b->path[k]);
   }
@@ -213,6 +248,7 @@ int lam__atomic_commit(lam_ctx *ctx, lam__atomic *a) {
   if (err)
     code = LAM_ERROR_BACKEND(ctx, LAM_EIO, err, "%s: written, but syncing folder %s failed: %s",
                              a->path, dir, strerror(err));
+  lam__temp_untrack(a->tmp);
   free(a->tmp);
   free(a->path);
   memset(a, 0, sizeof *a);

@@ -50,7 +50,8 @@ int lam__h5_attr_vec(hid_t obj, const char *name, hid_t ftype, hid_t mtype, hsiz
 
 /* Test hook: when the environment variable LAMINA_TEST_KILL_WRITE equals
  * `where`, the process kills itself (SIGKILL) at that point of a write, to
- * test that a killed writer leaves the previous file intact. */
+ * test that a killed writer leaves the previous file intact; `where:TERM`
+ * sends itself SIGTERM instead (the CLI then removes its temporary file). */
 void lam__h5_kill_hook(const char *where);
 
 #endif

@@ -38,6 +38,7 @@
 #include <float.h>
 #include <math.h>
 #include <signal.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -59,6 +60,16 @@ static herr_t lasterr_cb(unsigned n, const H5E_error2_t *e, void *data) {
   lam__h5err *h = data;
   const char *d = e->desc ? e->desc : "";
   if (n == 0) snprintf(h->msg, sizeof h->msg, "%s", *d ? d : "unknown HDF5 error");
+  /* the POSIX driver's "file write failed: time = ..., filename = ...,
+   * errno = 28, error message = 'No space left on device', buf = ...":
+   * its first words and the system's message */
+  const char *sys = n == 0 ? strstr(d, "error message = '") : NULL, *colon = strchr(d, ':');
+  if (sys && colon && colon < sys) {
+    sys += strlen("error message = '");
+    const char *end = strchr(sys, '\'');
+    snprintf(h->msg, sizeof h->msg, "%.*s: %.*s", (int)(colon - d), d,
+             (int)(end ? end - sys : (ptrdiff_t)strlen(sys)), sys);
+  }
   if (strstr(d, "checksum")) h->checksum = 1;
   return 0;
 }
@@ -78,6 +89,8 @@ void lam__h5_quiet(lam__h5quiet *q) {
 }
 
 void lam__h5_loud(const lam__h5quiet *q) { H5Eset_auto2(H5E_DEFAULT, q->fn, q->data); }
+
+void lam_h5_skip_exit_cleanup(void) { H5dont_atexit(); }
 
 hid_t lam__h5_fapl(int modern) {
   hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
@@ -129,7 +142,10 @@ int lam__h5_attr_vec(hid_t obj, const char *name, hid_t ftype, hid_t mtype, hsiz
 
 void lam__h5_kill_hook(const char *where) {
   const char *e = getenv("LAMINA_TEST_KILL_WRITE");
-  if (e && strcmp(e, where) == 0) raise(SIGKILL);
+  size_t n = strlen(where);
+  if (!e || strncmp(e, where, n)) return;
+  if (!e[n]) raise(SIGKILL);
+  if (!strcmp(e + n, ":TERM")) raise(SIGTERM);
 }
 
 /* ------------------------------------------------------------------------ */
@@ -1061,8 +1077,9 @@ static int rd_level(rd *r, hid_t levels, const char *link, int j, lam_stack *s,
                    r->path, obj, (long long)index, j);
     goto cleanup;
   }
-  if (!isfinite(l->weight)) {
-    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight is not finite", r->path, obj);
+  if (!(fabs(l->weight) <= LAM_WEIGHT_MAX)) {
+    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %g is outside [-%g, %g]", r->path, obj,
+                   l->weight, LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
     goto cleanup;
   }
   if (stored < 0 || stored > nf || (!l->sparse && stored != nf)) {
@@ -1104,6 +1121,13 @@ static int rd_level(rd *r, hid_t levels, const char *link, int j, lam_stack *s,
     if (k == 0) {
       LAM_TRY(st = rd_dset(r, g, obj, opt[k], DK_REAL, 1, wf, (void **)&l->weights, NULL));
       LAM_TRY(st = check_finite(r, sub, l->weights, (size_t)nf));
+      for (int32_t f = 0; f < nf; f++)
+        if (!(fabs(l->weights[f]) <= LAM_WEIGHT_MAX)) {
+          st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %g of triangle %d is outside "
+                         "[-%g, %g]", r->path, sub, l->weights[f], (int)f, LAM_WEIGHT_MAX,
+                         LAM_WEIGHT_MAX);
+          goto cleanup;
+        }
     } else if (k == 1) {
       LAM_TRY(st = rd_dset(r, g, obj, opt[k], DK_U8, 1, wf, (void **)&l->mask, NULL));
       for (int32_t f = 0; f < nf; f++)
@@ -1160,7 +1184,8 @@ static int rd_open(rd *r, hid_t *fapl, hid_t *file) {
   lam_ctx *ctx = r->ctx;
   const char *path = r->path;
   struct stat sb;
-  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  /* O_NONBLOCK: a FIFO is refused below instead of waiting for a writer */
+  int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0)
     return LAM_ERROR_BACKEND(ctx, LAM_EIO, errno, "%s: cannot open: %s", path, strerror(errno));
   if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {

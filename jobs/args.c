@@ -1,13 +1,17 @@
 /* args.c — parsing and reporting helpers shared by every `lamina` command
  * (numbers, lists, region specs, contexts, error lines). */
+#define _DEFAULT_SOURCE /* realpath */
 #include "cli.h"
 
 #include <errno.h>
+#include <libgen.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 int lam_cli_parse_long(const char *s, long lo, long hi, long *out) {
   char *end;
@@ -95,6 +99,34 @@ int lam_cli_ends_with(const char *s, const char *suffix) {
     if (c != suffix[i]) return 0;
   }
   return 1;
+}
+
+/* path with its folder resolved (the file itself need not exist) */
+static void lam__resolved(const char *path, char *out, size_t n) {
+  char d[PATH_MAX], b[PATH_MAX], r[PATH_MAX];
+  snprintf(d, sizeof d, "%s", path);
+  snprintf(b, sizeof b, "%s", path);
+  if (realpath(dirname(d), r))
+    snprintf(out, n, "%s/%s", r, basename(b));
+  else
+    snprintf(out, n, "%s", path);
+}
+
+int lam_cli_same_file(const char *a, const char *b) {
+  struct stat sa, sb;
+  int ea = stat(a, &sa) == 0, eb = stat(b, &sb) == 0;
+  if (ea && eb) return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+  if (ea != eb) return 0;
+  char ra[2 * PATH_MAX + 2], rb[2 * PATH_MAX + 2];
+  lam__resolved(a, ra, sizeof ra);
+  lam__resolved(b, rb, sizeof rb);
+  return strcmp(ra, rb) == 0;
+}
+
+int lam_cli_check_stack_out(const char *cmd, const char *out) {
+  if (lam_cli_ends_with(out, ".h5")) return 0;
+  return lam_cli_usage_error(cmd, "-o '%s': a stack file is HDF5 and its name must end in .h5",
+                             out);
 }
 
 /* Makes the context of a command. */

@@ -47,6 +47,12 @@ int lam_cli_parse_assign(const char *s, int *j, double *val); /* "J=VALUE" */
  * lam_idlist_read); r->ids stays NULL. falloff is left 0. */
 int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path);
 int lam_cli_ends_with(const char *s, const char *suffix); /* case-insensitive */
+/* 1 when paths a and b name one file: the same inode when both exist, else
+ * the same folder (resolved) and name. */
+int lam_cli_same_file(const char *a, const char *b);
+/* -o of a command that writes a stack: a usage error (printed; returned)
+ * unless it ends in .h5, so a stack never lands under a mesh's name. */
+int lam_cli_check_stack_out(const char *cmd, const char *out);
 /* --deform-factor area|none|linear. */
 int lam_cli_parse_deform_mode(const char *s, lam_deform_mode *mode);
 /* Writes a rebuilt surface: VTKHDF when path ends in .hdf, else a mesh file

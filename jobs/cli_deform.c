@@ -100,6 +100,10 @@ int lam_cmd_deform(int argc, char **argv) {
     st = lam_cli_usage_error(cmd, "missing -o OUT");
     goto cleanup;
   }
+  if (base_out && lam_cli_same_file(out, base_out)) {
+    st = lam_cli_usage_error(cmd, "-o and --base-out are the same file '%s'", out);
+    goto cleanup;
+  }
   if (lam_deformspec_check(spec, err, sizeof err)) {
     st = lam_cli_usage_error(cmd, "%s", err);
     goto cleanup;

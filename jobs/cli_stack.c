@@ -134,6 +134,8 @@ int lam_cmd_decompose(int argc, char **argv) {
     ux = lam_cli_usage_error(cmd, "missing MESH");
   else if (!out)
     ux = lam_cli_usage_error(cmd, "missing -o STACK.h5");
+  else if (lam_cli_ends_with(out, ".h5") == 0)
+    ux = lam_cli_check_stack_out(cmd, out);
   else if (nsteps && passes_given)
     ux = lam_cli_usage_error(cmd, "--passes/--t and --step/--recipe exclude each other");
   if (ux) {
@@ -239,6 +241,8 @@ int lam_cmd_encode(int argc, char **argv) {
   }
   if (np < 2) return lam_cli_usage_error(cmd, "needs BASE and DETAIL");
   if (!out) return lam_cli_usage_error(cmd, "missing -o STACK.h5");
+  int ux = lam_cli_check_stack_out(cmd, out);
+  if (ux) return ux;
 
   lam_ctx *ctx = NULL;
   lam_mesh *b = NULL, *d = NULL;
@@ -248,8 +252,9 @@ int lam_cmd_encode(int argc, char **argv) {
   if ((st = lam_mesh_read(ctx, &b, paths[0], LAM_FMT_AUTO, NULL)) < 0) goto done;
   if ((st = lam_mesh_read(ctx, &d, paths[1], LAM_FMT_AUTO, NULL)) < 0) goto done;
   int est = lam_encode_base_first(ctx, &s, b, d);
-  if ((st = est) < 0) {
-    st = lam_cli_fail_file(cmd, paths[1], ctx, st);
+  if ((st = est) < 0) { /* the engine's message says which mesh is at fault */
+    st = lam_cli_fail_file(cmd, strncmp(lam_errmsg(ctx), "the base", 8) ? paths[1] : paths[0],
+                           ctx, st);
     goto cleanup;
   }
   lam_cli_note(cmd, ctx, est);
@@ -371,6 +376,9 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
   }
   if (!o->path) return lam_cli_usage_error(cmd, "missing STACK.h5");
   if (!o->out) return lam_cli_usage_error(cmd, "missing -o OUT");
+  if (o->base_path && lam_cli_same_file(o->out, o->base_path))
+    return lam_cli_usage_error(cmd, "-o '%s' is the --base mesh: write the result elsewhere",
+                               o->out);
   return -1;
 }
 

@@ -2,6 +2,7 @@
 #include "cli.h"
 #include "run.h"
 
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -35,7 +36,25 @@ static const char lam_usage[] =
     "run also: 4 some tasks failed, 75 interrupted (run again to resume).\n"
     "Messages go to stderr; results and reports to stdout.\n";
 
+/* Ctrl-C or a kill in the middle of a write: the temporary file goes, the
+ * target stays as it was, and the signal still ends the process. */
+static void lam__on_signal(int sig) {
+  lam_atomic_remove_temps();
+  signal(sig, SIG_DFL);
+  raise(sig);
+}
+
 int main(int argc, char **argv) {
+  lam_h5_skip_exit_cleanup();
+  /* `run` handles its signals itself (jobs/RUNNING.md: finish, report, 75) */
+  if (argc < 2 || strcmp(argv[1], "run")) {
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = lam__on_signal;
+    sigemptyset(&sa.sa_mask);
+    const int sigs[] = {SIGINT, SIGTERM, SIGHUP};
+    for (int k = 0; k < 3; k++) sigaction(sigs[k], &sa, NULL);
+  }
   if (argc < 2) {
     fputs(lam_usage, stderr);
     return LAM_EXIT_USAGE;

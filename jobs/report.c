@@ -240,6 +240,7 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
   int rc = LAM_EXIT_INPUT;
   lam_ctx *ctx = NULL;
   lam_summary_init(s);
+  json_int_t ntasks = -1; /* the job's, the same on every line */
   for (int f = 0; f < nin; f++) {
     FILE *fp = fopen(in[f], "r");
     if (!fp) {
@@ -254,12 +255,17 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
       json_error_t je;
       json_t *l = json_loads(buf, 0, &je);
       const char *h = json_string_value(json_object_get(l, "job"));
-      json_t *task = json_object_get(l, "task");
+      json_t *task = json_object_get(l, "task"), *jn = json_object_get(l, "ntasks");
+      json_int_t nt = json_is_integer(jn) ? json_integer_value(jn) : -1;
+      json_int_t t = json_is_integer(task) ? json_integer_value(task) : 0;
       const char *why = !l                                                 ? je.text
                         : !h                                               ? "no \"job\" hash"
                         : !(json_is_integer(task) || json_is_string(task)) ? "no \"task\""
                         : hash && strcmp(hash, h) ? "comes from another job (job hash differs)"
-                                                  : NULL;
+                        : nt < 1                  ? "no \"ntasks\" (a positive integer)"
+                        : ntasks >= 0 && nt != ntasks ? "\"ntasks\" differs from the lines before"
+                        : t < 0 || t >= nt            ? "\"task\" outside 0 .. ntasks - 1"
+                                                      : NULL;
       if (why) {
         snprintf(err, errlen, "%s:%ld: %s", in[f], lineno, why);
         json_decref(l);
@@ -267,6 +273,7 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
         goto done;
       }
       if (!hash && !(hash = strdup(h))) goto oom_file;
+      ntasks = nt;
       if (n == cap) {
         size_t nc = cap ? 2 * cap : 256;
         lam__entry *ne = realloc(e, nc * sizeof *e);
@@ -280,8 +287,7 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
                           .ok = st && !strcmp(st, "ok"),
                           .line = l};
       n++;
-      int64_t nt = (int64_t)lam__get(l, "ntasks");
-      if (nt > s->total) s->total = nt;
+      s->total = (int64_t)ntasks;
       continue;
     oom_file:
       json_decref(l);
@@ -290,7 +296,16 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
       rc = LAM_EXIT_INTERNAL;
       goto done;
     }
+    int rerr = ferror(fp) ? errno : 0; /* a folder: EISDIR */
     fclose(fp);
+    if (rerr) {
+      snprintf(err, errlen, "%s: cannot read: %s", in[f], strerror(rerr));
+      goto done;
+    }
+  }
+  if (n == 0) {
+    snprintf(err, errlen, "no report lines in the input%s", nin == 1 ? "" : "s");
+    goto done;
   }
   qsort(e, n, sizeof *e, lam__entry_cmp);
   if (lam_ctx_new(&ctx, NULL) != LAM_OK) {

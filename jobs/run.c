@@ -126,6 +126,27 @@ static int lam__run_parse(int argc, char **argv, lam__run_args *a) {
   return 0;
 }
 
+/* What a --report path would overwrite: the job file, or an input or output
+ * of any task (of any shard); NULL when none. */
+static const char *lam__report_clash(const lam_job *j, const char *report) {
+  static char what[64];
+  if (lam_cli_same_file(report, lam_job_path(j))) return "the job file";
+  const char *const *outs;
+  int n = lam_job_prepare_outputs(j, &outs);
+  for (int k = 0; k < n; k++)
+    if (lam_cli_same_file(report, outs[k])) return "an output of the prepare phase";
+  for (int64_t t = 0; t < lam_job_ntasks(j); t++) {
+    const char *in = lam_job_task_input(j, t);
+    snprintf(what, sizeof what, "the input of task %lld", (long long)t);
+    if (in && lam_cli_same_file(report, in)) return what;
+    n = lam_job_task_outputs(j, t, &outs);
+    snprintf(what, sizeof what, "an output of task %lld", (long long)t);
+    for (int k = 0; k < n; k++)
+      if (lam_cli_same_file(report, outs[k])) return what;
+  }
+  return NULL;
+}
+
 int lam_cmd_run(int argc, char **argv) {
   lam__run_args a;
   int rc = lam__run_parse(argc, argv, &a);
@@ -245,6 +266,12 @@ int lam_cmd_run(int argc, char **argv) {
     goto done;
   }
   if (a.report) {
+    const char *clash = lam__report_clash(j, a.report);
+    if (clash) {
+      fprintf(stderr, "lamina run: --report %s is %s: refusing to overwrite it\n", a.report, clash);
+      rc = LAM_EXIT_USAGE;
+      goto done;
+    }
     report_path = strdup(a.report);
   } else {
     size_t n = strlen(od) + strlen(suffix) + 32;

@@ -106,6 +106,16 @@ sed 's/"job":"[0-9a-f]*"/"job":"00"/' res/report.shard-0-of-2.jsonl >other.jsonl
 check "merge refuses another job's lines" 2 "$LAMINA" report merge m2.jsonl res/report.jsonl other.jsonl
 grep_in "merge names the file and line" "$T/err" "other.jsonl:1: comes from another job"
 ok "refused merge wrote nothing" test ! -e m2.jsonl
+check "merge of nothing" 2 "$LAMINA" report merge m2.jsonl /dev/null
+check "merge of a folder" 2 "$LAMINA" report merge m2.jsonl res
+sed 's/"ntasks":8/"ntasks":9/' res/report.shard-1-of-2.jsonl >mixed.jsonl
+check "merge refuses mixed task counts" 2 "$LAMINA" report merge m2.jsonl res/report.shard-0-of-2.jsonl mixed.jsonl
+grep_in "mixed counts named" "$T/err" "mixed.jsonl:1: \"ntasks\" differs"
+ok "refused merges wrote nothing" test ! -e m2.jsonl
+# --report never overwrites the job, an input or an output
+jb=$(cksum <job.json)
+check "report over the job file" 1 "$LAMINA" run job.json --report job.json --quiet
+ok "job file kept" [ "$(cksum <job.json)" = "$jb" ]
 
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet

@@ -126,6 +126,39 @@ grep_in "message names the detail" "$T/err" "bad.off"
 absent "nothing written by a failed encode" "$T/e2.h5"
 check "encode missing detail" 1 "$LAMINA" encode "$T/x.off" -o "$T/e2.h5"
 
+# inputs an audit found mishandled (each once crashed, hung, or wrote over
+# what it should not)
+awk 'NR==2 {$2 = $2 + 1} {print} END {print "3 0 0 1"}' "$T/x.off" >"$T/rv.off"
+check "decompose with a repeated-vertex face" 0 "$LAMINA" decompose "$T/rv.off" -o "$T/rv.h5" --passes 1 $D
+cp "$T/x.off" "$T/keep.off"; keep=$(cksum <"$T/keep.off")
+check "decompose -o not .h5" 1 "$LAMINA" decompose "$T/keep.off" -o "$T/keep.off" $D
+same "decompose kept its input" "$T/keep.off" "$keep"
+check "encode -o not .h5" 1 "$LAMINA" encode "$T/x.off" "$T/detail.off" -o "$T/e.ply" $D
+check "deform -o = --base-out" 1 "$LAMINA" deform "$T/s.h5" --twist 0,0.3 -o "$T/a.off" --base-out "$T/./a.off" $D
+check "compose -o = --base" 1 "$LAMINA" compose "$T/s.h5" -o "$T/keep.off" --base "$T/keep.off" $D
+same "compose kept its base" "$T/keep.off" "$keep"
+check "compose weight past 100" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --weight 1=1e300 $D
+grep_in "weight range named" "$T/err" "outside \[-100, 100\]"
+check "overflowing deformed base" 2 "$LAMINA" deform "$T/s.h5" --affine 1e300,0,0,0,0,1e300,0,0,0,0,1e300,0 -o "$T/q.off" $D
+grep_in "overflow named" "$T/err" "not finite"
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n' >"$T/colin.off"
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' >"$T/tri.off"
+check "encode degenerate base" 2 "$LAMINA" encode "$T/colin.off" "$T/tri.off" -o "$T/d.h5" $D
+grep_in "the base's file named" "$T/err" "colin.off: the base"
+check "encode all-degenerate detail" 2 "$LAMINA" encode "$T/tri.off" "$T/colin.off" -o "$T/d.h5" $D
+absent "no stack from a degenerate detail" "$T/d.h5"
+mkfifo "$T/fifo.h5"
+check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
+cp "$T/s.h5" "$T/hdr.h5"
+printf '\132' | dd of="$T/hdr.h5" bs=1 seek=97 conv=notrunc status=none
+check "root header corrupt" 2 "$LAMINA" compose "$T/hdr.h5" -o "$T/q.off" $D
+if grep -q "infinite loop" "$T/err"; then ko_ "HDF5 printed at exit: $(head -c 200 "$T/err")"; else ok_; fi
+before=$(cksum <"$T/s.h5")
+(LAMINA_TEST_KILL_WRITE=after_levels:TERM "$LAMINA" level "$T/s.h5" insert 0 $D) >/dev/null 2>&1
+ok_if "SIGTERM mid-write ends the process" "$([ $? = 143 ] && echo 1)"
+same "stack intact after SIGTERM mid-write" "$T/s.h5" "$before"
+[ "$(ls -a "$T" | grep -c '\.tmp')" = 0 ] && ok_ || ko_ "SIGTERM left a temp file: $(ls -a "$T")"
+
 # the OpenCL device gives the same round trip
 check "decompose (cl)" 0 "$LAMINA" decompose "$T/x.off" -o "$T/cl.h5" --passes 2 --device cl
 err=$(sed -n 's/^round trip max error \/ bbox diagonal: //p' "$T/out")

@@ -856,6 +856,9 @@ static void test_bad_content(void **state) {
   file_copy(p, q);
   set_attr_str(q, "/domain", "cot_max", "57");
   read_fails(ctx, q, LAM_EFORMAT, "cot_max");
+  file_copy(p, q);
+  set_attr_int(q, "/levels/002_local", "weight", 101); /* past LAM_WEIGHT_MAX */
+  read_fails(ctx, q, LAM_EFORMAT, "weight 101 is outside [-100, 100]");
 
   lam_stack_free(s);
   fx_rmdir(dir);
