@@ -74,6 +74,12 @@ int lam__mesh_read_mem(lam_ctx *ctx, lam_mesh **out, const char *name, const voi
   info->format = fmt;
   info->bytes = size;
   if (size == 0) return LAM_ERROR(ctx, LAM_EEMPTY, "%s: the file is empty", name);
+  /* a UTF-8 byte-order mark before a text header (not STL: binary) */
+  const unsigned char *u = buf;
+  if (fmt != LAM_FMT_STL && size >= 3 && u[0] == 0xEF && u[1] == 0xBB && u[2] == 0xBF) {
+    buf = u + 3;
+    size -= 3;
+  }
   switch (fmt) {
   case LAM_FMT_OFF: st = lam__read_off(ctx, out, name, buf, size, info); break;
   case LAM_FMT_OBJ: st = lam__read_obj(ctx, out, name, buf, size, info); break;

@@ -155,6 +155,35 @@ void lam_cli_note(const char *cmd, lam_ctx *ctx, int st) {
   if (st > 0) fprintf(stderr, "lamina %s: note: %s\n", cmd, lam_errmsg(ctx));
 }
 
+void lam_cli_note_defects(const char *cmd, lam_ctx *ctx, const char *path, const lam_mesh *m) {
+  lam_mesh_report r;
+  if (lam_mesh_check(ctx, m, &r) != LAM_OK) return; /* only a note: say nothing */
+  if (!r.nonmanifold_edges && !r.nonmanifold_vertices && !r.duplicate_faces &&
+      !r.inconsistent_edges)
+    return;
+  fprintf(stderr, "lamina %s: note: %s is not a clean manifold (", cmd, path);
+  const char *sep = "";
+  if (r.nonmanifold_edges) {
+    fprintf(stderr, "%d non-manifold edges, the first %d-%d", (int)r.nonmanifold_edges,
+            (int)r.first_nm_edge[0][0], (int)r.first_nm_edge[0][1]);
+    sep = "; ";
+  }
+  if (r.nonmanifold_vertices) {
+    fprintf(stderr, "%s%d non-manifold vertices, the first %d", sep, (int)r.nonmanifold_vertices,
+            (int)r.first_nm_vertex[0]);
+    sep = "; ";
+  }
+  if (r.duplicate_faces) {
+    fprintf(stderr, "%s%d duplicate faces, the first %d", sep, (int)r.duplicate_faces,
+            (int)r.first_duplicate[0]);
+    sep = "; ";
+  }
+  if (r.inconsistent_edges) fprintf(stderr, "%s%d edges with inconsistent orientation", sep,
+                                    (int)r.inconsistent_edges);
+  fprintf(stderr, "): it is processed as a set of triangles, the vertices of non-manifold edges "
+                  "held by the smoothers; `lamina info %s` lists the defects\n", path);
+}
+
 int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path) {
   memset(r, 0, sizeof *r);
   *ids_path = NULL;

@@ -53,6 +53,10 @@ int lam_cli_same_file(const char *a, const char *b);
 /* -o of a command that writes a stack: a usage error (printed; returned)
  * unless it ends in .h5, so a stack never lands under a mesh's name. */
 int lam_cli_check_stack_out(const char *cmd, const char *out);
+/* A note on stderr when mesh m (read from path) has non-manifold edges or
+ * vertices, duplicate faces or inconsistently oriented edges: the commands
+ * work on such a mesh as on a set of triangles, but the user should know. */
+void lam_cli_note_defects(const char *cmd, lam_ctx *ctx, const char *path, const lam_mesh *m);
 /* --deform-factor area|none|linear. */
 int lam_cli_parse_deform_mode(const char *s, lam_deform_mode *mode);
 /* Writes a rebuilt surface: VTKHDF when path ends in .hdf, else a mesh file

@@ -118,6 +118,7 @@ int lam_cmd_rebuild(int argc, char **argv) {
   else st = lam_mesh_bumpy_sphere(ctx, &m, demo_level, 0.15);
   if (st < 0) goto done;
   t_read = lam_cli_now_ms() - t0;
+  if (path) lam_cli_note_defects("rebuild", ctx, path, m);
 
   t0 = lam_cli_now_ms();
   int dst = lam_domain_new(ctx, &d, m, NULL);
@@ -190,7 +191,9 @@ int lam_cmd_rebuild(int argc, char **argv) {
   printf("  solve (3 rhs) %10.2f\n", ss.solve_ms);
   if (out) printf("wrote: %s\n", out);
 done:
-  if (st < 0) st = lam_cli_fail("rebuild", ctx, st);
+  /* past the read, the messages are about the mesh: name its file */
+  if (st < 0) st = m && path ? lam_cli_fail_file("rebuild", path, ctx, st)
+                             : lam_cli_fail("rebuild", ctx, st);
   else st = LAM_EXIT_OK;
   free(J);
   free(b);

@@ -154,6 +154,7 @@ int lam_cmd_decompose(int argc, char **argv) {
   }
   double t0 = lam_cli_now_ms();
   if ((st = lam_mesh_read(ctx, &m, path, LAM_FMT_AUTO, NULL)) < 0) goto done;
+  lam_cli_note_defects(cmd, ctx, path, m);
   int dst = nsteps ? lam_recipe_run(ctx, rec, m, &s)
                    : lam_decompose_implicit(ctx, &s, m, (int)passes, t_rel);
   if ((st = dst) < 0) {
@@ -251,6 +252,7 @@ int lam_cmd_encode(int argc, char **argv) {
   if (st) return st;
   if ((st = lam_mesh_read(ctx, &b, paths[0], LAM_FMT_AUTO, NULL)) < 0) goto done;
   if ((st = lam_mesh_read(ctx, &d, paths[1], LAM_FMT_AUTO, NULL)) < 0) goto done;
+  lam_cli_note_defects(cmd, ctx, paths[0], b);
   int est = lam_encode_base_first(ctx, &s, b, d);
   if ((st = est) < 0) { /* the engine's message says which mesh is at fault */
     st = lam_cli_fail_file(cmd, strncmp(lam_errmsg(ctx), "the base", 8) ? paths[1] : paths[0],

@@ -1164,7 +1164,7 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   *out = NULL;
   if (errlen) err[0] = 0;
   json_error_t je;
-  json_t *root = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
+  json_t *root = lam_json_load(path, &je);
   if (!root) {
     if (je.line > 0)
       snprintf(err, errlen, "%s:%d:%d: %s", path, je.line, je.column, je.text);

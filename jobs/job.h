@@ -61,6 +61,8 @@ extern const char *const lam_stage_names[LAM_STAGE_COUNT]; /* "io", "kernels", .
 typedef struct lam_task_result {
   int status;                /* lam_status of the task (LAM_OK or warning = ok) */
   char error[1024];          /* one line, names the file and the problem */
+  char warning[1024];        /* the task's first warning (degenerate triangles
+                                dropped, ...), "" if none */
   double stage_ms[LAM_STAGE_COUNT];
   double residual;           /* largest solver residual of the task */
   int64_t triangles;         /* triangles processed (for throughput) */

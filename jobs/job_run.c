@@ -48,6 +48,18 @@ static void add_stats(run *r, const lam_compose_stats *cs) {
   r->res->flipped += cs->flipped;
 }
 
+/* Keeps the first warning (st > 0) of a task, named by its input, while
+ * the context still holds its message; returns st. */
+static int noted(run *r, int st) {
+  if (st > 0 && !r->res->warning[0]) {
+    snprintf(r->res->warning, sizeof r->res->warning, "%s: %s", r->what,
+             lam_errmsg(r->w->ctx));
+    for (char *c = r->res->warning; *c; c++)
+      if (*c == '\n') *c = ' ';
+  }
+  return st;
+}
+
 /* mkdir -p (the output folder is made by the first task that writes). */
 static int mkdirs(run *r, const char *dir) {
   char buf[4096];
@@ -85,7 +97,7 @@ static int write_mesh(run *r, const lam_mesh *m, const char *path) {
  * as kernels (per-triangle geometry) and other (topology and L). */
 static int read_stack(run *r, const char *path, lam_stack **s) {
   double t0 = lam_cli_now_ms();
-  int st = lam_stack_read(r->w->ctx, s, path);
+  int st = noted(r, lam_stack_read(r->w->ctx, s, path));
   double ms = lam_cli_now_ms() - t0, *stage = r->res->stage_ms;
   if (st >= 0) {
     lam_domain_info di;
@@ -341,7 +353,7 @@ static int step_rebuild(run *r, const lam_mesh *m, const char *out) {
   lam_solver *s = NULL;
   lam_mesh *x = NULL;
   double *J = NULL, *b = NULL, *pinpos = NULL, *ms = r->res->stage_ms;
-  int st = lam_domain_new(ctx, &d, m, NULL);
+  int st = noted(r, lam_domain_new(ctx, &d, m, NULL)), warn = st;
   if (st < 0) goto cleanup;
   lam_domain_info di;
   lam_domain_get_info(d, &di);
@@ -370,7 +382,7 @@ static int step_rebuild(run *r, const lam_mesh *m, const char *out) {
   lam_solver_get_stats(s, &ss);
   ms[LAM_STAGE_SOLVE] += ss.solve_ms;
   if (res > r->res->residual) r->res->residual = res;
-  st = write_mesh(r, x, out);
+  if ((st = write_mesh(r, x, out)) >= 0) st = warn; /* the domain's, kept in the report */
 cleanup:
   free(J);
   free(b);
@@ -482,7 +494,7 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
     case JOB_RETARGET: st = step_retarget(&r, s, in, (const char *const *)tk->outs + o); break;
     default: st = LAM_EINTERNAL; break;
     }
-    if (st > 0) warn = st;
+    if (noted(&r, st) > 0) warn = st;
     if (st >= 0 && made) {
       lam_stack_free(own);
       own = made;

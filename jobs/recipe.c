@@ -14,6 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "cli.h"
@@ -409,9 +410,27 @@ int lam_recipe_add_json(lam_recipe *r, const json_t *step, const char *where, co
   return 0;
 }
 
+json_t *lam_json_load(const char *path, json_error_t *je) {
+  FILE *fp = fopen(path, "rb");
+  if (!fp) return json_load_file(path, JSON_REJECT_DUPLICATES, je); /* its message */
+  struct stat sb;
+  if (fstat(fileno(fp), &sb) == 0 && S_ISDIR(sb.st_mode)) {
+    fclose(fp);
+    memset(je, 0, sizeof *je);
+    snprintf(je->text, sizeof je->text, "is a folder, not a JSON file");
+    return NULL;
+  }
+  unsigned char bom[3];
+  if (!(fread(bom, 1, 3, fp) == 3 && bom[0] == 0xEF && bom[1] == 0xBB && bom[2] == 0xBF))
+    rewind(fp);
+  json_t *root = json_loadf(fp, JSON_REJECT_DUPLICATES, je);
+  fclose(fp);
+  return root;
+}
+
 int lam_recipe_load(lam_recipe *r, const char *path, char *err, size_t errlen) {
   json_error_t je;
-  json_t *root = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
+  json_t *root = lam_json_load(path, &je);
   if (!root) {
     if (je.line <= 0) return fail(err, errlen, "%s: %s", path, je.text);
     return fail(err, errlen, "%s:%d:%d: %s", path, je.line, je.column, je.text);

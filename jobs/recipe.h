@@ -41,4 +41,9 @@ int lam_recipe_run(lam_ctx *ctx, const lam_recipe *r, const lam_mesh *m, lam_sta
 /* The --help text listing every smoother and its parameters with defaults. */
 extern const char lam_recipe_help[];
 
+/* Loads a JSON file (job or recipe) with duplicate keys rejected; skips a
+ * UTF-8 byte-order mark (editors on Windows write one) and refuses a
+ * folder. On failure NULL and je as jansson fills it (line 0: no position). */
+json_t *lam_json_load(const char *path, json_error_t *je);
+
 #endif

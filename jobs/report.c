@@ -37,6 +37,7 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   json_object_set_new(l, "status", json_string(ok ? "ok" : "failed"));
   json_object_set_new(l, "code", json_integer(res->status));
   json_object_set_new(l, "error", json_string(res->error));
+  json_object_set_new(l, "warning", json_string(res->warning));
   json_object_set_new(l, "skipped", json_false());
   json_object_set_new(l, "ms", ms);
   json_object_set_new(l, "peak_mb", x->peak_mb >= 0 ? lam__num(x->peak_mb) : json_null());
@@ -49,6 +50,8 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   json_object_set_new(l, "finished", lam__num(x->finished));
   if (!json_is_string(json_object_get(l, "error"))) /* not UTF-8: keep the line valid */
     json_object_set_new(l, "error", json_string("(message not UTF-8)"));
+  if (!json_is_string(json_object_get(l, "warning")))
+    json_object_set_new(l, "warning", json_string("(message not UTF-8)"));
   return l;
 oom:
   json_decref(l);

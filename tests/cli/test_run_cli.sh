@@ -39,6 +39,8 @@ cat >job.json <<'EOF'
  "output": {"dir": "res", "pattern": "{stem}.{variant}.ply"}, "block_size": 2}
 EOF
 check "validate" 0 "$LAMINA" validate job.json
+{ printf '\357\273\277'; cat job.json; } >bom.json
+check "job with a UTF-8 byte-order mark" 0 "$LAMINA" validate bom.json
 grep_in "validate counts blocks" "$T/out" "8 tasks, 4 blocks of 2"
 check "dry run" 0 "$LAMINA" run job.json --dry-run --threads 2
 grep_in "dry run shows the pool" "$T/out" "2 workers x 1 threads"
@@ -116,6 +118,14 @@ ok "refused merges wrote nothing" test ! -e m2.jsonl
 jb=$(cksum <job.json)
 check "report over the job file" 1 "$LAMINA" run job.json --report job.json --quiet
 ok "job file kept" [ "$(cksum <job.json)" = "$jb" ]
+
+# A task's warning (a degenerate triangle dropped) reaches its report line.
+printf 'OFF\n5 2 0\n0 0 0\n1 0 0\n0 1 0\n2 0 0\n3 0 0\n3 0 1 2\n3 1 3 4\n' >part.off
+cat >warn.json <<'EOF'
+{"inputs": ["part.off"], "steps": [{"kind": "rebuild"}], "output": {"dir": "warn", "pattern": "{stem}.ply"}}
+EOF
+check "run with a warning" 0 "$LAMINA" run warn.json --quiet
+grep_in "warning in the report" warn/report.jsonl '"warning":"[^"]*part.off: 1 of 2 triangles dropped'
 
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet

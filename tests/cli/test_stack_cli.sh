@@ -147,6 +147,15 @@ check "encode degenerate base" 2 "$LAMINA" encode "$T/colin.off" "$T/tri.off" -o
 grep_in "the base's file named" "$T/err" "colin.off: the base"
 check "encode all-degenerate detail" 2 "$LAMINA" encode "$T/tri.off" "$T/colin.off" -o "$T/d.h5" $D
 absent "no stack from a degenerate detail" "$T/d.h5"
+printf 'OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n' >"$T/nm.off"
+check "decompose a non-manifold mesh" 0 "$LAMINA" decompose "$T/nm.off" -o "$T/nm.h5" --passes 1 $D
+grep_in "non-manifold input noted" "$T/err" "nm.off is not a clean manifold (1 non-manifold edges"
+check "rebuild a clean mesh" 0 "$LAMINA" rebuild "$T/x.off" -o "$T/q.off" $D
+if grep -q "clean manifold" "$T/err"; then ko_ "a clean mesh got the defects note"; else ok_; fi
+check "rebuild a degenerate mesh" 2 "$LAMINA" rebuild "$T/colin.off" -o "$T/q.off" $D
+grep_in "rebuild names the file" "$T/err" "colin.off: all 1 triangles are degenerate"
+{ printf '\357\273\277'; cat "$T/tri.off"; } >"$T/bom.off"
+check "mesh with a UTF-8 byte-order mark" 0 "$LAMINA" info "$T/bom.off"
 mkfifo "$T/fifo.h5"
 check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
 cp "$T/s.h5" "$T/hdr.h5"
