@@ -87,6 +87,11 @@ static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
   if (n >= LAM__NAME_MAX)
     return LAM_ERROR(ctx, LAM_EINVAL, "level name '%.20s...' is %zu bytes long (at most %d)", name,
                      n, LAM__NAME_MAX - 1);
+  /* names are printed in listings and reports, one per line */
+  if (n == 0) return LAM_ERROR(ctx, LAM_EINVAL, "level name is empty");
+  for (size_t i = 0; i < n; i++)
+    if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
+      return LAM_ERROR(ctx, LAM_EINVAL, "level name has a control character (byte %zu)", i);
   memcpy(dst, name, n + 1);
   return LAM_OK;
 }
@@ -1240,6 +1245,14 @@ int lam_stack_extract(lam_ctx *ctx, lam_stack *s, int j, const lam_region *reg, 
   if ((st = lam_region_weights(ctx, s->domain, reg, w)) < 0) {
     free(w);
     return st;
+  }
+  int32_t inside = 0;
+  for (int32_t f = 0; f < s->base->nf; f++)
+    inside += w[f] != 0;
+  if (!inside) {
+    free(w);
+    return LAM_ERROR(ctx, LAM_EINVAL, "the region selects no triangle of the stack's base: "
+                     "the extracted level would be empty");
   }
   if ((st = level_copy(ctx, s, &r, &s->lev[j]))) {
     free(w);

@@ -256,6 +256,12 @@ int lam_cli_levels_use(const char *cmd, const char *stack_path, const int *level
       *use = NULL;
       return LAM_EXIT_USAGE;
     }
+    if ((*use)[levels[k]]) {
+      fprintf(stderr, "lamina %s: --levels: level %d is listed twice\n", cmd, levels[k]);
+      free(*use);
+      *use = NULL;
+      return LAM_EXIT_USAGE;
+    }
     (*use)[levels[k]] = 1;
   }
   return 0;

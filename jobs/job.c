@@ -252,7 +252,12 @@ static void attrs_free(job_attrs *a) {
 }
 
 /* Level index text of an object key ("2"). */
-static int key_level(const char *k, long *j) { return lam_cli_parse_long(k, 0, 1 << 20, j); }
+/* A level index as an object key: plain decimal digits ("00", "-0", " 0"
+ * would name level 0 twice) */
+static int key_level(const char *k, long *j) {
+  if (!(k[0] >= '0' && k[0] <= '9') || (k[0] == '0' && k[1])) return -1;
+  return lam_cli_parse_long(k, 0, 1 << 20, j);
+}
 
 /* Checks a level index against the known count (nl < 0: unknown). */
 static int v_level(vctx *v, const char *where, long j, int nl) {
@@ -281,6 +286,8 @@ static int v_level_list(vctx *v, const json_t *o, const char *key, const char *w
       return verr(v, p2, "must be a level index (integer >= 0)");
     (*out)[k] = (int)json_integer_value(e);
     if (v_level(v, p2, (*out)[k], nl)) return -1;
+    for (int q = 0; q < k; q++)
+      if ((*out)[q] == (*out)[k]) return verr(v, p2, "level %d is listed twice", (*out)[k]);
   }
   return 0;
 }
@@ -302,7 +309,7 @@ static int v_level_map(vctx *v, const json_t *o, const char *key, const char *wh
     char p2[600];
     long lj;
     join(p2, sizeof p2, path, k);
-    if (key_level(k, &lj)) return verr(v, p2, "key must be a level index");
+    if (key_level(k, &lj)) return verr(v, p2, "key must be a level index (plain digits, like \"2\")");
     if (v_level(v, p2, lj, nl)) return -1;
     (*jj)[*n] = (int)lj;
     double d = json_number_value(e);

@@ -156,6 +156,11 @@ check "rebuild a degenerate mesh" 2 "$LAMINA" rebuild "$T/colin.off" -o "$T/q.of
 grep_in "rebuild names the file" "$T/err" "colin.off: all 1 triangles are degenerate"
 { printf '\357\273\277'; cat "$T/tri.off"; } >"$T/bom.off"
 check "mesh with a UTF-8 byte-order mark" 0 "$LAMINA" info "$T/bom.off"
+check "compose a level twice" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --levels 0,0 $D
+check "rename to empty" 1 "$LAMINA" level "$T/s.h5" rename 0 "" $D
+check "rename with a tab" 1 "$LAMINA" level "$T/s.h5" rename 0 "$(printf 'a\tb')" $D
+check "extract an empty region" 1 "$LAMINA" level "$T/s.h5" extract 0 --sphere 100,100,100,0.1 $D
+grep_in "empty region named" "$T/err" "selects no triangle"
 mkfifo "$T/fifo.h5"
 check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
 cp "$T/s.h5" "$T/hdr.h5"

@@ -105,6 +105,10 @@ static void test_malformed(void **state) {
                "job.json: steps[1].weights.0: weight -1 out of range [0, 100]", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"compose\", \"levels\": [0, 2]}]}", RECIPE);
   expect_error(d, buf, "job.json: steps[1].levels[1]: level 2 out of range (the stack has 2 levels)", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"compose\", \"levels\": [1, 1]}]}", RECIPE);
+  expect_error(d, buf, "job.json: steps[1].levels[1]: level 1 is listed twice", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"compose\", \"weights\": {\"0\": 1, \"00\": 2}}]}", RECIPE);
+  expect_error(d, buf, "job.json: steps[1].weights.00: key must be a level index (plain digits", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"nosuchsmoother:x=1\"]}]}",
                "job.json: steps[0].recipe[0]: ", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": \"sphere:0,0,1\"}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
