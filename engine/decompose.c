@@ -97,7 +97,12 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m, const lam_de
         inside[f] = w[f] >= 1;
     }
     memcpy(Yp, Yp - n3, n3 * sizeof(double));
-    LAM_TRY(st = lam__smooth(ctx, m, &sp->smooth, regional ? inside : NULL, Yp, moved));
+    if ((st = lam__smooth(ctx, m, &sp->smooth, regional ? inside : NULL, Yp, moved)) < 0) {
+      char msg[sizeof ctx->err_msg];
+      snprintf(msg, sizeof msg, "%s", lam_errmsg(ctx));
+      st = LAM_ERROR(ctx, st, "step %d (%s): %s", p, lam_smoother_name(sp->smooth.kind), msg);
+      goto cleanup;
+    }
     if (st > 0 && !smooth_warn) {
       smooth_warn = 1;
       snprintf(smooth_msg, sizeof smooth_msg, "step %d: %s", p, lam_errmsg(ctx));
@@ -126,7 +131,15 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m, const lam_de
   }
 
   lam_mesh base = {nv, nf, Y + (size_t)nsteps * n3, m->F};
-  LAM_TRY(wst = st = lam_stack_new(ctx, &s, &base, NULL));
+  if ((wst = st = lam_stack_new(ctx, &s, &base, NULL)) < 0) {
+    /* the input's domain was fine: the steps made this surface */
+    char msg[sizeof ctx->err_msg];
+    snprintf(msg, sizeof msg, "%s", lam_errmsg(ctx));
+    st = LAM_ERROR(ctx, st, "the base (the surface after step %d): %s%s", nsteps, msg,
+                   st == LAM_EEMPTY ? "; the smoothing collapsed the surface: a smaller t or "
+                                      "fewer steps" : "");
+    goto cleanup;
+  }
   for (int i = 0; i < nsteps; i++) {
     int p = nsteps - i; /* the step whose surface this level undoes */
     const lam_decompose_step *sp = &steps[p - 1];

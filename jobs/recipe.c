@@ -208,7 +208,7 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
     if (k->type == V_STR)
       str = text;
     else if (k->type == V_INT && lam_cli_parse_long(text, -1000000, 1000000, &lv))
-      return fail(err, len, "%s: %s=%s is not an integer", where, key, text);
+      return fail(err, len, "%s: %s=%s is not an integer in [-1000000, 1000000]", where, key, text);
     else if (k->type == V_NUM && lam_cli_parse_double(text, &num))
       return fail(err, len, "%s: %s=%s is not a finite number", where, key, text);
   }
