@@ -432,7 +432,7 @@ static int solver_build(lam_ctx *ctx, lam_solver **out, const lam_domain *d, con
 
   /* look the BLAS thread setter up at run time: present only with OpenBLAS */
   *(void **)&s->blas_threads = dlsym(RTLD_DEFAULT, "openblas_set_num_threads");
-  if (ctx->opts.blas_release)
+  if (ctx->opts.blas_release && !getenv("LAMINA_NO_BLAS_RELEASE")) /* for A/B runs */
     *(void **)&s->blas_release = dlsym(RTLD_DEFAULT, "blas_thread_shutdown_");
 
   pthread_once(&lam__alloc_once, install_allocator);
