@@ -407,7 +407,13 @@ static int wr_root(wr *w, hid_t file, const lam_stack_write_opts *o) {
   snprintf(lamver, sizeof lamver, "%d.%d.%d", LAM_VERSION_MAJOR, LAM_VERSION_MINOR,
            LAM_VERSION_PATCH);
   snprintf(creator, sizeof creator, "lamina %s with HDF5 %u.%u.%u", lamver, maj, min, rel);
+  /* SOURCE_DATE_EPOCH (reproducible builds' convention) stands in for the
+   * time: `lamina run` sets it so that shards write the same bytes */
   time_t now = time(NULL);
+  const char *sde = getenv("SOURCE_DATE_EPOCH");
+  char *end = NULL;
+  long long e = sde ? strtoll(sde, &end, 10) : -1;
+  if (sde && end != sde && !*end && e >= 0) now = (time_t)e;
   struct tm tm;
   if (!gmtime_r(&now, &tm) || !strftime(created, sizeof created, "%Y-%m-%dT%H:%M:%SZ", &tm))
     snprintf(created, sizeof created, "unknown");

@@ -263,6 +263,14 @@ int lam_deformspec_check(const lam_deformspec *d, char *err, size_t errlen) {
 
 /* ---- apply -------------------------------------------------------------- */
 
+void lam_deformspec_files(const lam_deformspec *d, void (*fn)(void *, const char *), void *arg) {
+  for (int k = 0; d && k < 2; k++) {
+    lam_region r;
+    const char *path = NULL;
+    if (d->region[k] && lam_cli_parse_region(d->region[k], &r, &path) == 0 && path) fn(arg, path);
+  }
+}
+
 /* Vertex flags of a region spec: the corners of its triangles (weight > 0). */
 static int region_flags(lam_ctx *ctx, const lam_domain *dom, const char *key, const char *spec,
                         uint8_t *flags) {

@@ -27,6 +27,8 @@ int lam_deformspec_set(lam_deformspec *d, const char *key, const char *value, ch
 
 /* Checks that the options form a complete deformation (before any work). */
 int lam_deformspec_check(const lam_deformspec *d, char *err, size_t errlen);
+/* Calls fn for every file applying d reads (the regions' id lists). */
+void lam_deformspec_files(const lam_deformspec *d, void (*fn)(void *, const char *), void *arg);
 
 /* Deformed positions (#V by 3) of the base mesh m. Returns a lam_status
  * (message in ctx). */

@@ -893,10 +893,94 @@ static void add_out(job_task *t, char *p) {
   t->outs[t->nouts++] = p;
 }
 
-typedef struct { const char *path; int64_t task; } outref;
+static void read_file(void (*fn)(void *, const char *), void *arg, const char *p) {
+  if (p && !lam__is_builtin(p)) fn(arg, p);
+}
+
+void lam_job_task_reads(const lam_job *j, int64_t t, void (*fn)(void *, const char *), void *arg) {
+  const job_source *s = &j->src;
+  if (t < 0) {
+    read_file(fn, arg, s->mesh);
+    read_file(fn, arg, s->stack);
+    lam_recipe_files(s->recipe, fn, arg);
+    for (int k = 0; k < s->nedits; k++) read_file(fn, arg, s->edits[k].ids_path);
+    lam_deformspec_files(s->def, fn, arg);
+    return;
+  }
+  read_file(fn, arg, j->tasks[t].input);
+  if (j->nprep)
+    for (int k = 0; k < j->nprep; k++) read_file(fn, arg, j->prep_outs[k]);
+  else
+    read_file(fn, arg, s->stack);
+  for (int k = 0; k < j->nsteps; k++) {
+    const job_step *st = &j->steps[k];
+    if (st->kind == JOB_ENCODE) {
+      char *b = lam__job_expand(j, st->base, t, st->name, st->name);
+      read_file(fn, arg, b);
+      free(b);
+    }
+    lam_recipe_files(st->recipe, fn, arg);
+    lam_deformspec_files(st->def, fn, arg);
+  }
+}
+
+/* A path in canonical form for comparisons: its deepest existing folder
+ * resolved (symbolic links, "..", "."), the rest as written; the output
+ * folder need not exist yet. A few folders are remembered: a job's paths
+ * share few folders (c, per validation: folders appear as outputs are
+ * written). */
+typedef struct canon_cache {
+  char dir[8][PATH_MAX], res[8][PATH_MAX];
+  int n, next;
+} canon_cache;
+
+static char *canonical(canon_cache *c, const char *path) {
+  const char *last = strrchr(path, '/');
+  if (!last || strlen(path) >= PATH_MAX) return xstrdup(path); /* job paths are absolute */
+  char dir[PATH_MAX], res[PATH_MAX], probe[PATH_MAX];
+  snprintf(dir, sizeof dir, "%.*s", (int)(last - path), path);
+  int hit = -1;
+  for (int k = 0; k < c->n && hit < 0; k++)
+    if (!strcmp(c->dir[k], dir)) hit = k;
+  if (hit < 0) {
+    /* the deepest existing folder of dir, resolved; the rest as written */
+    snprintf(probe, sizeof probe, "%s", dir);
+    while (!realpath(*probe ? probe : "/", res)) {
+      char *sl = strrchr(probe, '/');
+      if (!sl) break;
+      *sl = 0;
+    }
+    if (!*probe) snprintf(res, sizeof res, "/");
+    hit = c->next;
+    c->next = (c->next + 1) % 8;
+    if (c->n < 8) c->n++;
+    snprintf(c->dir[hit], PATH_MAX, "%s", dir);
+    snprintf(c->res[hit], PATH_MAX, "%s%s", strcmp(res, "/") ? res : "", dir + strlen(probe));
+  }
+  size_t n = strlen(c->res[hit]) + strlen(last) + 1;
+  char *out = malloc(n);
+  if (!out) abort();
+  snprintf(out, n, "%s%s", c->res[hit], last);
+  return out;
+}
+
+typedef struct { char *key; const char *path; int64_t task; } outref;
 
 static int cmp_out(const void *a, const void *b) {
-  return strcmp(((const outref *)a)->path, ((const outref *)b)->path);
+  return strcmp(((const outref *)a)->key, ((const outref *)b)->key);
+}
+
+/* the files a task reads, collected for plan_outputs */
+typedef struct reads { canon_cache *cc; outref *r; size_t n, cap; int64_t task; } reads;
+
+static void add_read(void *arg, const char *path) {
+  reads *rd = arg;
+  if (rd->n == rd->cap) {
+    rd->cap = rd->cap ? 2 * rd->cap : 64;
+    if (!(rd->r = realloc(rd->r, rd->cap * sizeof *rd->r))) abort();
+  }
+  rd->r[rd->n++] = (outref){canonical(rd->cc, path), xstrdup(path), rd->task}; /* path may be
+                                                                         a temporary */
 }
 
 static int plan_outputs(vctx *v) {
@@ -920,22 +1004,25 @@ static int plan_outputs(vctx *v) {
     }
   }
   /* every file written by the run is written by one task only, and never
-     over an input */
+     over a file the run reads; paths compared in canonical form, so a
+     folder reached through a symbolic link is the folder */
+  canon_cache *cc = calloc(1, sizeof *cc);
   size_t ninp = (size_t)j->ntasks;
   outref *all = malloc((total + ninp + 1) * sizeof *all);
-  if (!all) abort();
+  if (!all || !cc) abort();
   size_t n = 0;
   for (int k = 0; k < j->nprep; k++)
-    all[n++] = (outref){j->prep_outs[k], -1};
+    all[n++] = (outref){canonical(cc, j->prep_outs[k]), j->prep_outs[k], -1};
   for (int64_t t = 0; t < j->ntasks; t++)
     for (int k = 0; k < j->tasks[t].nouts; k++)
-      all[n++] = (outref){j->tasks[t].outs[k], t};
+      all[n++] = (outref){canonical(cc, j->tasks[t].outs[k]), j->tasks[t].outs[k], t};
+  size_t nwritten = n;
   for (int64_t t = 0; t < j->ntasks; t++)
-    all[n++] = (outref){j->tasks[t].input, -2 - t};
+    all[n++] = (outref){canonical(cc, j->tasks[t].input), j->tasks[t].input, -2 - t};
   qsort(all, n, sizeof *all, cmp_out);
   int rc = 0;
   for (size_t k = 1; k < n && !rc; k++) {
-    if (strcmp(all[k - 1].path, all[k].path)) continue;
+    if (strcmp(all[k - 1].key, all[k].key)) continue;
     int64_t a = all[k - 1].task, b = all[k].task;
     if (a < b) { int64_t tmp = a; a = b; b = tmp; }
     if (b <= -2 && a <= -2) {
@@ -955,7 +1042,38 @@ static int plan_outputs(vctx *v) {
                 (long long)a, all[k].path);
     }
   }
+  /* the other files read (the source, bases, id lists): against what is
+     written, by binary search among the written ones only */
+  if (!rc) {
+    outref *w = malloc((nwritten + 1) * sizeof *w);
+    if (!w) abort();
+    size_t nw = 0;
+    for (size_t k = 0; k < n; k++)
+      if (all[k].task >= -1) w[nw++] = all[k];
+    reads rd = {cc, NULL, 0, 0, -1};
+    for (int64_t t = -1; t < j->ntasks && !rc; t++) {
+      rd.task = t;
+      lam_job_task_reads(j, t, add_read, &rd);
+      for (size_t k = 0; k < rd.n && !rc; k++) {
+        outref *hit = bsearch(&rd.r[k], w, nw, sizeof *w, cmp_out);
+        /* a task reading what the prepare phase wrote for it is the plan */
+        if (hit && !(hit->task == -1 && t >= 0))
+          rc = verr(v, "output.pattern", "%s '%s' would be overwritten by %s",
+                    t < 0 ? "the source's input" : "a file a task reads", rd.r[k].path,
+                    hit->task < 0 ? "the source's outputs" : "a task's output");
+      }
+      for (size_t k = 0; k < rd.n; k++) {
+        free(rd.r[k].key);
+        free((char *)rd.r[k].path);
+      }
+      rd.n = 0;
+    }
+    free(rd.r);
+    free(w);
+  }
+  for (size_t k = 0; k < n; k++) free(all[k].key);
   free(all);
+  free(cc);
   return rc;
 }
 

@@ -43,6 +43,10 @@ void lam_job_get_limits(const lam_job *j, lam_job_limits *l);
  * (every file the task writes, final names), and its predicted peak memory. */
 const char *lam_job_task_input(const lam_job *j, int64_t t);
 int lam_job_task_outputs(const lam_job *j, int64_t t, const char *const **paths);
+/* Calls fn for every file task t reads (t < 0: the prepare phase): its
+ * input, the source (its mesh or stack, or the prepare phase's outputs),
+ * encode bases, recipe and region id lists. Builtins are no files. */
+void lam_job_task_reads(const lam_job *j, int64_t t, void (*fn)(void *, const char *), void *arg);
 double lam_job_task_mem_mb(const lam_job *j, int64_t t);
 /* Human-readable plan lines of task t (for --dry-run). */
 void lam_job_task_describe(const lam_job *j, int64_t t, void *FILE_stream);

@@ -34,6 +34,7 @@
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <time.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 enum { LAM__MSG_READY = 1, LAM__MSG_INITFAIL, LAM__MSG_COMPUTED, LAM__MSG_RESULT };
@@ -272,6 +273,14 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   char num[16];
   snprintf(num, sizeof num, "%d", o->threads);
   setenv("OMP_NUM_THREADS", num, 1);
+  /* stack files' `created`: the job's time, so that shards (and reruns)
+   * write the same bytes (io/FORMAT.md) */
+  struct stat jsb;
+  if (!getenv("SOURCE_DATE_EPOCH") && stat(lam_job_path(j), &jsb) == 0) {
+    char sde[32];
+    snprintf(sde, sizeof sde, "%lld", (long long)jsb.st_mtime);
+    setenv("SOURCE_DATE_EPOCH", sde, 1);
+  }
   setenv("OPENBLAS_NUM_THREADS", num, 1);
   setenv("POCL_MAX_PTHREAD_COUNT", num, 1);
   int lock = lam__pocl_cache(slot);

@@ -121,6 +121,13 @@ void lam_recipe_free(lam_recipe *r) {
   free(r);
 }
 
+void lam_recipe_files(const lam_recipe *r, void (*fn)(void *, const char *), void *arg) {
+  for (int i = 0; r && i < r->n; i++) {
+    if (r->st[i].ids_path) fn(arg, r->st[i].ids_path);
+    if (r->st[i].base_path) fn(arg, r->st[i].base_path);
+  }
+}
+
 int lam_recipe_nsteps(const lam_recipe *r) {
   return r->n;
 }

@@ -16,6 +16,8 @@ typedef struct lam_recipe lam_recipe; /* owns its steps, regions and id lists */
 int lam_recipe_new(lam_recipe **out);
 void lam_recipe_free(lam_recipe *r);
 int lam_recipe_nsteps(const lam_recipe *r);
+/* Calls fn for every file running r reads (id lists, base meshes). */
+void lam_recipe_files(const lam_recipe *r, void (*fn)(void *, const char *), void *arg);
 
 /* Appends one step from its command-line text, e.g. "poisson:sigma=1.0",
  * "membrane:region=sphere:0.1,0.2,0.3,0.05", "poisson:sigma=6.0,bdy=1",

@@ -2,11 +2,14 @@
  *
  * After a task's outputs are written (each atomically, by job.c), its worker
  * writes OUTDIR/.lamina/tasks/<t>.json holding the job hash, the size and
- * checksum of every output and the task's report line. A task is skipped
- * only when that record exists, names the same job hash and the same output
- * paths, and every output still has the recorded size and checksum: a
- * killed run (record missing), an edited job (hash differs) or a damaged or
- * replaced output (checksum differs) all mean "recompute". */
+ * checksum of every output, the size and modification time of every file
+ * the task read (lam_job_task_reads: its input, the source, bases, id
+ * lists) and the task's report line. A task is skipped only when that
+ * record exists, names the same job hash and the same output paths, every
+ * output still has the recorded size and checksum and every file read the
+ * recorded size and time: a killed run (record missing), an edited job
+ * (hash differs), a damaged or replaced output (checksum differs) or an
+ * edited input (size or time differs) all mean "recompute". */
 #include "run.h"
 
 #include "io/atomic.h"
@@ -103,6 +106,40 @@ char *lam_resume_path(const lam_job *j, int64_t t) {
   return p;
 }
 
+/* The files task t read, as [{path, size, mtime}] (mtime in ns); what the
+ * prepare phase made for it, by the checksums its record holds (a shard
+ * that prepares again makes the same bytes, at another time). */
+typedef struct lam__rd { json_t *arr; const char *const *prep; int nprep; } lam__rd;
+
+static void lam__add_read(void *arg, const char *path) {
+  lam__rd *r = arg;
+  json_t *arr = r->arr;
+  for (int k = 0; k < r->nprep; k++)
+    if (!strcmp(path, r->prep[k])) return; /* below */
+  struct stat sb;
+  json_int_t size = -1, ns = -1;
+  if (stat(path, &sb) == 0) {
+    size = (json_int_t)sb.st_size;
+    ns = (json_int_t)sb.st_mtim.tv_sec * 1000000000 + sb.st_mtim.tv_nsec;
+  }
+  json_array_append_new(arr, json_pack("{s:s,s:I,s:I}", "path", path, "size", size, "mtime", ns));
+}
+
+static json_t *lam__reads(const lam_job *j, int64_t t) {
+  lam__rd r = {json_array(), NULL, t >= 0 ? lam_job_prepare_outputs(j, &r.prep) : 0};
+  if (!r.arr) return NULL;
+  lam_job_task_reads(j, t, lam__add_read, &r);
+  if (r.nprep > 0) {
+    char *path = lam_resume_path(j, -1);
+    json_t *rec = path ? json_load_file(path, 0, NULL) : NULL;
+    json_t *outs = json_object_get(rec, "outputs");
+    json_array_append_new(r.arr, json_pack("{s:O}", "prepared", outs ? outs : json_null()));
+    json_decref(rec);
+    free(path);
+  }
+  return r.arr;
+}
+
 /* The outputs of task t (t < 0: the prepare phase). */
 static int lam__outputs(const lam_job *j, int64_t t, const char *const **paths) {
   *paths = NULL;
@@ -137,7 +174,10 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
     snprintf(hex, sizeof hex, "%016" PRIx64, s);
     if (strcmp(hex, sum) != 0) goto done;
   }
-  ok = 1;
+  json_t *now = lam__reads(j, t); /* the inputs as they are now */
+  ok = now && json_equal(now, json_object_get(rec, "reads"));
+  json_decref(now);
+  if (!ok) goto done;
   if (line) {
     json_t *l = json_object_get(rec, "line");
     *line = json_is_object(l) ? json_deep_copy(l) : NULL;
@@ -175,6 +215,7 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
   json_object_set_new(rec, "job", json_string(lam_job_hash(j)));
   json_object_set_new(rec, "task", json_integer(t));
   json_object_set(rec, "outputs", arr);
+  json_object_set_new(rec, "reads", lam__reads(j, t));
   json_object_set_new(rec, "line", json_deep_copy(line));
   text = json_dumps(rec, JSON_COMPACT);
   char *slash = strrchr(path, '/');

@@ -208,16 +208,19 @@ int lam_cmd_run(int argc, char **argv) {
     rc = LAM_EXIT_INTERNAL;
     goto done;
   }
+  /* a stale prepare phase (its inputs or outputs changed) makes every task
+   * stale: they read what it makes */
+  const char *const *prep_out;
+  int nprep = lam_job_prepare_outputs(j, &prep_out);
+  int prep_stale = nprep > 0 && (a.force || !lam_resume_check(j, -1, NULL));
   for (int64_t t = lo; t < hi; t++) {
     json_t *line = NULL;
-    if (!a.force && lam_resume_check(j, t, &line))
+    if (!a.force && !prep_stale && lam_resume_check(j, t, &line))
       done[ndone++] = line;
     else
       todo[ntodo++] = t;
   }
-  const char *const *prep_out;
-  int nprep = lam_job_prepare_outputs(j, &prep_out);
-  int prepare = ntodo > 0 && nprep > 0 && (a.force || !lam_resume_check(j, -1, NULL));
+  int prepare = ntodo > 0 && prep_stale;
   long W = a.workers > 0     ? a.workers
            : lim.workers > 0 ? lim.workers
                              : (ntodo < T ? (long)ntodo : T);

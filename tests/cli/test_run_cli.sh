@@ -127,6 +127,38 @@ EOF
 check "run with a warning" 0 "$LAMINA" run warn.json --quiet
 grep_in "warning in the report" warn/report.jsonl '"warning":"[^"]*part.off: 1 of 2 triangles dropped'
 
+# Files a run reads are never written over: through a symbolic link to the
+# input's folder, an encode base, the source mesh.
+mkdir -p lk && cp src/src.off lk/m.off && ln -sfn lk lklink
+cat >lk.json <<'EOF'
+{"inputs": ["lk/m.off"], "steps": [{"kind": "rebuild"}], "output": {"dir": "lklink", "pattern": "{stem}.off"}}
+EOF
+check "output over an input through a link" 2 "$LAMINA" validate lk.json
+grep_in "link overwrite named" "$T/err" "would overwrite the input"
+cat >lkb.json <<'EOF'
+{"inputs": ["lk/m.off"], "steps": [{"kind": "encode", "base": "src/src.off"}, {"kind": "compose"}],
+ "output": {"dir": "src", "pattern": "src.off"}}
+EOF
+check "output over an encode base" 2 "$LAMINA" validate lkb.json
+grep_in "base overwrite named" "$T/err" "a file a task reads '.*src/src.off' would be overwritten"
+# Resume notices an edited input and a lost prepare output.
+cat >rs.json <<'EOF'
+{"source": {"mesh": "src/src.off", "decompose": ["implicit:t=1"]},
+ "inputs": ["builtin:sphere:3@taper=0.6", "lk/m.off"], "steps": [{"kind": "retarget"}],
+ "output": {"dir": "rs"}}
+EOF
+check "resume: first run" 0 "$LAMINA" run rs.json --quiet
+sum1=$(md5sum rs/source.h5)
+check "resume: nothing to do" 0 "$LAMINA" run rs.json --json
+grep_in "resume skips both" "$T/out" '"skipped":2'
+awk 'NR > 2 && NF == 3 {$1 *= 2} 1' lk/m.off >lk/m2 && mv lk/m2 lk/m.off
+check "resume: edited input" 0 "$LAMINA" run rs.json --json
+grep_in "the edited input's task runs again" "$T/out" '"ok":1,"failed":0,"skipped":1'
+rm rs/source.h5
+check "resume: lost prepare output" 0 "$LAMINA" run rs.json --json
+grep_in "every task runs again" "$T/out" '"ok":2,"failed":0,"skipped":0'
+ok "the prepare output is back, the same bytes" [ "$(md5sum rs/source.h5)" = "$sum1" ]
+
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet
 ok "array report has its block" [ "$(lines res/report.array-3.jsonl)" = 2 ]
