@@ -25,7 +25,10 @@ static int read_all(lam_ctx *ctx, const char *path, char **buf, size_t *len) {
   int st = LAM_OK;
   struct stat sb;
   size_t cap = 1 << 16, n = 0;
-  if (fstat(fileno(fp), &sb) == 0 && S_ISREG(sb.st_mode) && sb.st_size > 0) {
+  /* a pipe is read to its end, but not a device without one (/dev/zero) */
+  const size_t stream_max = (size_t)1 << 28;
+  int regular = fstat(fileno(fp), &sb) == 0 && S_ISREG(sb.st_mode);
+  if (regular && sb.st_size > 0) {
     if ((uint64_t)sb.st_size > (uint64_t)SIZE_MAX - 1) {
       st = LAM_ERROR(ctx, LAM_ENOMEM, "%s: file of %lld bytes is too large", path,
                      (long long)sb.st_size);
@@ -43,6 +46,12 @@ static int read_all(lam_ctx *ctx, const char *path, char **buf, size_t *len) {
     n += got;
     if (got == 0) break;
     if (n == cap) {
+      if (!regular && cap >= stream_max) {
+        free(b);
+        st = LAM_ERROR(ctx, LAM_EFORMAT, "%s: more than %zu MiB and no end: not an id list",
+                       path, stream_max >> 20);
+        goto cleanup;
+      }
       if (cap > SIZE_MAX / 2) {
         free(b);
         st = LAM_ERROR(ctx, LAM_ENOMEM, "%s: file too large", path);

@@ -161,6 +161,8 @@ check "rename to empty" 1 "$LAMINA" level "$T/s.h5" rename 0 "" $D
 check "rename with a tab" 1 "$LAMINA" level "$T/s.h5" rename 0 "$(printf 'a\tb')" $D
 check "extract an empty region" 1 "$LAMINA" level "$T/s.h5" extract 0 --sphere 100,100,100,0.1 $D
 grep_in "empty region named" "$T/err" "selects no triangle"
+check "id list from a device without end" 2 timeout 60 "$LAMINA" level "$T/s.h5" extract 0 --vertices /dev/zero $D
+grep_in "endless list named" "$T/err" "no end: not an id list"
 mkfifo "$T/fifo.h5"
 check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
 cp "$T/s.h5" "$T/hdr.h5"
