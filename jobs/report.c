@@ -5,6 +5,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <sys/file.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -63,6 +64,8 @@ oom:
 struct lam_report {
   int fd;
   char *path;
+  off_t size;  /* bytes of whole lines written */
+  int64_t lost; /* lines that could not be written */
 };
 
 int lam_report_open(const char *path, lam_report **out, char *err, size_t errlen) {
@@ -73,9 +76,28 @@ int lam_report_open(const char *path, lam_report **out, char *err, size_t errlen
     snprintf(err, errlen, "%s: out of memory", path);
     return -1;
   }
-  r->fd = open(path, O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0666);
-  if (r->fd < 0) {
-    snprintf(err, errlen, "%s: cannot create the report: %s", path, strerror(errno));
+  /* truncated only once locked: a second run of the same job and shard
+   * must not wipe the first one's lines */
+  r->fd = open(path, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0666);
+  const char *what = "cannot create the report";
+  int e = 0;
+  if (r->fd >= 0 && flock(r->fd, LOCK_EX | LOCK_NB) != 0) {
+    e = errno;
+    what = e == EWOULDBLOCK ? "another lamina run writes this report (the same job and shard?): "
+                              "wait for it to end, or give --report another file"
+                            : "cannot lock the report";
+  } else if (r->fd >= 0 && ftruncate(r->fd, 0) != 0 && errno != EINVAL) {
+    e = errno; /* EINVAL: not a regular file (--report /dev/stdout) */
+    what = "cannot truncate the report";
+  } else if (r->fd < 0) {
+    e = errno;
+  }
+  if (e) {
+    if (e == EWOULDBLOCK)
+      snprintf(err, errlen, "%s: %s", path, what);
+    else
+      snprintf(err, errlen, "%s: %s: %s", path, what, strerror(e));
+    if (r->fd >= 0) close(r->fd);
     free(r->path);
     free(r);
     return -1;
@@ -98,11 +120,20 @@ int lam_report_append(lam_report *r, const json_t *line) {
   int e = errno;
   free(text);
   if (w != (ssize_t)(n + 1)) {
-    errno = w < 0 ? e : EIO;
+    /* a partial line would make the whole report unreadable: cut it */
+    if (w > 0 && ftruncate(r->fd, r->size) != 0) { /* nothing better to do */
+    }
+    r->lost++;
+    errno = w < 0 ? e : ENOSPC; /* a short write: the file system is full */
     return -1;
   }
-  return fsync(r->fd) == 0 || errno == EINVAL ? 0 : -1;
+  r->size += (off_t)(n + 1);
+  if (fsync(r->fd) == 0 || errno == EINVAL) return 0;
+  r->lost++;
+  return -1;
 }
+
+int64_t lam_report_lost(const lam_report *r) { return r ? r->lost : 0; }
 
 void lam_report_close(lam_report *r) {
   if (!r) return;
@@ -257,6 +288,7 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
       if (len <= 1) continue;
       json_error_t je;
       json_t *l = json_loads(buf, 0, &je);
+      if (!l && buf[len - 1] != '\n' && feof(fp)) break; /* the last line, cut by a kill */
       const char *h = json_string_value(json_object_get(l, "job"));
       json_t *task = json_object_get(l, "task"), *jn = json_object_get(l, "ntasks");
       json_int_t nt = json_is_integer(jn) ? json_integer_value(jn) : -1;

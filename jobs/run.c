@@ -315,6 +315,12 @@ int lam_cmd_run(int argc, char **argv) {
                       .prepare = prepare};
   rc = ntodo > 0 || prepare ? lam_pool_run(j, todo, ntodo, &po, rep, &sum, &ps) : LAM_EXIT_OK;
   lam_resume_sweep_temps(lam_job_output_dir(j));
+  if (lam_report_lost(rep) > 0) { /* the outputs are there; their account is not */
+    fprintf(stderr, "lamina run: %s: %lld report lines could not be written: the report is "
+            "incomplete (outputs and resume records are kept: rerun to rewrite it)\n",
+            report_path, (long long)lam_report_lost(rep));
+    if (rc == LAM_EXIT_OK) rc = LAM_EXIT_INPUT;
+  }
   double wall = (lam_cli_now_ms() - t0) * 1e-3;
   if (a.progress == LAM_PROGRESS_JSON) {
     json_t *ev = lam_summary_json(&sum, wall);

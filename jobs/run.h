@@ -106,6 +106,7 @@ typedef struct lam_report lam_report;
 /* Creates or truncates path. Returns 0, or -1 with a message in err. */
 int lam_report_open(const char *path, lam_report **out, char *err, size_t errlen);
 int lam_report_append(lam_report *r, const json_t *line); /* 0 or -1 (errno) */
+int64_t lam_report_lost(const lam_report *r); /* lines that could not be written */
 void lam_report_close(lam_report *r);
 
 /* Totals over report lines, for the summary table. */

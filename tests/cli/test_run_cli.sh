@@ -114,6 +114,14 @@ sed 's/"ntasks":8/"ntasks":9/' res/report.shard-1-of-2.jsonl >mixed.jsonl
 check "merge refuses mixed task counts" 2 "$LAMINA" report merge m2.jsonl res/report.shard-0-of-2.jsonl mixed.jsonl
 grep_in "mixed counts named" "$T/err" "mixed.jsonl:1: \"ntasks\" differs"
 ok "refused merges wrote nothing" test ! -e m2.jsonl
+head -c -20 res/report.shard-1-of-2.jsonl >cut.jsonl  # a last line cut by a kill
+check "merge ignores a cut last line" 4 "$LAMINA" report merge m3.jsonl res/report.shard-0-of-2.jsonl cut.jsonl
+# one run at a time per report: a second run of the same shard is refused
+flock res/report.jsonl sleep 4 & lk=$!
+sleep 0.5
+check "a second run of the same shard" 2 "$LAMINA" run job.json --quiet
+grep_in "second run named" "$T/err" "another lamina run writes this report"
+wait $lk
 # --report never overwrites the job, an input or an output
 jb=$(cksum <job.json)
 check "report over the job file" 1 "$LAMINA" run job.json --report job.json --quiet
