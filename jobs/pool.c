@@ -13,7 +13,7 @@
  * Scheduling: tasks go out in manifest order, each to an idle worker, as
  * long as the predicted memory (lam_job_task_mem_mb) of the running tasks
  * plus the new one fits the budget; a task that alone exceeds it fails
- * without running. Signals (SIGTERM, SIGINT, SIGUSR1): the first stops
+ * without running. Signals (SIGTERM, SIGINT, SIGUSR1, SIGHUP): the first stops
  * handing out tasks and lets the running ones finish, the second kills the
  * workers (their outputs are atomic, so nothing partial remains). */
 #define _GNU_SOURCE
@@ -475,7 +475,11 @@ static int lam__spawn(lam__pool *p, int slot) {
     signal(SIGINT, SIG_IGN);
     signal(SIGTERM, SIG_IGN);
     signal(SIGUSR1, SIG_IGN);
+    signal(SIGHUP, SIG_IGN);
     signal(SIGPIPE, SIG_IGN);
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, NULL);
     for (int s = 0; s < p->nw; s++)
       if (p->w[s].pid > 0) close(p->w[s].cmd), close(p->w[s].res);
     close(lam__sigpipe[0]);
@@ -666,8 +670,8 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   struct pollfd *pfd = calloc((size_t)p.nw + 1, sizeof *pfd);
   int *slot_of = calloc((size_t)p.nw + 1, sizeof *slot_of);
   int rc = LAM_EXIT_INTERNAL, fatal = 0, stopping = 0, abandon = 0;
-  struct sigaction sa, old[3];
-  static const int sigs[3] = {SIGTERM, SIGINT, SIGUSR1};
+  struct sigaction sa, old[4];
+  static const int sigs[4] = {SIGTERM, SIGINT, SIGUSR1, SIGHUP};
   if (!p.state || !p.retried || !p.w || !pfd || !slot_of || pipe(lam__sigpipe) != 0) {
     fprintf(stderr, "lamina run: cannot set up the worker pool: %s\n", strerror(errno));
     free(p.state), free(p.retried), free(p.w), free(pfd), free(slot_of);
@@ -679,10 +683,14 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   sa.sa_handler = lam__on_signal;
   sigemptyset(&sa.sa_mask);
   lam__last_signal = 0;
-  for (int s = 0; s < 3; s++)
+  for (int s = 0; s < 4; s++)
     sigaction(sigs[s], &sa, &old[s]);
   struct sigaction ign = {.sa_handler = SIG_IGN}, oldpipe;
   sigaction(SIGPIPE, &ign, &oldpipe); /* a dead worker's pipe: EPIPE, not death */
+  sigset_t stops; /* blocked by lam_cmd_run until here */
+  sigemptyset(&stops);
+  for (int s = 0; s < 4; s++) sigaddset(&stops, sigs[s]);
+  sigprocmask(SIG_UNBLOCK, &stops, NULL);
 
   /* Tasks that alone exceed the budget fail without running. */
   for (int64_t k = 0; k < n; k++) {
@@ -789,7 +797,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   st->fatal = fatal;
   lam__progress(&p, 1);
   if (p.progress_open) fputc('\n', stderr);
-  for (int s = 0; s < 3; s++)
+  for (int s = 0; s < 4; s++)
     sigaction(sigs[s], &old[s], NULL);
   sigaction(SIGPIPE, &oldpipe, NULL);
   close(lam__sigpipe[0]);

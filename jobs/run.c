@@ -5,6 +5,7 @@
 
 
 #include <errno.h>
+#include <signal.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -33,7 +34,7 @@ static const char lam_run_help[] =
     "  --json             progress events and the summary as JSON lines on stdout\n"
     "  --progress-seconds S   seconds between plain progress lines off a terminal (5)\n"
     "\n"
-    "Signals: SIGTERM, SIGINT or SIGUSR1 stop handing out tasks and let the running\n"
+    "Signals: SIGTERM, SIGINT, SIGUSR1 or SIGHUP stop handing out tasks and let the running\n"
     "ones finish; a second signal abandons them. Outputs are atomic either way.\n"
     "\n"
     "Exit codes: 0 every task succeeded (or was already done), 1 usage, 2 invalid job\n"
@@ -148,6 +149,15 @@ static const char *lam__report_clash(const lam_job *j, const char *report) {
 }
 
 int lam_cmd_run(int argc, char **argv) {
+  /* A stop signal before the pool's handlers exist waits for them (the pool
+   * unblocks it: exit 75, not death); stdout closed under `| head` makes
+   * writes fail, not the run. */
+  sigset_t stops;
+  sigemptyset(&stops);
+  const int stop_sigs[] = {SIGTERM, SIGINT, SIGUSR1, SIGHUP};
+  for (int k = 0; k < 4; k++) sigaddset(&stops, stop_sigs[k]);
+  sigprocmask(SIG_BLOCK, &stops, NULL);
+  signal(SIGPIPE, SIG_IGN);
   lam__run_args a;
   int rc = lam__run_parse(argc, argv, &a);
   if (rc) return rc < 0 ? LAM_EXIT_OK : rc;
