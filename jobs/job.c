@@ -1270,8 +1270,14 @@ static int load(vctx *v, json_t *root) {
   for (int64_t t = 0; t < j->ntasks; t++)
     predict(j, &j->tasks[t]);
   if (plan_outputs(v)) return -1;
-  /* the hash: canonical job text plus the resolved inputs */
-  char *canon = json_dumps(root, JSON_SORT_KEYS | JSON_COMPACT);
+  /* the hash: canonical job text (without the keys that change no output:
+   * description, limits) plus the resolved inputs */
+  json_t *ident = json_deep_copy(root);
+  if (!ident) return verr(v, "(top level)", "out of memory");
+  json_object_del(ident, "description");
+  json_object_del(ident, "limits");
+  char *canon = json_dumps(ident, JSON_SORT_KEYS | JSON_COMPACT);
+  json_decref(ident);
   if (!canon) return verr(v, "(top level)", "out of memory");
   lam__sha256 h;
   lam__sha256_init(&h);
@@ -1282,7 +1288,31 @@ static int load(vctx *v, json_t *root) {
     lam__sha256_add(&h, j->tasks[t].input, strlen(j->tasks[t].input));
   }
   lam__sha256_hex(&h, j->hash);
+  /* what a task's result depends on: the job without the keys that change
+   * no result (description, limits, block_size) and without the input list
+   * (a task's own input joins in lam_job_task_hash) */
+  json_t *core = json_deep_copy(root);
+  if (!core) return verr(v, "(top level)", "out of memory");
+  static const char *const inert[] = {"description", "limits", "block_size", "inputs"};
+  for (size_t k = 0; k < sizeof inert / sizeof *inert; k++) json_object_del(core, inert[k]);
+  canon = json_dumps(core, JSON_SORT_KEYS | JSON_COMPACT);
+  json_decref(core);
+  if (!canon) return verr(v, "(top level)", "out of memory");
+  lam__sha256_init(&h);
+  lam__sha256_add(&h, canon, strlen(canon));
+  free(canon);
+  lam__sha256_hex(&h, j->core_hash);
   return 0;
+}
+
+void lam_job_task_hash(const lam_job *j, int64_t t, char out[65]) {
+  lam__sha256 h;
+  lam__sha256_init(&h);
+  lam__sha256_add(&h, j->core_hash, 64);
+  const char *in = t >= 0 && t < j->ntasks ? j->tasks[t].input : "(prepare)";
+  lam__sha256_add(&h, "\n", 1);
+  lam__sha256_add(&h, in, strlen(in));
+  lam__sha256_hex(&h, out);
 }
 
 int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {

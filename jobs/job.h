@@ -47,6 +47,12 @@ int lam_job_task_outputs(const lam_job *j, int64_t t, const char *const **paths)
  * input, the source (its mesh or stack, or the prepare phase's outputs),
  * encode bases, recipe and region id lists. Builtins are no files. */
 void lam_job_task_reads(const lam_job *j, int64_t t, void (*fn)(void *, const char *), void *arg);
+/* What task t's result depends on in the job (t < 0: the prepare phase):
+ * SHA-256 hex of the job without description, limits, block_size and the
+ * input list, then the task's input path. A resume record is valid while
+ * it stays the same: editing a description or adding a file to a glob
+ * recomputes no other task. */
+void lam_job_task_hash(const lam_job *j, int64_t t, char out[65]);
 double lam_job_task_mem_mb(const lam_job *j, int64_t t);
 /* Human-readable plan lines of task t (for --dry-run). */
 void lam_job_task_describe(const lam_job *j, int64_t t, void *FILE_stream);

@@ -84,6 +84,7 @@ struct lam_job {
   char *path, *dir;      /* the job file and its folder (absolute) */
   char *outdir;
   char hash[65];
+  char core_hash[65];    /* lam_job_task_hash's part of the job */
   int64_t block_size;
   lam_job_limits limits;
   job_source src;

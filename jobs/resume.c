@@ -157,8 +157,10 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
   const char *const *outs;
   int nout = lam__outputs(j, t, &outs);
   json_t *arr = json_object_get(rec, "outputs");
-  const char *hash = json_string_value(json_object_get(rec, "job"));
-  if (!hash || strcmp(hash, lam_job_hash(j)) != 0 || !json_is_array(arr) ||
+  const char *hash = json_string_value(json_object_get(rec, "task_hash"));
+  char th[65];
+  lam_job_task_hash(j, t, th);
+  if (!hash || strcmp(hash, th) != 0 || !json_is_array(arr) ||
       (int)json_array_size(arr) != nout)
     goto done;
   for (int k = 0; k < nout; k++) {
@@ -182,6 +184,10 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
     json_t *l = json_object_get(rec, "line");
     *line = json_is_object(l) ? json_deep_copy(l) : NULL;
     ok = *line != NULL;
+    if (ok) { /* of this job now (its hash and task count may have moved) */
+      json_object_set_new(*line, "job", json_string(lam_job_hash(j)));
+      json_object_set_new(*line, "ntasks", json_integer(lam_job_ntasks(j)));
+    }
   }
 done:
   json_decref(rec);
@@ -212,7 +218,10 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
     json_array_append_new(
         arr, json_pack("{s:s,s:I,s:s}", "path", outs[k], "size", (json_int_t)sz, "sum", hex));
   }
+  char th[65];
+  lam_job_task_hash(j, t, th);
   json_object_set_new(rec, "job", json_string(lam_job_hash(j)));
+  json_object_set_new(rec, "task_hash", json_string(th));
   json_object_set_new(rec, "task", json_integer(t));
   json_object_set(rec, "outputs", arr);
   json_object_set_new(rec, "reads", lam__reads(j, t));

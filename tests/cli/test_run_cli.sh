@@ -167,6 +167,14 @@ check "resume: lost prepare output" 0 "$LAMINA" run rs.json --json
 grep_in "every task runs again" "$T/out" '"ok":2,"failed":0,"skipped":0'
 ok "the prepare output is back, the same bytes" [ "$(md5sum rs/source.h5)" = "$sum1" ]
 
+# Editing what changes no result (description, limits) or adding an input
+# recomputes only the new task; the report stays one job's.
+sed 's/"block_size": 2/"block_size": 2, "description": "edited", "limits": {"threads": 1}/' job.json >job2.json
+check "validate the edited job" 0 "$LAMINA" validate job2.json
+mv job2.json job.json
+check "rerun after an inert edit" 4 "$LAMINA" run job.json --json --workers 1
+grep_in "inert edit skips the finished" "$T/out" '"skipped":6'
+
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet
 ok "array report has its block" [ "$(lines res/report.array-3.jsonl)" = 2 ]

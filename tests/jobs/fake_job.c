@@ -149,6 +149,9 @@ int lam_job_task_outputs(const lam_job *j, int64_t t, const char *const **paths)
   *paths = (const char *const *)&j->outputs[t];
   return 1;
 }
+void lam_job_task_hash(const lam_job *j, int64_t t, char out[65]) {
+  snprintf(out, 65, "%.48s%016llx", lam_job_hash(j), (unsigned long long)t);
+}
 void lam_job_task_reads(const lam_job *j, int64_t t, void (*fn)(void *, const char *), void *arg) {
   (void)j, (void)t, (void)fn, (void)arg; /* builtin-like inputs: no files */
 }
