@@ -6,6 +6,7 @@
  * "FILE: key.path: problem" (syntax: "FILE:LINE:COL: problem"). */
 #define _DEFAULT_SOURCE /* realpath */
 #include "job_priv.h"
+#include "run.h" /* lam_resume_temp_pid */
 
 #include <errno.h>
 #include <glob.h>
@@ -1021,6 +1022,12 @@ static int plan_outputs(vctx *v) {
     all[n++] = (outref){canonical(cc, j->tasks[t].input), j->tasks[t].input, -2 - t};
   qsort(all, n, sizeof *all, cmp_out);
   int rc = 0;
+  for (size_t k = 0; k < n && !rc; k++) {
+    const char *b = strrchr(all[k].path, '/');
+    if (all[k].task >= -1 && lam_resume_temp_pid(b ? b + 1 : all[k].path))
+      rc = verr(v, "output.pattern", "'%s' is named like lamina's temporary files (removed after "
+                "every run)", all[k].path);
+  }
   for (size_t k = 1; k < n && !rc; k++) {
     if (strcmp(all[k - 1].key, all[k].key)) continue;
     int64_t a = all[k - 1].task, b = all[k].task;

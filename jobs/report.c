@@ -23,7 +23,7 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   const char *const *paths = NULL;
   int nout = t >= 0 ? lam_job_task_outputs(j, t, &paths) : lam_job_prepare_outputs(j, &paths);
   for (int k = 0; k < nout; k++)
-    json_array_append_new(outs, json_string(paths[k]));
+    json_array_append_new(outs, lam_json_path(paths[k]));
   for (int s = 0; s < LAM_STAGE_COUNT; s++)
     json_object_set_new(ms, lam_stage_names[s], lam__num(res->stage_ms[s]));
   json_object_set_new(ms, "total", lam__num(x->wall_ms));
@@ -33,7 +33,7 @@ json_t *lam_report_line(const lam_job *j, int64_t t, const lam_task_result *res,
   json_object_set_new(l, "job", json_string(lam_job_hash(j)));
   json_object_set_new(l, "task", t >= 0 ? json_integer(t) : json_string("prepare"));
   json_object_set_new(l, "ntasks", json_integer(lam_job_ntasks(j)));
-  json_object_set_new(l, "input", input ? json_string(input) : json_null());
+  json_object_set_new(l, "input", input ? lam_json_path(input) : json_null());
   json_object_set_new(l, "outputs", outs);
   json_object_set_new(l, "status", json_string(ok ? "ok" : "failed"));
   json_object_set_new(l, "code", json_integer(res->status));
@@ -59,6 +59,34 @@ oom:
   json_decref(ms);
   json_decref(outs);
   return NULL;
+}
+
+json_t *lam_json_path(const char *path) {
+  json_t *s = json_string(path);
+  if (s) return s;
+  size_t n = strlen(path);
+  char *e = malloc(4 * n + 1);
+  if (!e) return NULL;
+  size_t o = 0;
+  for (size_t k = 0; k < n; k++) {
+    unsigned char c = (unsigned char)path[k];
+    if (c < 0x80) {
+      e[o++] = (char)c;
+    } else { /* a valid multi-byte sequence is kept, a stray byte escaped */
+      int len = c >= 0xF0 && c < 0xF8 ? 4 : c >= 0xE0 ? 3 : c >= 0xC2 && c < 0xE0 ? 2 : 0;
+      int ok = len > 0 && k + (size_t)len <= n;
+      for (int q = 1; ok && q < len; q++) ok = ((unsigned char)path[k + q] & 0xC0) == 0x80;
+      if (ok && json_stringn(path + k, (size_t)len)) {
+        memcpy(e + o, path + k, (size_t)len), o += (size_t)len, k += (size_t)len - 1;
+      } else {
+        o += (size_t)snprintf(e + o, 5, "\\x%02X", c);
+      }
+    }
+  }
+  e[o] = 0;
+  s = json_string(e);
+  free(e);
+  return s;
 }
 
 struct lam_report {

@@ -122,7 +122,8 @@ static void lam__add_read(void *arg, const char *path) {
     size = (json_int_t)sb.st_size;
     ns = (json_int_t)sb.st_mtim.tv_sec * 1000000000 + sb.st_mtim.tv_nsec;
   }
-  json_array_append_new(arr, json_pack("{s:s,s:I,s:I}", "path", path, "size", size, "mtime", ns));
+  json_array_append_new(arr, json_pack("{s:o,s:I,s:I}", "path", lam_json_path(path), "size", size,
+                                       "mtime", ns));
 }
 
 static json_t *lam__reads(const lam_job *j, int64_t t) {
@@ -171,8 +172,11 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
     int64_t sz;
     uint64_t s;
     char hex[17];
-    if (!p || !sum || !json_is_integer(size) || strcmp(p, outs[k]) != 0) goto done;
-    if (lam_file_digest(p, &sz, &s) != 0 || sz != json_integer_value(size)) goto done;
+    json_t *want = lam_json_path(outs[k]);
+    int same = p && want && !strcmp(p, json_string_value(want));
+    json_decref(want);
+    if (!same || !sum || !json_is_integer(size)) goto done;
+    if (lam_file_digest(outs[k], &sz, &s) != 0 || sz != json_integer_value(size)) goto done;
     snprintf(hex, sizeof hex, "%016" PRIx64, s);
     if (strcmp(hex, sum) != 0) goto done;
   }
@@ -216,7 +220,8 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
     }
     snprintf(hex, sizeof hex, "%016" PRIx64, s);
     json_array_append_new(
-        arr, json_pack("{s:s,s:I,s:s}", "path", outs[k], "size", (json_int_t)sz, "sum", hex));
+        arr, json_pack("{s:o,s:I,s:s}", "path", lam_json_path(outs[k]), "size", (json_int_t)sz,
+                       "sum", hex));
   }
   char th[65];
   lam_job_task_hash(j, t, th);
@@ -287,7 +292,8 @@ void lam_resume_clean_temps(const lam_job *j, int64_t t) {
     glob_t g;
     if (glob(pat, GLOB_NOSORT, NULL, &g) != 0) continue;
     for (size_t m = 0; m < g.gl_pathc; m++) {
-      long pid = strtol(g.gl_pathv[m] + strlen(pat) - 1, NULL, 10); /* after "tmp-" */
+      const char *base = strrchr(g.gl_pathv[m], '/') + 1;
+      long pid = lam_resume_temp_pid(base);
       if (pid > 0 && lam__pid_gone(pid)) unlink(g.gl_pathv[m]);
     }
     globfree(&g);
@@ -295,13 +301,17 @@ void lam_resume_clean_temps(const lam_job *j, int64_t t) {
 }
 
 /* The pid in ".<name>.tmp-<pid>-<salt>", or 0 when name is not such a file. */
-static long lam__temp_pid(const char *name) {
+long lam_resume_temp_pid(const char *name) {
+  /* exactly io/atomic.c's names: .NAME.tmp-PID-XXXXXXXX (8 hex digits) */
   if (name[0] != '.') return 0;
   const char *p = strstr(name + 1, ".tmp-");
   if (!p || p == name + 1) return 0;
   char *end;
   long pid = strtol(p + 5, &end, 10);
-  return pid > 0 && *end == '-' && end[1] ? pid : 0;
+  if (!(pid > 0 && *end == '-')) return 0;
+  for (int k = 1; k <= 8; k++)
+    if (!((end[k] >= '0' && end[k] <= '9') || (end[k] >= 'a' && end[k] <= 'f'))) return 0;
+  return end[9] ? 0 : pid;
 }
 
 void lam_resume_sweep_temps(const char *dir) {
@@ -309,7 +319,7 @@ void lam_resume_sweep_temps(const char *dir) {
   if (!d) return;
   struct dirent *e;
   while ((e = readdir(d))) {
-    long pid = lam__temp_pid(e->d_name);
+    long pid = lam_resume_temp_pid(e->d_name);
     if (pid <= 0 || !lam__pid_gone(pid)) continue;
     char path[4352];
     if (snprintf(path, sizeof path, "%s/%s", dir, e->d_name) < (int)sizeof path) unlink(path);

@@ -175,6 +175,16 @@ mv job2.json job.json
 check "rerun after an inert edit" 4 "$LAMINA" run job.json --json --workers 1
 grep_in "inert edit skips the finished" "$T/out" '"skipped":6'
 
+# A file name that is not UTF-8: reported (escaped) and resumed like others.
+mkdir -p latin && cp src/src.off "latin/caf$(printf '\351').off"
+cat >latin.json <<'EOF'
+{"inputs": {"glob": "latin/*.off"}, "steps": [{"kind": "rebuild"}], "output": {"dir": "latin_out", "pattern": "{stem}.ply"}}
+EOF
+check "run on a non-UTF-8 name" 0 "$LAMINA" run latin.json --quiet
+grep_in "escaped name in the report" latin_out/report.jsonl 'caf\\\\xE9.off'
+check "resume a non-UTF-8 name" 0 "$LAMINA" run latin.json --json
+grep_in "non-UTF-8 task skipped" "$T/out" '"skipped":1'
+
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet
 ok "array report has its block" [ "$(lines res/report.array-3.jsonl)" = 2 ]
