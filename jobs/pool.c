@@ -116,8 +116,9 @@ static int lam__send(int fd, int64_t task, int kind, const char *text) {
  * (NOTES.md). Folder <base>/lamina-w<slot>[.k] under $POCL_CACHE_DIR, else
  * $TMPDIR, else /tmp; the first whose lock we get, so concurrent runs on one
  * machine never share one while reruns reuse the compiled kernels. Returns
- * the lock's fd (held for the worker's life) or -1 (PoCL's default then). */
-static int lam__pocl_cache(int slot) {
+ * the lock's fd (held for the worker's life), or -1 with err set when no
+ * such folder can be made (PoCL could not build the kernels either). */
+static int lam__pocl_cache(int slot, char *err, size_t errlen) {
   const char *base = getenv("POCL_CACHE_DIR");
   char root[4096], dir[4200], lock[4300];
   if (base && *base)
@@ -131,9 +132,12 @@ static int lam__pocl_cache(int slot) {
     else
       snprintf(dir, sizeof dir, "%s/lamina-w%d.%d", root, slot, k);
     snprintf(lock, sizeof lock, "%s/lock", dir);
-    if (lam_mkdirs(dir) != 0) return -1;
-    int fd = open(lock, O_RDWR | O_CREAT | O_CLOEXEC, 0666);
-    if (fd < 0) return -1;
+    int fd = lam_mkdirs(dir) == 0 ? open(lock, O_RDWR | O_CREAT | O_CLOEXEC, 0666) : -1;
+    if (fd < 0) {
+      snprintf(err, errlen, "cannot make the PoCL cache folder %.700s: %s (POCL_CACHE_DIR or TMPDIR "
+               "must name a writable folder)", dir, strerror(errno));
+      return -1;
+    }
     if (flock(fd, LOCK_EX | LOCK_NB) == 0) {
       setenv("POCL_CACHE_DIR", dir, 1);
       setenv("LAMINA_CL_BINARY_CACHE", dir, 0); /* kernels/clrt.c: the built program */
@@ -141,6 +145,8 @@ static int lam__pocl_cache(int slot) {
     }
     close(fd);
   }
+  snprintf(err, errlen, "every PoCL cache folder %.700s/lamina-w%d[.1-63] is held by another process",
+           root, slot);
   return -1;
 }
 
@@ -283,12 +289,13 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
   }
   setenv("OPENBLAS_NUM_THREADS", num, 1);
   setenv("POCL_MAX_PTHREAD_COUNT", num, 1);
-  int lock = lam__pocl_cache(slot);
-
+  char cache_err[1024] = ""; /* said if the device then fails to start */
+  int lock = lam__pocl_cache(slot, cache_err, sizeof cache_err);
   char err[1024] = "";
   lam_job_worker *w = NULL;
   if (lam_job_worker_new(j, o->threads, &w, err, sizeof err) != 0) {
-    lam__send(res, LAM__IDLE, LAM__MSG_INITFAIL, err[0] ? err : "cannot create a worker");
+    lam__send(res, LAM__IDLE, LAM__MSG_INITFAIL,
+              lock < 0 && cache_err[0] ? cache_err : err[0] ? err : "cannot create a worker");
     _exit(LAM_EXIT_INTERNAL);
   }
   /* LAMINA_COMMIT_THREAD=0: every output synced and renamed as it is
@@ -697,7 +704,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
     double m = lam_job_task_mem_mb(j, todo[k]);
     if (o->memory_mb > 0 && m > o->memory_mb)
       lam__fail(&p, k, -1,
-                "predicted memory %.0f MB exceeds the memory budget of %.0f MB "
+                "predicted memory %.1f MB exceeds the memory budget of %.1f MB "
                 "(--memory-mb or limits.memory_mb); not run",
                 m, o->memory_mb);
   }

@@ -603,7 +603,7 @@ static void test_memory_budget(void **state) {
     assert_string_equal(str(line_of(r, t), "status"), t == 2 ? "failed" : "ok");
     assert_int_equal(output_ok(out, t), t != 2);
   }
-  assert_non_null(strstr(str(line_of(r, 2), "error"), "exceeds the memory budget of 100 MB"));
+  assert_non_null(strstr(str(line_of(r, 2), "error"), "exceeds the memory budget of 100.0 MB"));
   json_decref(r);
   /* 2 x 60 MB does not fit in 100 MB: the tasks never overlapped. */
   FILE *f = fopen(log, "r");
