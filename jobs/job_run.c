@@ -405,11 +405,20 @@ static int step_retarget(run *r, int sidx, const lam_mesh *m, const char *const 
   int st = get_source(r, &src);
   if (st < 0) return st;
   const lam_mesh *base = lam_domain_mesh(lam_stack_domain(src));
-  if (!same_connectivity(m, base))
+  if (!same_connectivity(m, base)) {
+    if (m->nv != base->nv || m->nf != base->nf)
+      return run_err(r, LAM_EMISMATCH,
+                     "not compatible with the source stack (%d vertices / %d faces, the source "
+                     "has %d / %d)", m->nv, m->nf, base->nv, base->nf);
+    int32_t f = 0;
+    while (!memcmp(m->F + 3 * (size_t)f, base->F + 3 * (size_t)f, 3 * sizeof(int32_t)))
+      f++;
+    const int32_t *a = m->F + 3 * (size_t)f, *b = base->F + 3 * (size_t)f;
     return run_err(r, LAM_EMISMATCH,
-                   "not compatible with the source stack (%d vertices / %d faces, the source has "
-                   "%d / %d; faces must match)",
-                   m->nv, m->nf, base->nv, base->nf);
+                   "not compatible with the source stack: face %d is (%d %d %d), the source's "
+                   "(%d %d %d) (faces must match, corner order included)",
+                   (int)f, (int)a[0], (int)a[1], (int)a[2], (int)b[0], (int)b[1], (int)b[2]);
+  }
   if (!w->rt[sidx]) {
     lam_retarget_opts o;
     lam_retarget_opts_default(&o);
