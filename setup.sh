@@ -96,7 +96,7 @@ case "$cmd" in
     log "sanitizer build (-fsanitize=address,undefined)"
     configure_build build-asan -DLAM_SANITIZE=ON -DLAM_BUILD_BENCH=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo
     ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1} \
-    LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0} \
+    LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0:use_tls=0} \
     UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1} \
       run_tests build-asan -LE slurm --repeat until-pass:2
     # (the Slurm test runs once, in the release build; a test that fails is

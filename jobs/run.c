@@ -148,16 +148,27 @@ static const char *lam__report_clash(const lam_job *j, const char *report) {
   return NULL;
 }
 
+static int lam__cmd_run(int argc, char **argv);
+
 int lam_cmd_run(int argc, char **argv) {
   /* A stop signal before the pool's handlers exist waits for them (the pool
    * unblocks it: exit 75, not death); stdout closed under `| head` makes
-   * writes fail, not the run. */
-  sigset_t stops;
+   * writes fail, not the run. Both undone on return (tests call this). */
+  sigset_t stops, old;
   sigemptyset(&stops);
   const int stop_sigs[] = {SIGTERM, SIGINT, SIGUSR1, SIGHUP};
   for (int k = 0; k < 4; k++) sigaddset(&stops, stop_sigs[k]);
-  sigprocmask(SIG_BLOCK, &stops, NULL);
-  signal(SIGPIPE, SIG_IGN);
+  sigprocmask(SIG_BLOCK, &stops, &old);
+  struct sigaction ign = {.sa_handler = SIG_IGN}, oldpipe;
+  sigemptyset(&ign.sa_mask);
+  sigaction(SIGPIPE, &ign, &oldpipe);
+  int rc = lam__cmd_run(argc, argv);
+  sigaction(SIGPIPE, &oldpipe, NULL);
+  sigprocmask(SIG_SETMASK, &old, NULL);
+  return rc;
+}
+
+static int lam__cmd_run(int argc, char **argv) {
   lam__run_args a;
   int rc = lam__run_parse(argc, argv, &a);
   if (rc) return rc < 0 ? LAM_EXIT_OK : rc;

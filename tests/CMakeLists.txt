@@ -18,8 +18,12 @@ function(lam_test name)
   target_link_libraries(${name} PRIVATE lamina_fixtures OpenMP::OpenMP_C)
   add_test(NAME ${name} COMMAND ${name})
   # Each test gets its own PoCL cache so parallel ctest runs never share one.
+  # use_tls=0: GCC 12's LeakSanitizer misreads the dynamic TLS of the
+  # libraries PoCL dlopens and crashes its tracer at exit in some process
+  # layouts (seen with a longer POCL_CACHE_DIR path); lamina keeps no heap
+  # block reachable from thread-local storage only.
   set_tests_properties(${name} PROPERTIES
-    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name};CMOCKA_MESSAGE_OUTPUT=stdout;LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0"
+    ENVIRONMENT "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache/${name};CMOCKA_MESSAGE_OUTPUT=stdout;LSAN_OPTIONS=suppressions=${CMAKE_SOURCE_DIR}/tests/lsan.supp:print_suppressions=0:use_tls=0"
     TIMEOUT 600)
   if(T_LABELS)
     set_tests_properties(${name} PROPERTIES LABELS "${T_LABELS}")
