@@ -635,6 +635,9 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path);
  * alone (the datasets are not read, hence not verified): what a job plans
  * with. Errors as lam_stack_read's for a foreign or damaged header. */
 int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nfaces);
+/* 1 when s was read from a file that stores K or weights as float32 (an
+ * edit writing it back should keep that unless asked otherwise). */
+int lam_stack_read_f32(const lam_stack *s);
 /* Writes a surface (#V by 3 positions on the stack's connectivity) as a
  * ParaView-readable VTKHDF file (io/FORMAT.md says which layout and why);
  * the path must end in .hdf (what ParaView 5.11 accepts). LAM_OK, LAM_EIO,

@@ -335,6 +335,8 @@ void lam_stack_free(lam_stack *s) {
   free(s);
 }
 
+int lam_stack_read_f32(const lam_stack *s) { return s ? s->read_f32 : 0; }
+
 int lam_stack_nlevels(const lam_stack *s) {
   return s ? s->nlev : 0;
 }

@@ -61,6 +61,7 @@ struct lam_stack {
    * levels (insert, remove, reorder, collapse, extract, attributes, storage):
    * caches of composite transforms (engine/retarget.c) compare it */
   uint64_t version;
+  int read_f32;           /* read from a file storing K / weights as float32 */
 };
 
 /* Frees the arrays of one level (not the struct). */

@@ -624,6 +624,7 @@ typedef struct rd {
   lam_ctx *ctx;
   const char *path;
   uint64_t fsize;
+  int saw_f32;   /* a float32 dataset was read (K or weights) */
 } rd;
 
 /* An error about object obj of the file, with HDF5's own message appended
@@ -983,6 +984,7 @@ static int rd_dset(rd *r, hid_t grp, const char *gpath, const char *name, dkind 
     size_t rowb = sz;
     for (int k = 1; k < rank; k++) rowb *= (size_t)dims[k];
     int widen = kind == DK_REAL && sz == 4 && H5Tequal(t, H5T_NATIVE_FLOAT) > 0;
+    r->saw_f32 |= kind == DK_REAL && sz == 4;
     lam__pipe p;
     hsize_t crow = 0;
     if ((widen || H5Tequal(t, mem) > 0) && pipe_of(d, rank, dims, rowb, sz, &p, &crow)) {
@@ -1224,7 +1226,7 @@ static int rd_open(rd *r, hid_t *fapl, hid_t *file) {
 }
 
 int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nfaces) {
-  rd r = {ctx, path, 0};
+  rd r = {ctx, path, 0, 0};
   lam__h5quiet q;
   lam__h5_quiet(&q);
   hid_t fapl = -1, file = -1, d = -1, sp = -1, levels = -1;
@@ -1263,7 +1265,7 @@ cleanup:
 int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
   *out = NULL;
   int st = LAM_OK;
-  rd r = {ctx, path, 0};
+  rd r = {ctx, path, 0, 0};
   lam__h5quiet q;
   lam__h5_quiet(&q);
   hid_t fapl = -1, file = -1, dom = -1, levels = -1;
@@ -1397,6 +1399,7 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
                    path, npins, s->npins);
     goto cleanup;
   }
+  s->read_f32 = r.saw_f32;
   *out = s;
   s = NULL;
   st = wst;

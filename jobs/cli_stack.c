@@ -515,6 +515,10 @@ static const char lam_level_help[] =
     "\n"
     "options:\n";
 
+static const char lam_level_precision_help[] =
+    "  --f32 | --f64           store transforms and weights as float32 / float64 (default:\n"
+    "                          as the file stored them; io/FORMAT.md states float32's error)\n";
+
 static int need_args(const char *op, int have, int want) {
   if (have < want)
     return lam_cli_usage_error("level", "%s needs %d argument%s", op, want, want > 1 ? "s" : "");
@@ -531,6 +535,7 @@ int lam_cmd_level(int argc, char **argv) {
   int have_region = 0;
   char spec[600]; /* ids_path points into it: it must outlive the option loop */
   lam_stack_write_opts wo = {0, 4};
+  int precision = 0; /* --f32: 32, --f64: 64, else the file's */
   lam_cli_common c;
   lam_cli_common_init(&c);
   for (int i = 1; i < argc; i++) {
@@ -539,7 +544,7 @@ int lam_cmd_level(int argc, char **argv) {
     if (r < 0) return LAM_EXIT_USAGE;
     if (r > 0) continue;
     if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-      printf("%s%s%s", lam_level_help, lam_write_help, lam_cli_common_help);
+      printf("%s%s%s", lam_level_help, lam_level_precision_help, lam_cli_common_help);
       return LAM_EXIT_OK;
     } else if (!strcmp(a, "--name")) {
       if (++i >= argc) return lam_cli_usage_error(cmd, "--name needs a value");
@@ -561,8 +566,8 @@ int lam_cmd_level(int argc, char **argv) {
         return lam_cli_usage_error(cmd, "bad %s '%s' (sphere: x,y,z,r with r >= 0; box: "
                                    "x0,y0,z0,x1,y1,z1 with x0<=x1, ...)", a, argv[i]);
       reg.falloff = falloff;
-    } else if (!strcmp(a, "--f32")) {
-      wo.f32 = 1;
+    } else if (!strcmp(a, "--f32") || !strcmp(a, "--f64")) {
+      precision = a[2] == '3' ? 32 : 64;
     } else if (a[0] == '-' && !(op && a[1] >= '0' && a[1] <= '9')) {
       return lam_cli_usage_error(cmd, "unknown option '%s'", a);
     } else if (!path) {
@@ -675,6 +680,8 @@ int lam_cmd_level(int argc, char **argv) {
     st = lam_cli_fail_file(cmd, path, ctx, st);
     goto cleanup;
   }
+  /* the file's precision is kept unless --f32 / --f64 says otherwise */
+  wo.f32 = precision ? precision == 32 : lam_stack_read_f32(s);
   if ((st = lam_stack_write(ctx, s, path, &wo)) < 0) goto done;
   printf("stack: %s\n", path);
   print_levels(s);

@@ -163,6 +163,13 @@ check "extract an empty region" 1 "$LAMINA" level "$T/s.h5" extract 0 --sphere 1
 grep_in "empty region named" "$T/err" "selects no triangle"
 check "id list from a device without end" 2 timeout 60 "$LAMINA" level "$T/s.h5" extract 0 --vertices /dev/zero $D
 grep_in "endless list named" "$T/err" "no end: not an id list"
+check "decompose float32" 0 "$LAMINA" decompose "$T/x.off" -o "$T/f32.h5" --passes 2 --f32 $D
+f32s() { h5dump -H "$1" | grep -c IEEE_F32; } # float32 datasets
+n32=$(f32s "$T/f32.h5")
+check "edit a float32 stack" 0 "$LAMINA" level "$T/f32.h5" rename 0 renamed $D
+ok_if "an edit keeps float32 ($n32 float32 datasets)" "$([ "$n32" -gt 0 ] && [ "$(f32s "$T/f32.h5")" = "$n32" ] && echo 1)"
+check "edit it to float64" 0 "$LAMINA" level "$T/f32.h5" rename 0 again --f64 $D
+ok_if "--f64 stores float64" "$([ "$(f32s "$T/f32.h5")" = 0 ] && echo 1)"
 mkfifo "$T/fifo.h5"
 check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
 cp "$T/s.h5" "$T/hdr.h5"
