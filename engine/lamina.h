@@ -177,7 +177,8 @@ typedef enum lam_mesh_format {
 typedef struct lam_read_info {
   lam_mesh_format format;
   int binary;           /* 1 for binary PLY/STL */
-  int64_t polygons;     /* faces with more than 3 corners (fan-triangulated) */
+  int64_t polygons;     /* faces with more than 3 corners (triangulated: their fan,
+                           or ear clipping where the fan would fold) */
   int64_t triangles_added;/* triangles those polygons became beyond one each */
   int64_t stl_welded;   /* STL: corner vertices merged into shared vertices */
   size_t bytes;         /* file size */

@@ -166,6 +166,117 @@ int lam_mesh_read(lam_ctx *ctx, lam_mesh **out, const char *path, lam_mesh_forma
 
 /* ---- shared reader helpers ---------------------------------------------- */
 
+int lam__tris_poly(lam_ctx *ctx, lam__tris *t, size_t first, int64_t k) {
+  if (t->npoly == t->polycap) {
+    size_t cap = t->polycap ? 2 * t->polycap : 64;
+    int64_t *p = realloc(t->poly, 2 * cap * sizeof *p);
+    if (!p) return LAM_ERROR(ctx, LAM_ENOMEM, "out of memory recording polygons");
+    t->poly = p;
+    t->polycap = cap;
+  }
+  t->poly[2 * t->npoly] = (int64_t)first;
+  t->poly[2 * t->npoly++ + 1] = k;
+  return LAM_OK;
+}
+
+void lam__tris_free(lam__tris *t) {
+  free(t->F);
+  free(t->poly);
+  memset(t, 0, sizeof *t);
+}
+
+/* Signed doubled area of 2D triangle (a, b, c). */
+static double area2(const double *a, const double *b, const double *c) {
+  return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+}
+
+/* A polygon's triangles: its fan when every fan triangle turns the
+ * polygon's way (convex polygons, nearly all), else ear clipping in the
+ * plane of its Newell normal, which keeps a concave polygon's triangles
+ * inside it. A polygon that is not simple in that projection
+ * (self-intersecting, or non-planar enough to fold) keeps its fan. */
+/* corner j of the fan F of a polygon: (c0, c1, c2), (c0, c2, c3), ... */
+static int32_t fan_corner(const int32_t *F, int64_t j) {
+  return j < 2 ? F[j] : F[3 * (j - 2) + 2];
+}
+
+static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
+  if (k > 4096) return; /* ear clipping is quadratic: beyond, the fan */
+  double n[3] = {0, 0, 0};
+  for (int64_t j = 0; j < k; j++) {
+    const double *a = V + 3 * (size_t)fan_corner(F, j), *b = V + 3 * (size_t)fan_corner(F, (j + 1) % k);
+    n[0] += (a[1] - b[1]) * (a[2] + b[2]);
+    n[1] += (a[2] - b[2]) * (a[0] + b[0]);
+    n[2] += (a[0] - b[0]) * (a[1] + b[1]);
+  }
+  int ax = fabs(n[0]) > fabs(n[1]) ? (fabs(n[0]) > fabs(n[2]) ? 0 : 2)
+                                   : (fabs(n[1]) > fabs(n[2]) ? 1 : 2);
+  if (!(fabs(n[ax]) > 0)) return; /* no area: nothing better than the fan */
+  /* 2D coordinates in which the polygon runs counter-clockwise */
+  int u = (ax + 1) % 3, w = (ax + 2) % 3;
+  double sgn = n[ax] > 0 ? 1 : -1;
+#define LAM__P2D(j, out) \
+  ((out)[0] = V[3 * (size_t)fan_corner(F, j) + u], (out)[1] = sgn * V[3 * (size_t)fan_corner(F, j) + w])
+  int fan_ok = 1;
+  double p0[2], pa[2], pb[2];
+  LAM__P2D(0, p0);
+  LAM__P2D(1, pa);
+  for (int64_t j = 2; j < k && fan_ok; j++) {
+    LAM__P2D(j, pb);
+    fan_ok = area2(p0, pa, pb) > 0;
+    pa[0] = pb[0], pa[1] = pb[1];
+  }
+  if (fan_ok) return;
+  double (*P)[2] = malloc((size_t)k * sizeof *P);
+  int32_t *c = malloc((size_t)k * sizeof *c), *idx = malloc((size_t)k * sizeof *idx);
+  int32_t *out = malloc(3 * (size_t)(k - 2) * sizeof *out);
+  if (!P || !c || !idx || !out) goto done; /* out of memory: the fan stays */
+  for (int64_t j = 0; j < k; j++) {
+    c[j] = fan_corner(F, j);
+    LAM__P2D(j, P[j]);
+    idx[j] = (int32_t)j;
+  }
+#undef LAM__P2D
+  /* only a simple polygon is clipped: two edges that cross keep the fan */
+  for (int64_t i = 0; i < k; i++)
+    for (int64_t j = i + 2; j < k; j++) {
+      if (i == 0 && j == k - 1) continue; /* adjacent through corner 0 */
+      const double *a = P[i], *b = P[(i + 1) % k], *p = P[j], *q = P[(j + 1) % k];
+      if (area2(a, b, p) * area2(a, b, q) < 0 && area2(p, q, a) * area2(p, q, b) < 0) goto done;
+    }
+  int64_t m = k, no = 0;
+  while (m > 3) {
+    int64_t ear = -1;
+    for (int64_t i = 0; i < m && ear < 0; i++) {
+      int32_t a = idx[(i + m - 1) % m], b = idx[i], d = idx[(i + 1) % m];
+      if (!(area2(P[a], P[b], P[d]) > 0)) continue; /* reflex or flat */
+      int inside = 0;
+      for (int64_t q = 0; q < m && !inside; q++) {
+        int32_t x = idx[q];
+        if (x == a || x == b || x == d) continue;
+        inside = area2(P[a], P[b], P[x]) >= 0 && area2(P[b], P[d], P[x]) >= 0 &&
+                 area2(P[d], P[a], P[x]) >= 0;
+      }
+      if (!inside) ear = i;
+    }
+    if (ear < 0) goto done; /* no ear (self-intersecting): the fan stays */
+    out[3 * no] = idx[(ear + m - 1) % m];
+    out[3 * no + 1] = idx[ear];
+    out[3 * no + 2] = idx[(ear + 1) % m];
+    no++;
+    memmove(idx + ear, idx + ear + 1, (size_t)(m - ear - 1) * sizeof *idx);
+    m--;
+  }
+  out[3 * no] = idx[0], out[3 * no + 1] = idx[1], out[3 * no + 2] = idx[2];
+  no++;
+  for (int64_t e = 0; e < 3 * no; e++) F[e] = c[out[e]];
+done:
+  free(P);
+  free(c);
+  free(idx);
+  free(out);
+}
+
 int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
   if (t->n + more <= t->cap) return LAM_OK;
   if (t->n + more > (size_t)INT32_MAX || t->n + more < t->n)
@@ -206,6 +317,11 @@ int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, in
     int32_t *F = realloc(t->F, 3 * t->n * sizeof *F);
     if (F) t->F = F;
   }
+  for (size_t k = 0; k < t->npoly; k++)
+    polygon_triangulate(V, t->F + 3 * (size_t)t->poly[2 * k], t->poly[2 * k + 1]);
+  free(t->poly);
+  t->poly = NULL;
+  t->npoly = t->polycap = 0;
   m->nv = (int32_t)nv;
   m->nf = (int32_t)t->n;
   m->V = V;
@@ -216,9 +332,7 @@ int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, in
   return LAM_OK;
 cleanup:
   free(V);
-  free(t->F);
-  t->F = NULL;
-  t->n = t->cap = 0;
+  lam__tris_free(t);
   return st;
 }
 

@@ -44,11 +44,21 @@ int lam__write_stl(lam_ctx *ctx, const lam_mesh *m, FILE *fp);
 
 /* ---- shared reader helpers -------------------------------------------- */
 
-/* Triangles being collected: F holds 3*n int32, room for cap triangles. */
+/* Triangles being collected: F holds 3*n int32, room for cap triangles.
+ * poly: (first triangle, corners) of each polygon the reader fanned, for
+ * lam__mesh_wrap to triangulate properly where the fan folds. */
 typedef struct lam__tris {
   int32_t *F;
   size_t n, cap;
+  int64_t *poly;
+  size_t npoly, polycap;
 } lam__tris;
+
+/* Records that triangles [first, first + k - 2) are the fan of a polygon of
+ * k > 3 corners (LAM_OK or LAM_ENOMEM). */
+int lam__tris_poly(lam_ctx *ctx, lam__tris *t, size_t first, int64_t k);
+/* Frees what a reader collected (for its error paths). */
+void lam__tris_free(lam__tris *t);
 
 /* Makes room for `more` triangles beyond n (amortized doubling). Returns
  * LAM_OK or LAM_ENOMEM / LAM_ECOUNT (beyond INT32_MAX triangles, message

@@ -3,7 +3,7 @@
  *
  * Reader: "v x y z [w | r g b [a]]" and "f" lines whose corners are v,
  * v/vt, v//vn or v/vt/vn with 1-based or negative (relative: -1 is the
- * latest vertex) indices; polygons are fan-triangulated and counted.
+ * latest vertex) indices; polygons are triangulated (as OFF's) and counted.
  * Texture, normal, grouping, material and free-form lines are skipped;
  * any other keyword is a syntax error. A first pass counts the "v" and "f"
  * lines so the vertex array is allocated once at its exact size; positive
@@ -117,6 +117,7 @@ int lam__read_obj(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
       fseen++;
       int64_t k = 0;
       int32_t v0 = 0, prev = 0;
+      size_t first = tr.n; /* the face's first triangle */
       for (;;) {
         lam__text_blank(&t);
         if (lam__text_eol(&t, '#')) break;
@@ -167,6 +168,7 @@ int lam__read_obj(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
       if (k > 3) {
         info->polygons++;
         info->triangles_added += k - 3;
+        if ((st = lam__tris_poly(ctx, &tr, first, k))) goto cleanup;
       }
       continue;
     }
@@ -189,7 +191,7 @@ int lam__read_obj(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
   return lam__mesh_wrap(ctx, out, name, V, nv, &tr);
 cleanup:
   free(V);
-  free(tr.F);
+  lam__tris_free(&tr);
   return st;
 }
 

@@ -10,7 +10,8 @@
  * whose count varies) and is skipped, which is how COFF files and
  * colour-per-vertex plain OFF files are read alike (so two vertices on one
  * line are not supported: the counts then disagree and the read fails).
- * Polygons are fan-triangulated (v0, v_j, v_j+1).
+ * Polygons are fanned (v0, v_j, v_j+1), ear-clipped where the fan folds
+ * (lam__mesh_wrap).
  */
 #include "io/mesh_io.h"
 #include "io/textscan.h"
@@ -182,7 +183,9 @@ int lam__read_off(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
     if (k > 3) {
       info->polygons++;
       info->triangles_added += k - 3;
-      if ((st = lam__tris_grow(ctx, &tr, (size_t)(k - 3) + (size_t)(nf - f), name))) goto cleanup;
+      if ((st = lam__tris_grow(ctx, &tr, (size_t)(k - 3) + (size_t)(nf - f), name)) ||
+          (st = lam__tris_poly(ctx, &tr, tr.n, k)))
+        goto cleanup;
     }
     for (int64_t j = 0; j < k; j++) {
       int64_t v;
@@ -212,7 +215,7 @@ int lam__read_off(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
   return lam__mesh_wrap(ctx, out, name, V, nv, &tr);
 cleanup:
   free(V);
-  free(tr.F);
+  lam__tris_free(&tr);
   return st;
 }
 

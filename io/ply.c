@@ -8,7 +8,7 @@
  * double and their int8/uint8/.../float64 names. The vertex element needs
  * scalar x, y, z (any type); the face element a list "vertex_indices" or
  * "vertex_index" with integer count and index types; polygons are
- * fan-triangulated. Header counts are checked against the bytes after the
+ * triangulated (io/mesh_io.h: lam__tris_poly). Header counts are checked against the bytes after the
  * header before anything is allocated.
  */
 #include "io/mesh_io.h"
@@ -314,6 +314,10 @@ static int ply_face(ply_out *o, const int32_t *idx, int64_t k) {
   }
   if (o->tr.n + (size_t)(k - 2) > o->tr.cap) {
     int st = lam__tris_grow(o->ctx, &o->tr, (size_t)(k - 2) + (size_t)o->fleft, o->name);
+    if (st) return st;
+  }
+  if (k > 3) {
+    int st = lam__tris_poly(o->ctx, &o->tr, o->tr.n, k);
     if (st) return st;
   }
   for (int64_t j = 2; j < k; j++) lam__tris_put(&o->tr, idx[0], idx[j - 1], idx[j]);
@@ -644,7 +648,7 @@ int lam__read_ply(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
 cleanup:
   free(h);
   free(o.V);
-  free(o.tr.F);
+  lam__tris_free(&o.tr);
   return st;
 }
 

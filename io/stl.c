@@ -132,7 +132,7 @@ static int stl_weld(lam_ctx *ctx, lam_mesh **out, const char *name, const double
 cleanup:
   free(slot);
   free(V);
-  free(tr.F);
+  lam__tris_free(&tr);
   return st;
 }
 

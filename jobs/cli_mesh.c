@@ -43,7 +43,7 @@ int lam_cmd_info(int argc, char **argv) {
   printf("file: %s\n", path);
   printf("format: %s%s, %zu bytes\n", fmt_names[ri.format], ri.binary ? " (binary)" : "", ri.bytes);
   if (ri.polygons)
-    printf("polygons: %lld fan-triangulated into %lld extra triangles\n",
+    printf("polygons: %lld triangulated into %lld extra triangles\n",
            (long long)ri.polygons, (long long)ri.triangles_added);
   if (ri.stl_welded) printf("welded corners: %lld\n", (long long)ri.stl_welded);
   lam_mesh_report rep;

@@ -2,6 +2,8 @@
  * files (tests/data/valid) and on binary files built here byte by byte. */
 #include "io_test.h"
 
+#include <math.h>
+
 static lam_ctx *ctx;
 
 static int setup(void **state) {
@@ -61,6 +63,56 @@ static void test_coff_pentagon(void **state) {
   expect_vertex(m, 2, 1.5, 1, 0);
   expect_vertex(m, 5, 0.5, 0.5, -1);
   lam_mesh_free(m);
+}
+
+/* Signed area of triangle f of m in the xy plane. */
+static double xy_area(const lam_mesh *m, int32_t f) {
+  const double *a = m->V + 3 * m->F[3 * f], *b = m->V + 3 * m->F[3 * f + 1],
+               *c = m->V + 3 * m->F[3 * f + 2];
+  return 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]));
+}
+
+/* A concave pentagon (counter-clockwise, area 2.5) and the same clockwise
+ * are ear-clipped: every triangle turns the polygon's way and they cover
+ * its area exactly (the fan would fold); a convex quad keeps its fan. The
+ * same in OFF, OBJ and PLY. */
+static void test_concave_polygons(void **state) {
+  const char *dir = fx_tmpdir();
+  const char *pts = "0 0 0\n2 0 0\n2 2 0\n1 0.5 0\n0 2 0\n5 0 0\n6 0 0\n6 1 0\n5 1 0\n";
+  char off[512], obj[512], ply[768];
+  snprintf(off, sizeof off, "OFF\n9 3 0\n%s5 0 1 2 3 4\n5 4 3 2 1 0\n4 5 6 7 8\n", pts);
+  char objv[256] = "", *o = objv;
+  for (const char *p = pts; *p;) {
+    const char *nl = strchr(p, '\n');
+    o += sprintf(o, "v %.*s\n", (int)(nl - p), p);
+    p = nl + 1;
+  }
+  snprintf(obj, sizeof obj, "%sf 1 2 3 4 5\nf 5 4 3 2 1\nf 6 7 8 9\n", objv);
+  snprintf(ply, sizeof ply, "ply\nformat ascii 1.0\nelement vertex 9\nproperty float x\n"
+           "property float y\nproperty float z\nelement face 3\nproperty list uchar int "
+           "vertex_indices\nend_header\n%s5 0 1 2 3 4\n5 4 3 2 1 0\n4 5 6 7 8\n", pts);
+  const char *names[3] = {"concave.off", "concave.obj", "concave.ply"};
+  const char *texts[3] = {off, obj, ply};
+  for (int k = 0; k < 3; k++) {
+    lam_read_info info;
+    lam_mesh *m = read_ok(iot_file(dir, names[k], texts[k], strlen(texts[k])), &info);
+    assert_int_equal(m->nf, 3 + 3 + 2);
+    assert_int_equal(info.polygons, 3);
+    for (int p = 0; p < 2; p++) { /* counter-clockwise, then clockwise */
+      double sum = 0, sign = p ? -1 : 1;
+      for (int32_t f = 3 * p; f < 3 * p + 3; f++) {
+        double a = sign * xy_area(m, f);
+        if (!(a > 0)) fail_msg("%s: polygon %d, triangle %d folds (area %g)", names[k], p, f, a);
+        sum += a;
+        for (int c = 0; c < 3; c++) assert_true(m->F[3 * f + c] < 5);
+      }
+      assert_true(fabs(sum - 2.5) < 1e-12);
+    }
+    const int32_t quad[] = {5, 6, 7, 5, 7, 8};
+    for (int e = 0; e < 6; e++) assert_int_equal(m->F[18 + e], quad[e]);
+    lam_mesh_free(m);
+  }
+  fx_rmdir(dir);
 }
 
 /* NOFF: six values per vertex, here split over lines; a face split too. */
@@ -288,6 +340,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_off_comments_quads),
       cmocka_unit_test(test_coff_pentagon),
+      cmocka_unit_test(test_concave_polygons),
       cmocka_unit_test(test_noff_split),
       cmocka_unit_test(test_obj_features),
       cmocka_unit_test(test_ply_ascii_shuffled),
