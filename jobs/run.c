@@ -59,7 +59,16 @@ static const char lam_report_help[] =
 
 /* CPUs this process may use, by the engine's rule (ctx.c); creating a
  * context starts neither OpenMP nor OpenCL. */
-static int lam__granted_threads(void) {
+static int lam__granted_threads(int quiet) {
+  /* the engine ignores a value that is not a positive count: say so */
+  static const char *const vars[] = {"OMP_NUM_THREADS", "SLURM_CPUS_PER_TASK"};
+  for (int k = 0; k < 2 && !quiet; k++) {
+    const char *v = getenv(vars[k]);
+    char *end = NULL;
+    long n = v && *v ? strtol(v, &end, 10) : 1;
+    if (v && *v && (*end || n < 1))
+      fprintf(stderr, "lamina run: note: %s='%s' is not a positive count: ignored\n", vars[k], v);
+  }
   lam_ctx *c = NULL;
   if (lam_ctx_new(&c, NULL) != LAM_OK) return 1;
   int n = lam_ctx_threads(c);
@@ -215,7 +224,7 @@ static int lam__cmd_run(int argc, char **argv) {
   /* Threads, workers, memory. */
   lam_job_limits lim;
   lam_job_get_limits(j, &lim);
-  int granted = lam__granted_threads();
+  int granted = lam__granted_threads(a.progress == LAM_PROGRESS_QUIET);
   int T = a.threads > 0     ? (int)a.threads
           : lim.threads > 0 ? (lim.threads < granted ? lim.threads : granted)
                             : granted;
