@@ -190,15 +190,16 @@ static double area2(const double *a, const double *b, const double *c) {
   return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
 }
 
+/* corner j of the fan F of a polygon: (c0, c1, c2), (c0, c2, c3), ... */
+static int32_t fan_corner(const int32_t *F, int64_t j) {
+  return j < 2 ? F[j] : F[3 * (j - 2) + 2];
+}
+
 /* A polygon's triangles: its fan when every fan triangle turns the
  * polygon's way (convex polygons, nearly all), else ear clipping in the
  * plane of its Newell normal, which keeps a concave polygon's triangles
  * inside it. A polygon that is not simple in that projection
  * (self-intersecting, or non-planar enough to fold) keeps its fan. */
-/* corner j of the fan F of a polygon: (c0, c1, c2), (c0, c2, c3), ... */
-static int32_t fan_corner(const int32_t *F, int64_t j) {
-  return j < 2 ? F[j] : F[3 * (j - 2) + 2];
-}
 
 static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
   if (k > 4096) return; /* ear clipping is quadratic: beyond, the fan */
