@@ -76,7 +76,10 @@ json_t *lam_json_path(const char *path) {
       int len = c >= 0xF0 && c < 0xF8 ? 4 : c >= 0xE0 ? 3 : c >= 0xC2 && c < 0xE0 ? 2 : 0;
       int ok = len > 0 && k + (size_t)len <= n;
       for (int q = 1; ok && q < len; q++) ok = ((unsigned char)path[k + q] & 0xC0) == 0x80;
-      if (ok && json_stringn(path + k, (size_t)len)) {
+      json_t *seq = ok ? json_stringn(path + k, (size_t)len) : NULL; /* jansson's UTF-8 rules */
+      ok = seq != NULL;
+      json_decref(seq);
+      if (ok) {
         memcpy(e + o, path + k, (size_t)len), o += (size_t)len, k += (size_t)len - 1;
       } else {
         o += (size_t)snprintf(e + o, 5, "\\x%02X", c);
