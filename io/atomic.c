@@ -34,6 +34,18 @@ void lam_atomic_remove_temps(void) {
   }
 }
 
+long lam__atomic_temp_pid(const char *name) {
+  if (name[0] != '.') return 0;
+  const char *p = strstr(name + 1, ".tmp-");
+  if (!p || p == name + 1) return 0;
+  char *end;
+  long pid = strtol(p + 5, &end, 10);
+  if (!(pid > 0 && *end == '-')) return 0;
+  for (int k = 1; k <= 8; k++) /* the %08x salt of lam__atomic_open */
+    if (!((end[k] >= '0' && end[k] <= '9') || (end[k] >= 'a' && end[k] <= 'f'))) return 0;
+  return end[9] ? 0 : pid;
+}
+
 /* The folder part of path ("." when there is none), in buf. */
 static void lam__dirname(const char *path, char *buf, size_t cap) {
   const char *slash = strrchr(path, '/');

@@ -60,4 +60,9 @@ void lam__atomic_defer(lam_ctx *ctx, lam__atomic_batch *b); /* NULL: commit at o
 int lam__atomic_batch_commit(lam__atomic_batch *b, char *err, size_t errlen);
 void lam__atomic_batch_free(lam__atomic_batch *b);
 
+/* The writer's pid when name (a file name, no folder) is one of the
+ * temporary files lam__atomic_open makes (.NAME.tmp-PID-XXXXXXXX), else 0:
+ * what a runner may sweep once that process is gone. */
+long lam__atomic_temp_pid(const char *name);
+
 #endif

@@ -6,7 +6,7 @@
  * "FILE: key.path: problem" (syntax: "FILE:LINE:COL: problem"). */
 #define _DEFAULT_SOURCE /* realpath */
 #include "job_priv.h"
-#include "run.h" /* lam_resume_temp_pid */
+#include "io/atomic.h" /* lam__atomic_temp_pid */
 
 #include <errno.h>
 #include <glob.h>
@@ -1024,7 +1024,7 @@ static int plan_outputs(vctx *v) {
   int rc = 0;
   for (size_t k = 0; k < n && !rc; k++) {
     const char *b = strrchr(all[k].path, '/');
-    if (all[k].task >= -1 && lam_resume_temp_pid(b ? b + 1 : all[k].path))
+    if (all[k].task >= -1 && lam__atomic_temp_pid(b ? b + 1 : all[k].path))
       rc = verr(v, "output.pattern", "'%s' is named like lamina's temporary files (removed after "
                 "every run)", all[k].path);
   }

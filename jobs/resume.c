@@ -293,25 +293,11 @@ void lam_resume_clean_temps(const lam_job *j, int64_t t) {
     if (glob(pat, GLOB_NOSORT, NULL, &g) != 0) continue;
     for (size_t m = 0; m < g.gl_pathc; m++) {
       const char *base = strrchr(g.gl_pathv[m], '/') + 1;
-      long pid = lam_resume_temp_pid(base);
+      long pid = lam__atomic_temp_pid(base);
       if (pid > 0 && lam__pid_gone(pid)) unlink(g.gl_pathv[m]);
     }
     globfree(&g);
   }
-}
-
-/* The pid in ".<name>.tmp-<pid>-<salt>", or 0 when name is not such a file. */
-long lam_resume_temp_pid(const char *name) {
-  /* exactly io/atomic.c's names: .NAME.tmp-PID-XXXXXXXX (8 hex digits) */
-  if (name[0] != '.') return 0;
-  const char *p = strstr(name + 1, ".tmp-");
-  if (!p || p == name + 1) return 0;
-  char *end;
-  long pid = strtol(p + 5, &end, 10);
-  if (!(pid > 0 && *end == '-')) return 0;
-  for (int k = 1; k <= 8; k++)
-    if (!((end[k] >= '0' && end[k] <= '9') || (end[k] >= 'a' && end[k] <= 'f'))) return 0;
-  return end[9] ? 0 : pid;
 }
 
 void lam_resume_sweep_temps(const char *dir) {
@@ -319,7 +305,7 @@ void lam_resume_sweep_temps(const char *dir) {
   if (!d) return;
   struct dirent *e;
   while ((e = readdir(d))) {
-    long pid = lam_resume_temp_pid(e->d_name);
+    long pid = lam__atomic_temp_pid(e->d_name);
     if (pid <= 0 || !lam__pid_gone(pid)) continue;
     char path[4352];
     if (snprintf(path, sizeof path, "%s/%s", dir, e->d_name) < (int)sizeof path) unlink(path);

@@ -107,9 +107,6 @@ typedef struct lam_report lam_report;
 int lam_report_open(const char *path, lam_report **out, char *err, size_t errlen);
 int lam_report_append(lam_report *r, const json_t *line); /* 0 or -1 (errno) */
 int64_t lam_report_lost(const lam_report *r); /* lines that could not be written */
-/* The writer's pid when name is an atomic write's temporary file
- * (.NAME.tmp-PID-XXXXXXXX), else 0. */
-long lam_resume_temp_pid(const char *name);
 /* A file name as a JSON string: as it is when it is UTF-8, else with each
  * byte that breaks UTF-8 written \xNN (names on Linux are bytes). */
 json_t *lam_json_path(const char *path);
