@@ -101,26 +101,54 @@ int lam_cli_ends_with(const char *s, const char *suffix) {
   return 1;
 }
 
-/* path with its folder resolved (the file itself need not exist) */
-static void lam__resolved(const char *path, char *out, size_t n) {
+void lam_cli_resolve_dir(const char *dir, char *out, size_t n) {
+  char probe[PATH_MAX], res[PATH_MAX];
+  snprintf(probe, sizeof probe, "%s", dir);
+  while (!realpath(*probe ? probe : "/", res)) {
+    char *sl = strrchr(probe, '/');
+    if (sl) {
+      *sl = 0;
+      continue;
+    }
+    /* a relative folder none of whose parts exists: under the working one */
+    if (!realpath(".", res)) snprintf(res, sizeof res, ".");
+    snprintf(out, n, "%s/%s", res, dir);
+    return;
+  }
+  snprintf(out, n, "%s%s", strcmp(res, "/") ? res : "", dir + strlen(probe));
+}
+
+/* path with its folder resolved */
+static void lam__file_key(const char *path, char *key, size_t n) {
   char d[PATH_MAX], b[PATH_MAX], r[PATH_MAX];
   snprintf(d, sizeof d, "%s", path);
   snprintf(b, sizeof b, "%s", path);
-  if (realpath(dirname(d), r))
-    snprintf(out, n, "%s/%s", r, basename(b));
-  else
-    snprintf(out, n, "%s", path);
+  lam_cli_resolve_dir(dirname(d), r, sizeof r);
+  snprintf(key, n, "%s/%s", r, basename(b));
+}
+
+void lam_cli_file_of(const char *path, lam_cli_file *f) {
+  struct stat sb;
+  f->exists = stat(path, &sb) == 0;
+  f->dev = f->exists ? sb.st_dev : 0;
+  f->ino = f->exists ? sb.st_ino : 0;
+  lam__file_key(path, f->key, sizeof f->key);
+}
+
+int lam_cli_file_is(const lam_cli_file *f, const char *path) {
+  struct stat sb;
+  int exists = stat(path, &sb) == 0;
+  if (exists != f->exists) return 0;
+  if (exists) return f->dev == sb.st_dev && f->ino == sb.st_ino;
+  char key[sizeof f->key]; /* two names of files still to be made */
+  lam__file_key(path, key, sizeof key);
+  return !strcmp(f->key, key);
 }
 
 int lam_cli_same_file(const char *a, const char *b) {
-  struct stat sa, sb;
-  int ea = stat(a, &sa) == 0, eb = stat(b, &sb) == 0;
-  if (ea && eb) return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
-  if (ea != eb) return 0;
-  char ra[2 * PATH_MAX + 2], rb[2 * PATH_MAX + 2];
-  lam__resolved(a, ra, sizeof ra);
-  lam__resolved(b, rb, sizeof rb);
-  return strcmp(ra, rb) == 0;
+  lam_cli_file f;
+  lam_cli_file_of(a, &f);
+  return lam_cli_file_is(&f, b);
 }
 
 int lam_cli_check_stack_out(const char *cmd, const char *out) {

@@ -47,8 +47,20 @@ int lam_cli_parse_assign(const char *s, int *j, double *val); /* "J=VALUE" */
  * lam_idlist_read); r->ids stays NULL. falloff is left 0. */
 int lam_cli_parse_region(const char *spec, lam_region *r, const char **ids_path);
 int lam_cli_ends_with(const char *s, const char *suffix); /* case-insensitive */
-/* 1 when paths a and b name one file: the same inode when both exist, else
- * the same folder (resolved) and name. */
+/* dir with its deepest existing ancestor resolved (links, "..", "."), the
+ * rest as written ("" for the root): a folder's name for comparisons,
+ * whether or not it exists yet. */
+void lam_cli_resolve_dir(const char *dir, char *out, size_t n);
+/* A file for comparisons: its inode when it exists, and its name with the
+ * folder resolved. lam_cli_file_is: path names the same file (the same
+ * inode when both exist, else the same resolved name). */
+typedef struct lam_cli_file {
+  int exists;
+  unsigned long long dev, ino;
+  char key[2 * 4096 + 2];
+} lam_cli_file;
+void lam_cli_file_of(const char *path, lam_cli_file *f);
+int lam_cli_file_is(const lam_cli_file *f, const char *path);
 int lam_cli_same_file(const char *a, const char *b);
 /* -o of a command that writes a stack: a usage error (printed; returned)
  * unless it ends in .h5, so a stack never lands under a mesh's name. */

@@ -938,25 +938,17 @@ typedef struct canon_cache {
 static char *canonical(canon_cache *c, const char *path) {
   const char *last = strrchr(path, '/');
   if (!last || strlen(path) >= PATH_MAX) return xstrdup(path); /* job paths are absolute */
-  char dir[PATH_MAX], res[PATH_MAX], probe[PATH_MAX];
+  char dir[PATH_MAX];
   snprintf(dir, sizeof dir, "%.*s", (int)(last - path), path);
   int hit = -1;
   for (int k = 0; k < c->n && hit < 0; k++)
     if (!strcmp(c->dir[k], dir)) hit = k;
   if (hit < 0) {
-    /* the deepest existing folder of dir, resolved; the rest as written */
-    snprintf(probe, sizeof probe, "%s", dir);
-    while (!realpath(*probe ? probe : "/", res)) {
-      char *sl = strrchr(probe, '/');
-      if (!sl) break;
-      *sl = 0;
-    }
-    if (!*probe) snprintf(res, sizeof res, "/");
     hit = c->next;
     c->next = (c->next + 1) % 8;
     if (c->n < 8) c->n++;
     snprintf(c->dir[hit], PATH_MAX, "%s", dir);
-    snprintf(c->res[hit], PATH_MAX, "%s%s", strcmp(res, "/") ? res : "", dir + strlen(probe));
+    lam_cli_resolve_dir(dir, c->res[hit], PATH_MAX);
   }
   size_t n = strlen(c->res[hit]) + strlen(last) + 1;
   char *out = malloc(n);

@@ -140,19 +140,21 @@ static int lam__run_parse(int argc, char **argv, lam__run_args *a) {
  * of any task (of any shard); NULL when none. */
 static const char *lam__report_clash(const lam_job *j, const char *report) {
   static char what[64];
-  if (lam_cli_same_file(report, lam_job_path(j))) return "the job file";
+  static lam_cli_file rf; /* the report, resolved once */
+  lam_cli_file_of(report, &rf);
+  if (lam_cli_file_is(&rf, lam_job_path(j))) return "the job file";
   const char *const *outs;
   int n = lam_job_prepare_outputs(j, &outs);
   for (int k = 0; k < n; k++)
-    if (lam_cli_same_file(report, outs[k])) return "an output of the prepare phase";
+    if (lam_cli_file_is(&rf, outs[k])) return "an output of the prepare phase";
   for (int64_t t = 0; t < lam_job_ntasks(j); t++) {
     const char *in = lam_job_task_input(j, t);
     snprintf(what, sizeof what, "the input of task %lld", (long long)t);
-    if (in && lam_cli_same_file(report, in)) return what;
+    if (in && lam_cli_file_is(&rf, in)) return what;
     n = lam_job_task_outputs(j, t, &outs);
     snprintf(what, sizeof what, "an output of task %lld", (long long)t);
     for (int k = 0; k < n; k++)
-      if (lam_cli_same_file(report, outs[k])) return what;
+      if (lam_cli_file_is(&rf, outs[k])) return what;
   }
   return NULL;
 }
