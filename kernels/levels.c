@@ -338,11 +338,12 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   int mode = in->mode, nf = in->nf, has_C = in->K != NULL;
   double dummy_C = 0;
   weight_args wa;
-  lam__clarg a[24] = {
-      LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
-      LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->kept, n),
-      LAM__IN(in->Q0, m9), LAM__IN(in->tg, sizeof(double) * 4 * n)};
-  int na = 5;
+  /* the B kernels read no Q0 (levels.cl: LAM_LV_DEGEN_REDO) */
+  lam__clarg a[24] = {LAM__IN(in->P, sizeof(double) * 3 * (size_t)in->nv),
+                      LAM__IN(in->F, sizeof(int32_t) * 3 * n), LAM__IN(in->kept, n)};
+  int na = 3;
+  if (!out->B) a[na++] = LAM__IN(in->Q0, m9);
+  a[na++] = LAM__IN(in->tg, sizeof(double) * 4 * n);
   double *extra = NULL; /* Q' or D when only the other one is wanted */
   const char *kname = "lam_lv_deform";
   if (in->lev) {
@@ -379,6 +380,12 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
   a[na++] = LAM__SCALAR(&nf);
   st = lam__cl_launch(ctx, kname, chunks(n), a, na);
   free(extra);
+  if (st >= 0 && out->B) {
+    lam__deform_out o1 = *out;
+    o1.flags = fl;
+    for (size_t i = 0; i < n; i++)
+      if (fl[i] & LAM_LV_REDO) lam__ref_deform_tri(in, &o1, i);
+  }
   if (st >= 0 && nflagged) *nflagged = count_flags(fl, n);
   free(scratch);
   return st;

@@ -209,31 +209,44 @@ LAM_LV_FN void lam_lv_sub9_in(__global const double *restrict b, double *T) {
   vstore8(c, 0, T + 8 * LAM_LV_NCHUNK);
 }
 
-/* the reverse: b[9 j + e] = T[e * CHUNK + j], j < 8 */
-LAM_LV_FN void lam_lv_sub9_out(const double *T, __global double *restrict b) {
+/* the reverse: b[9 j + e] = T[e * CHUNK + j], j < 8. nt (b 64-byte
+ * aligned): streaming stores, which skip reading the lines they fill; for
+ * outputs far larger than the caches (LAM_LV_NT_MIN), which the next kernel
+ * reads from memory anyway: deform's corner terms (1.3 M triangles, 1
+ * thread: deform (B) 25.8 -> 24.5 ns; no gain for polar+weight's H, a
+ * loss for encode). */
+#define LAM_LV_NT_MIN (1 << 20) /* triangles: 72 MB of 9-wide rows */
+#define LAM_LV_ST8(x, i)                                                 \
+  do {                                                                   \
+    if (nt)                                                              \
+      __builtin_nontemporal_store((x), (__global double8 *)b + (i));     \
+    else                                                                 \
+      vstore8((x), (i), b);                                              \
+  } while (0)
+LAM_LV_FN void lam_lv_sub9_out(const double *T, __global double *restrict b, int nt) {
   double8 v[8];
   for (int e = 0; e < 8; e++) v[e] = vload8(0, T + e * LAM_LV_NCHUNK);
   double8 c = vload8(0, T + 8 * LAM_LV_NCHUNK);
   lam_lv_transpose8(v); /* v[j]: entries 0..7 of triangle j */
   /* row r of the 72 doubles: the tail of triangle r-1 (entry 8 from c)
    * and the head of triangle r */
-  vstore8(v[0], 0, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[0], v[1], 8, 8, 9, 10, 11, 12, 13, 14), c,
-                      8, 1, 2, 3, 4, 5, 6, 7), 1, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[1], v[2], 7, 9, 8, 9, 10, 11, 12, 13), c,
-                      0, 9, 2, 3, 4, 5, 6, 7), 2, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[2], v[3], 6, 7, 9, 8, 9, 10, 11, 12), c,
-                      0, 1, 10, 3, 4, 5, 6, 7), 3, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[3], v[4], 5, 6, 7, 9, 8, 9, 10, 11), c,
-                      0, 1, 2, 11, 4, 5, 6, 7), 4, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[4], v[5], 4, 5, 6, 7, 9, 8, 9, 10), c,
-                      0, 1, 2, 3, 12, 5, 6, 7), 5, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[5], v[6], 3, 4, 5, 6, 7, 9, 8, 9), c,
-                      0, 1, 2, 3, 4, 13, 6, 7), 6, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[6], v[7], 2, 3, 4, 5, 6, 7, 9, 8), c,
-                      0, 1, 2, 3, 4, 5, 14, 7), 7, b);
-  vstore8(LAM_LV_SHUF(LAM_LV_SHUF(v[7], v[7], 1, 2, 3, 4, 5, 6, 7, 0), c,
-                      0, 1, 2, 3, 4, 5, 6, 15), 8, b);
+  LAM_LV_ST8(v[0], 0);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[0], v[1], 8, 8, 9, 10, 11, 12, 13, 14), c,
+                      8, 1, 2, 3, 4, 5, 6, 7), 1);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[1], v[2], 7, 9, 8, 9, 10, 11, 12, 13), c,
+                      0, 9, 2, 3, 4, 5, 6, 7), 2);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[2], v[3], 6, 7, 9, 8, 9, 10, 11, 12), c,
+                      0, 1, 10, 3, 4, 5, 6, 7), 3);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[3], v[4], 5, 6, 7, 9, 8, 9, 10, 11), c,
+                      0, 1, 2, 11, 4, 5, 6, 7), 4);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[4], v[5], 4, 5, 6, 7, 9, 8, 9, 10), c,
+                      0, 1, 2, 3, 12, 5, 6, 7), 5);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[5], v[6], 3, 4, 5, 6, 7, 9, 8, 9), c,
+                      0, 1, 2, 3, 4, 13, 6, 7), 6);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[6], v[7], 2, 3, 4, 5, 6, 7, 9, 8), c,
+                      0, 1, 2, 3, 4, 5, 14, 7), 7);
+  LAM_LV_ST8(LAM_LV_SHUF(LAM_LV_SHUF(v[7], v[7], 1, 2, 3, 4, 5, 6, 7, 0), c,
+                      0, 1, 2, 3, 4, 5, 6, 15), 8);
 }
 
 /* T[e * CHUNK + j] = p[k (lo + j) + e] for the chunk at lo, k entries per
@@ -265,7 +278,7 @@ LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
                                 __global double *restrict p) {
   if (k == 9 && lo + LAM_LV_NCHUNK <= n) {
     _Pragma("unroll") for (int c = 0; c < LAM_LV_NSUB; c++)
-      lam_lv_sub9_out(T + 8 * c, p + 9 * (lo + 8 * c));
+      lam_lv_sub9_out(T + 8 * c, p + 9 * (lo + 8 * c), 0);
     return;
   }
   if (lo + LAM_LV_NCHUNK <= n) {
@@ -277,6 +290,18 @@ LAM_LV_FN void lam_lv_chunk_out(const double *T, int k, size_t lo, size_t n,
   LAM_LV_SCALAR for (int j = 0; j < LAM_LV_NCHUNK; j++)
     if (lo + j < n)
       for (int e = 0; e < k; e++) p[(size_t)k * (lo + j) + e] = T[LAM_LV_R(e, j)];
+}
+
+/* 9-wide rows streamed out (lam_lv_sub9_out's nt) when the output is large
+ * and aligned; chunks keep its 64-byte alignment (9 x 8 x 16 bytes) */
+LAM_LV_FN void lam_lv_chunk_out9_stream(const double *T, size_t lo, size_t n,
+                                        __global double *restrict p) {
+  if (n >= LAM_LV_NT_MIN && ((size_t)p & 63) == 0 && lo + LAM_LV_NCHUNK <= n) {
+    _Pragma("unroll") for (int c = 0; c < LAM_LV_NSUB; c++)
+      lam_lv_sub9_out(T + 8 * c, p + 9 * (lo + 8 * c), 1);
+    return;
+  }
+  lam_lv_chunk_out(T, 9, lo, n, p);
 }
 
 /* T[e * CHUNK + j] = p[k (lo + j) + e] for an int array (F: vertex numbers;
@@ -1104,22 +1129,22 @@ LAM_LV_FN void lam_lv_deform_load(__global const int *restrict F,
                                   __global const uchar *restrict kept,
                                   __global const double *restrict Q0g,
                                   __global const double *restrict tg, size_t lo, size_t n,
-                                  lam_lv_deform_chunk *c) {
+                                  int with_Q0, lam_lv_deform_chunk *c) {
   lam_lv_chunk_in_int(F, 3, lo, n, c->F);
   size_t last = lo + LAM_LV_NCHUNK <= n ? LAM_LV_NCHUNK - 1 : n - 1 - lo;
   _Pragma("unroll") for (int j = 0; j < LAM_LV_NCHUNK; j++)
     c->kept[j] = kept[lo + min((size_t)j, last)] != 0;
-  lam_lv_chunk_in(Q0g, 9, lo, n, c->Q0);
+  if (with_Q0) lam_lv_chunk_in(Q0g, 9, lo, n, c->Q0);
   lam_lv_chunk_in(tg, 4, lo, n, c->tg);
 }
 
 LAM_LV_FN lam_lv_deform_res lam_lv_deform_one(__global const double *restrict Pp,
                                               const lam_lv_deform_chunk *ch, lam_lv_m3 K,
-                                              int mode, int j) {
+                                              int mode, int with_Q0, int j) {
   lam_lv_v3 p0 = lam_lv_v3_load(Pp, (size_t)ch->F[j]);
   lam_lv_v3 p1 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_R(1, j)]);
   lam_lv_v3 p2 = lam_lv_v3_load(Pp, (size_t)ch->F[LAM_LV_R(2, j)]);
-  lam_lv_m3 Q0 = lam_lv_m3_get(ch->Q0, j);
+  lam_lv_m3 Q0 = with_Q0 ? lam_lv_m3_get(ch->Q0, j) : lam_lv_m3_ident();
   lam_lv_q tg = lam_lv_q_get(ch->tg, j);
   lam_lv_v3 d1 = lam_lv_sub(p1, p0), d2 = lam_lv_sub(p2, p0);
   lam_lv_v3 N = lam_lv_cross(d1, d2);
@@ -1191,10 +1216,10 @@ __kernel void lam_lv_deform(__global const double *restrict Pp, __global const i
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, 1, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, 1, j);
     lam_lv_m3_put(o.W, TW, j);
     Tf[j] = (uchar)o.flags;
   }
@@ -1214,10 +1239,15 @@ LAM_LV_FN lam_lv_m3 lam_lv_corner_terms(const lam_lv_deform_res *o, lam_lv_q gt)
   return B;
 }
 
+/* The B kernels do not read the domain frames Q0 (72 bytes a triangle, a
+ * fifth of their traffic): Q0 only stands in for the frame of a zero-area
+ * deformed triangle, so such a triangle is marked for the host, which
+ * redoes it with the C twin (lam__ref_deform_tri). */
+#define LAM_LV_DEGEN_REDO(fl) ((fl) | (((fl) & LAM_LV_DEGENERATE) ? LAM_LV_REDO : 0u))
+
 /* The corner terms and flags: the rebuild's field without W. */
 __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global const int *restrict F,
                                 __global const uchar *restrict kept,
-                                __global const double *restrict Q0g,
                                 __global const double *restrict tg,
                                 __global const double *restrict Kg, const int mode,
                                 __global const double *restrict gt, __global double *restrict B,
@@ -1226,15 +1256,15 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], Tg[4 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
+  lam_lv_deform_load(F, kept, 0, tg, lo, n, 0, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   lam_lv_chunk_in(gt, 4, lo, n, Tg);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, 0, j);
     lam_lv_m3_put(lam_lv_corner_terms(&o, lam_lv_q_get(Tg, j)), TB, j);
-    Tf[j] = (uchar)o.flags;
+    Tf[j] = (uchar)LAM_LV_DEGEN_REDO(o.flags);
   }
-  lam_lv_chunk_out(TB, 9, lo, n, B);
+  lam_lv_chunk_out9_stream(TB, lo, n, B);
   lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
@@ -1245,7 +1275,6 @@ __kernel void lam_lv_deform_div(__global const double *restrict Pp, __global con
  * lam_lv_deform_div. */
 __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global const int *restrict F,
                                   __global const uchar *restrict kept,
-                                  __global const double *restrict Q0g,
                                   __global const double *restrict tg,
                                   __global const double *restrict Cg, const int has_C,
                                   __global const double *restrict q,
@@ -1261,7 +1290,7 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
   double Tg[4 * LAM_LV_NCHUNK], TB[9 * LAM_LV_NCHUNK];
   int Tm[LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
+  lam_lv_deform_load(F, kept, 0, tg, lo, n, 0, &ch);
   if (has_C) {
     lam_lv_chunk_in(Cg, 9, lo, n, TC);
   } else {
@@ -1275,11 +1304,11 @@ __kernel void lam_lv_deform_div_w(__global const double *restrict Pp, __global c
     lam_lv_m3 H = lam_lv_weight_one(lam_lv_q_get(Tq, j), lam_lv_m3_get(TS, j), Ta[j],
                                     invert != 0, Tm[j]);
     lam_lv_m3 K = lam_lv_m3_mul(H, lam_lv_m3_get(TC, j));
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, K, mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, K, mode, 0, j);
     lam_lv_m3_put(lam_lv_corner_terms(&o, lam_lv_q_get(Tg, j)), TB, j);
-    Tf[j] = (uchar)o.flags;
+    Tf[j] = (uchar)LAM_LV_DEGEN_REDO(o.flags);
   }
-  lam_lv_chunk_out(TB, 9, lo, n, B);
+  lam_lv_chunk_out9_stream(TB, lo, n, B);
   lam_lv_chunk_flags(Tf, lo, n, flags);
 }
 
@@ -1297,10 +1326,10 @@ __kernel void lam_lv_deform_pin(__global const double *restrict Pp, __global con
   lam_lv_deform_chunk ch;
   double TK[9 * LAM_LV_NCHUNK], TW[9 * LAM_LV_NCHUNK], TQ[9 * LAM_LV_NCHUNK], TD[9 * LAM_LV_NCHUNK];
   uchar Tf[LAM_LV_NCHUNK];
-  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, &ch);
+  lam_lv_deform_load(F, kept, Q0g, tg, lo, n, 1, &ch);
   lam_lv_chunk_in(Kg, 9, lo, n, TK);
   LAM_LV_LANES(j) {
-    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, j);
+    lam_lv_deform_res o = lam_lv_deform_one(Pp, &ch, lam_lv_m3_get(TK, j), mode, 1, j);
     lam_lv_m3_put(o.W, TW, j);
     lam_lv_m3_put(o.Q, TQ, j);
     lam_lv_m3_put(o.D, TD, j);

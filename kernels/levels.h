@@ -34,7 +34,9 @@
                                 for the Jacobi redo of this triangle */
 #define LAM_LV_REDO       8u /* internal too: the CL kernel's common case
                                 of the closed form (a simple top eigenvalue)
-                                asks for the whole closed form */
+                                asks for the whole closed form; deform's B
+                                kernels, for the C twin (a zero-area
+                                deformed triangle) */
 
 /* Polar decomposition (ref_levels.c says how): closed form, except where
  * the top eigenvalue of Horn's matrix is near triple (K ~ -c R: its two
@@ -203,7 +205,9 @@ typedef struct lam__deform_in {
   const int32_t *F;     /* #F by 3 */
   const uint8_t *kept;  /* #F: nonzero where the domain keeps the triangle
                            (its 0/1 kept mask or LAM_TRI_* flags) */
-  const double *Q0;     /* #F by 9: domain frames */
+  const double *Q0;     /* #F by 9: domain frames (with B, the CL kernels
+                           leave it to the C twin's redo of zero-area
+                           deformed triangles, the only ones needing it) */
   const double *tg;     /* #F by 4: lam__deform_tgrad of the domain's hat
                            gradients */
   const double *K;      /* #F by 9: composite detail, base frame
@@ -236,5 +240,8 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
                   const lam__deform_out *out, int32_t *nflagged);
 int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
                         int threads);
+/* Triangle i alone (its outputs and flags written in place); returns its
+ * flags. The CL B kernels' redo of zero-area deformed triangles. */
+uint8_t lam__ref_deform_tri(const lam__deform_in *in, const lam__deform_out *out, size_t i);
 
 #endif

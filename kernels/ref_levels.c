@@ -721,41 +721,42 @@ void lam__deform_tgrad(int32_t nf, const double *grad, const double *Q0, double 
   }
 }
 
+uint8_t lam__ref_deform_tri(const lam__deform_in *in, const lam__deform_out *out, size_t i) {
+  double Qp[9], D[9], Wl[9], Kl[9], M[6];
+  double *W = out->W ? out->W + 9 * i : Wl;
+  const double *K = in->K ? in->K + 9 * i : NULL;
+  if (in->lev) { /* lam__ref_weight_mul's product, onto I without a composite */
+    const lam__weight *w = &in->lev->w;
+    double H[9], C[9];
+    if (K)
+      for (int e = 0; e < 9; e++) C[e] = K[e];
+    else
+      ident33(C);
+    weight_one(in->lev->q + 4 * i, in->lev->S + 9 * i, w->a_t ? w->a_t[i] : w->a,
+               w->invert != 0, w->mask ? w->mask[i] != 0 : 1, H);
+    mul33(Kl, H, C);
+    K = Kl;
+  }
+  uint8_t fl = deform_one(in, i, K, W, M, Qp, D);
+  if (out->B) { /* W g_c = M0 (g_c.u0) + M1 (g_c.u1), g0 = -(g1 + g2) */
+    const double *gt = in->gt + 4 * i;
+    double a[3] = {-(gt[0] + gt[1]), gt[0], gt[1]}, b[3] = {-(gt[2] + gt[3]), gt[2], gt[3]};
+    for (int c = 0; c < 3; c++)
+      for (int r = 0; r < 3; r++) out->B[9 * i + 3 * c + r] = M[2 * r] * a[c] + M[2 * r + 1] * b[c];
+  }
+  if (out->Qp)
+    for (int e = 0; e < 9; e++) out->Qp[9 * i + e] = Qp[e];
+  if (out->D)
+    for (int e = 0; e < 9; e++) out->D[9 * i + e] = D[e];
+  if (out->flags) out->flags[i] = fl;
+  return fl;
+}
+
 int32_t lam__ref_deform(const lam__deform_in *in, const lam__deform_out *out,
                         int threads) {
   int32_t count = 0;
 #pragma omp parallel for schedule(static) reduction(+ : count) \
     num_threads(threads > 0 ? threads : 1)
-  for (int32_t f = 0; f < in->nf; f++) {
-    size_t i = (size_t)f;
-    double Qp[9], D[9], Wl[9], Kl[9], M[6];
-    double *W = out->W ? out->W + 9 * i : Wl;
-    const double *K = in->K ? in->K + 9 * i : NULL;
-    if (in->lev) { /* lam__ref_weight_mul's product, onto I without a composite */
-      const lam__weight *w = &in->lev->w;
-      double H[9], C[9];
-      if (K)
-        for (int e = 0; e < 9; e++) C[e] = K[e];
-      else
-        ident33(C);
-      weight_one(in->lev->q + 4 * i, in->lev->S + 9 * i, w->a_t ? w->a_t[i] : w->a,
-                 w->invert != 0, w->mask ? w->mask[i] != 0 : 1, H);
-      mul33(Kl, H, C);
-      K = Kl;
-    }
-    uint8_t fl = deform_one(in, i, K, W, M, Qp, D);
-    if (out->B) { /* W g_c = M0 (g_c.u0) + M1 (g_c.u1), g0 = -(g1 + g2) */
-      const double *gt = in->gt + 4 * i;
-      double a[3] = {-(gt[0] + gt[1]), gt[0], gt[1]}, b[3] = {-(gt[2] + gt[3]), gt[2], gt[3]};
-      for (int c = 0; c < 3; c++)
-        for (int r = 0; r < 3; r++) out->B[9 * i + 3 * c + r] = M[2 * r] * a[c] + M[2 * r + 1] * b[c];
-    }
-    if (out->Qp)
-      for (int e = 0; e < 9; e++) out->Qp[9 * i + e] = Qp[e];
-    if (out->D)
-      for (int e = 0; e < 9; e++) out->D[9 * i + e] = D[e];
-    if (out->flags) out->flags[i] = fl;
-    count += fl != 0;
-  }
+  for (int32_t f = 0; f < in->nf; f++) count += lam__ref_deform_tri(in, out, (size_t)f) != 0;
   return count;
 }

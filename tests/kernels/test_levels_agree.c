@@ -338,6 +338,8 @@ static void test_agree_deform(void **state) {
         assert_int_equal(lam__k_deform(d ? x->cl : x->c, &in, &ob, NULL), LAM_OK);
       }
       assert_memory_equal(out[1][1], out[0][1], sizeof(double) * 9 * nf);
+      /* the CL kernel's mark for the twin's redo of the collapsed one is gone */
+      assert_memory_equal(fl[1], fl[0], nf);
       double worst = 0;
       for (size_t f = 0; f < nf; f++)
         for (int c = 0; c < 3; c++) {
@@ -356,8 +358,9 @@ static void test_agree_deform(void **state) {
       if (b == 0 && mode == 0) printf("  deform B vs W g: worst %.3g of |W| |g|\n", worst);
     }
   /* a weighted level fused in (per-triangle weights past 1 and below 0, a
-   * mask, inverted; onto the composite K or onto I): bitwise weight_mul,
-   * then the corner terms, on either device */
+   * mask, inverted; onto the composite K or onto I; the base with the
+   * collapsed triangle): bitwise weight_mul, then the corner terms, on
+   * either device */
   double *q = malloc(sizeof(double) * 4 * nf), *S = malloc(sizeof(double) * 9 * nf);
   double *at = malloc(sizeof(double) * nf), *C = malloc(sizeof(double) * 9 * nf);
   uint8_t *mask = malloc(nf);
@@ -374,8 +377,8 @@ static void test_agree_deform(void **state) {
       for (size_t f = 0; f < nf; f++)
         for (int e = 0; e < 9; e++) C[9 * f + e] = e % 4 == 0;
     assert_int_equal(lam__k_weight_mul(x->c, x->nf, q, S, &lev.w, C), LAM_OK);
-    lam__deform_in in = {x->nv, x->Y, x->nf, x->S->F, x->g.flags, x->g.frame, x->g.tg,
-                         C, LAM_DEFORM_AREA, x->g.gt, NULL};
+    lam__deform_in in = {x->nv, withC ? Yd : x->Y, x->nf, x->S->F, x->g.flags, x->g.frame,
+                         x->g.tg, C, LAM_DEFORM_AREA, x->g.gt, NULL};
     lam__deform_out ob = {NULL, NULL, NULL, fl[0], out[0][0]};
     assert_int_equal(lam__k_deform(x->c, &in, &ob, NULL), LAM_OK);
     in.K = withC ? K : NULL;
