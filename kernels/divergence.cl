@@ -27,13 +27,23 @@ __kernel void lam_divergence(__global const int *restrict vt_off, __global const
 }
 
 /* The same sum from the corner terms B[e] = W_f g_{f,c} (3-vectors, e =
- * 3f+c; levels.cl's lam_lv_deform_div): each term is the dot above, added
- * in the same order, so b is bitwise lam_divergence's. */
+ * 3f+c; levels.cl's lam_lv_deform_div), added in the same order.
+ * pf = the number of incidence entries when B is larger than the caches,
+ * else 0: then each work-item prefetches the first LAM_CS_ROWS rows of
+ * vertex v + LAM_CS_AHEAD, whose rows lie anywhere in B (1.3 M triangles,
+ * 1 thread: 10.9 -> 9.1 ns a triangle; in cache it costs 0.7). */
+#define LAM_CS_AHEAD 96
+#define LAM_CS_ROWS 6
 __kernel void lam_corner_sum(__global const int *restrict vt_off, __global const int *restrict vt,
-                             __global const double *restrict B, __global double *restrict b) {
+                             __global const double *restrict B, const int pf,
+                             __global double *restrict b) {
   size_t v = get_global_id(0);
   double sx = 0.0, sy = 0.0, sz = 0.0;
   int end = vt_off[v + 1];
+  if (pf >= LAM_CS_ROWS && v + LAM_CS_AHEAD < get_global_size(0)) {
+    int pa = min(vt_off[v + LAM_CS_AHEAD], pf - LAM_CS_ROWS);
+    for (int k = 0; k < LAM_CS_ROWS; k++) __builtin_prefetch(B + 3 * (size_t)vt[pa + k]);
+  }
   for (int i = vt_off[v]; i < end; i++) {
     lam_v3 t = lam_v3_load(B, (uint)vt[i]);
     sx += t.x;

@@ -54,9 +54,12 @@ int lam__k_corner_sum(lam_ctx *ctx, int32_t nv, int32_t nf, const int32_t *vt_of
     lam__ref_corner_sum(nv, vt_off, vt, B, b, ctx->threads);
     return LAM_OK;
   }
+  int32_t nvt = vt_off[nv];
+  /* prefetch when B (#F by 9) is well past a core's share of the caches */
+  int32_t pf = (size_t)nf * 72 > ((size_t)8 << 20) ? nvt : 0;
   lam__clarg a[] = {LAM__IN(vt_off, sizeof(int32_t) * ((size_t)nv + 1)),
-                    LAM__IN(vt, sizeof(int32_t) * (size_t)vt_off[nv]),
-                    LAM__IN(B, sizeof(double) * 9 * (size_t)nf),
+                    LAM__IN(vt, sizeof(int32_t) * (size_t)nvt),
+                    LAM__IN(B, sizeof(double) * 9 * (size_t)nf), LAM__SCALAR(&pf),
                     LAM__OUT(b, sizeof(double) * 3 * (size_t)nv)};
   return lam__cl_launch(ctx, "lam_corner_sum", (size_t)nv, a, (int)(sizeof a / sizeof a[0]));
 }

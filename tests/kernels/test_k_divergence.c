@@ -1,9 +1,10 @@
 /* test_k_divergence.c — the lam_divergence kernel: equal to its C twin to
  * 1e-12 relative on generated and CGAL meshes, and bitwise to the sum of its
- * corner terms (lam_corner_sum) on both devices; and on its own terms: the b_v
- * sum to zero, dropped triangles contribute nothing, vertices on no triangle
- * get 0, and div(J(P)) is the cotangent Laplacian of the positions (computed
- * here from angles), which vanishes inside a flat grid. */
+ * corner terms (lam_corner_sum) on both devices, also past the size where
+ * the sum prefetches; and on its own terms: the b_v sum to zero, dropped
+ * triangles contribute nothing, vertices on no triangle get 0, and div(J(P))
+ * is the cotangent Laplacian of the positions (computed here from angles),
+ * which vanishes inside a flat grid. */
 #include "kfix.h"
 
 #include <math.h>
@@ -87,6 +88,43 @@ static void test_agreement(void **state) {
     kf_geom_free(G);
     lam_mesh_free(m);
   }
+}
+
+/* The corner sum over a B larger than the caches, where the kernel
+ * prefetches rows ahead (kernels.c: past 8 MB of B): the C twin's sum,
+ * bitwise, with a last vertex on no triangle (the prefetch's bound on the
+ * incidence list). */
+static void test_corner_sum_large(void **state) {
+  (void)state;
+  lam_ctx *ctx = kf_ctx(LAM_DEVICE_C);
+  lam_mesh *s = NULL;
+  assert_int_equal(lam_mesh_sphere(ctx, &s, 7, 1.0), LAM_OK); /* 327 680 faces: 23.6 MB of B */
+  lam_mesh m = *s;
+  m.nv = s->nv + 1; /* an extra vertex on no face */
+  double *V = malloc(sizeof(double) * 3 * (size_t)m.nv);
+  assert_non_null(V);
+  memcpy(V, s->V, sizeof(double) * 3 * (size_t)s->nv);
+  V[3 * (size_t)s->nv] = V[3 * (size_t)s->nv + 1] = V[3 * (size_t)s->nv + 2] = 2.0;
+  m.V = V;
+  int32_t *off, *vt;
+  kf_incidence(&m, &off, &vt);
+  double *B = kf_rand_array(9 * (size_t)m.nf, 5);
+  double *b[2];
+  for (int d = 0; d < 2; d++) {
+    b[d] = malloc(sizeof(double) * 3 * (size_t)m.nv);
+    assert_non_null(b[d]);
+    assert_int_equal(lam__k_corner_sum(kf_ctx(d ? LAM_DEVICE_CL : LAM_DEVICE_C), m.nv, m.nf, off,
+                                       vt, B, b[d]), LAM_OK);
+  }
+  assert_memory_equal(b[1], b[0], sizeof(double) * 3 * (size_t)m.nv);
+  for (int c = 0; c < 3; c++) assert_true(b[1][3 * (size_t)s->nv + c] == 0);
+  free(b[0]);
+  free(b[1]);
+  free(B);
+  free(off);
+  free(vt);
+  free(V);
+  lam_mesh_free(s);
 }
 
 /* b = div(J(P)) = sum over edges (v,u) of (cot a + cot b)/2 (p_v - p_u),
@@ -199,6 +237,7 @@ static void test_isolated_and_repeat(void **state) {
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_agreement),
+      cmocka_unit_test(test_corner_sum_large),
       cmocka_unit_test(test_laplacian),
       cmocka_unit_test(test_isolated_and_repeat),
   };
