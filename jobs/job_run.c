@@ -430,8 +430,11 @@ static int step_retarget(run *r, int sidx, const lam_mesh *m, const char *const 
   /* domain target: the numeric factorization on the target (domain source
      factorizes once, inside the first solve) */
   if (s->domain == LAM_RETARGET_TARGET) r->res->stage_ms[LAM_STAGE_FACTOR] += lam_cli_now_ms() - t0;
-  lam_mesh *x = NULL;
-  if ((st = lam_mesh_copy(w->ctx, &x, m)) < 0) return st;
+  /* the outputs share the target's faces: only positions are new */
+  double *X = malloc(sizeof(double) * 3 * ((size_t)m->nv + 1));
+  if (!X) return run_err(r, LAM_ENOMEM, "out of memory (%d output vertices)", m->nv);
+  memcpy(X, m->V, sizeof(double) * 3 * (size_t)m->nv);
+  lam_mesh xv = {m->nv, m->nf, X, m->F}, *x = &xv;
   for (int q = 0; q < s->nvars && st >= 0; q++) {
     attr_state as;
     st = attrs_apply(r, src, &s->vars[q], &as);
@@ -444,7 +447,7 @@ static int step_retarget(run *r, int sidx, const lam_mesh *m, const char *const 
     attrs_restore(r, src, &as);
     if (st >= 0) st = write_mesh(r, x, outs[q]);
   }
-  lam_mesh_free(x);
+  free(X);
   return st;
 }
 
