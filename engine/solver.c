@@ -556,6 +556,20 @@ int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) {
  * allocates nothing): rhs / residual, the permuted columns, the solution in
  * free order (each n by 3 interleaved), and the back-substitution's plan for
  * the context's thread count (made again only when that count changes). */
+/* |v|_2 without overflow or underflow on the way: the plain sum unless it
+ * left the normal range (coordinates near 1e+-154 and beyond), then scaled
+ * by the largest entry. */
+static double norm2(const double *v, size_t n) {
+  double ss = 0, big = 0;
+  for (size_t i = 0; i < n; i++) ss += v[i] * v[i];
+  if (isfinite(ss) && ss > 1e-280) return sqrt(ss);
+  for (size_t i = 0; i < n; i++) big = fmax(big, fabs(v[i]));
+  if (!(big > 0) || !isfinite(big)) return big; /* 0, inf or NaN */
+  ss = 0;
+  for (size_t i = 0; i < n; i++) ss += (v[i] / big) * (v[i] / big);
+  return big * sqrt(ss);
+}
+
 static int solve_workspace(lam_ctx *ctx, lam_solver *s) {
   size_t n = (size_t)s->n_free;
   int T = lam_ctx_threads(ctx);
@@ -645,8 +659,7 @@ int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double 
      * entry used for both triangles */
     const SuiteSparse_long *Ap = s->A->p, *Ai = s->A->i;
     const double *Ax = s->A->x;
-    double bb = 0, xx = 0, rr = 0;
-    for (int64_t i = 0; i < 3 * n; i++) bb += R[i] * R[i], xx += Xf[i] * Xf[i];
+    double nb = norm2(R, 3 * (size_t)n), nx = norm2(Xf, 3 * (size_t)n);
     for (int64_t j = 0; j < n; j++) {
       const double *xj = Xf + 3 * j;
       double a0 = 0, a1 = 0, a2 = 0;
@@ -663,9 +676,9 @@ int lam_solver_solve(lam_ctx *ctx, lam_solver *s, const double *b, const double 
       double *rj = R + 3 * j;
       rj[0] -= a0, rj[1] -= a1, rj[2] -= a2;
     }
-    for (int64_t i = 0; i < 3 * n; i++) rr += R[i] * R[i];
-    double res = bb > 0 ? sqrt(rr / bb) : sqrt(rr);
-    double berr = sqrt(rr) / (s->normA * sqrt(xx) + sqrt(bb));
+    double nr = norm2(R, 3 * (size_t)n);
+    double res = nb > 0 ? nr / nb : nr;
+    double berr = nr / (s->normA * nx + nb);
     if (residual) *residual = res;
     if (!isfinite(res) || !(berr <= LAM__BACKWARD_MAX || res <= LAM__RESIDUAL_MAX))
       return LAM_ERROR(ctx, LAM_ESOLVER,

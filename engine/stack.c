@@ -492,7 +492,7 @@ int lam_stack_set_weight(lam_ctx *ctx, lam_stack *s, int j, double a) {
   int st = check_index(ctx, s, j, "level");
   if (st) return st;
   if (!(fabs(a) <= LAM_WEIGHT_MAX))
-    return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of level %d is outside [-%g, %g]", a, j,
+    return LAM_ERROR(ctx, LAM_EINVAL, "weight %.15g of level %d is outside [-%g, %g]", a, j,
                      LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
   /* unchanged: keep the version, so cached compositions stay valid */
   if (s->lev[j].weight == a) return LAM_OK;
@@ -509,7 +509,7 @@ int lam_stack_set_weights(lam_ctx *ctx, lam_stack *s, int j, const double *w) {
   if (w) {
     for (size_t f = 0; f < nf; f++)
       if (!(fabs(w[f]) <= LAM_WEIGHT_MAX))
-        return LAM_ERROR(ctx, LAM_EINVAL, "weight %g of triangle %zu (level %d) is outside "
+        return LAM_ERROR(ctx, LAM_EINVAL, "weight %.15g of triangle %zu (level %d) is outside "
                          "[-%g, %g]", w[f], f, j, LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
     if ((st = dup_array(ctx, (void **)&c, w, nf, sizeof *c, "level weights"))) return st;
   }

@@ -1,4 +1,5 @@
 /* atomic.c — atomic file replacement (see atomic.h). */
+#define _GNU_SOURCE /* realpath */
 #include "io/atomic.h"
 
 #include <errno.h>
@@ -58,8 +59,10 @@ static void lam__dirname(const char *path, char *buf, size_t cap) {
   }
 }
 
-int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) {
-  memset(a, 0, sizeof *a);
+/* lam__atomic_open on the resolved target; mode >= 0: the permission bits
+ * of the file it replaces */
+static int lam__atomic_open_at(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio,
+                               int mode) {
   size_t n = strlen(path);
   a->path = lam__alloc(ctx, n + 1, 1, "output path");
   a->tmp = lam__alloc(ctx, n + 64, 1, "temporary path");
@@ -93,6 +96,7 @@ int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) 
     return LAM_ERROR_BACKEND(ctx, LAM_EIO, err, "%s: cannot create a file in folder %s: %s",
                              path, dir, strerror(err));
   }
+  if (mode >= 0) (void)fchmod(fd, (mode_t)mode); /* best effort (setgid, say) */
   if (stdio) {
     a->fp = fdopen(fd, "wb");
     if (!a->fp) {
@@ -109,6 +113,20 @@ int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) 
     return LAM_ERROR_BACKEND(ctx, LAM_EIO, err, "%s: %s", path, strerror(err));
   }
   return LAM_OK;
+}
+
+int lam__atomic_open(lam_ctx *ctx, lam__atomic *a, const char *path, int stdio) {
+  memset(a, 0, sizeof *a);
+  /* A symbolic link to a file is written through (the file it names is
+   * replaced, the link stays: an in-place edit of a linked stack edits the
+   * stack), and a replaced file keeps its permission bits. */
+  struct stat lsb, sb;
+  char *real = lstat(path, &lsb) == 0 && S_ISLNK(lsb.st_mode) ? realpath(path, NULL) : NULL;
+  if (real) path = real;
+  int mode = stat(path, &sb) == 0 && S_ISREG(sb.st_mode) ? (int)(sb.st_mode & 07777) : -1;
+  int st = lam__atomic_open_at(ctx, a, path, stdio, mode);
+  free(real);
+  return st;
 }
 
 void lam__atomic_abort(lam__atomic *a) {

@@ -7,6 +7,10 @@
  * the target; then the folder is fsynced so the rename itself survives a
  * crash. On any failure the temporary file is unlinked: readers see either
  * the previous file or the complete new one, never a partial write.
+ * A target that is a symbolic link to a file is written through (that file
+ * is replaced, the link kept); a replaced file keeps its permission bits.
+ * A file with several hard links is replaced under this name only (the
+ * other names keep the previous content), as with any atomic replacement.
  *
  *   lam__atomic a;
  *   if ((st = lam__atomic_open(ctx, &a, path, 1))) return st;

@@ -638,6 +638,19 @@ static int rfail_h5(rd *r, const char *obj, const char *what) {
   return LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: %s (%s)", r->path, obj, what, e.msg);
 }
 
+/* A stack file holds its own data only: an external link (to an object of
+ * another file) or a user-defined one is refused before it is followed.
+ * Soft links stay inside the file. name absent: 0 (the open says so). */
+static int rd_own_link(rd *r, hid_t loc, const char *name, const char *obj) {
+  H5L_info_t li;
+  if (H5Lexists(loc, name, H5P_DEFAULT) <= 0 || H5Lget_info(loc, name, &li, H5P_DEFAULT) < 0 ||
+      li.type == H5L_TYPE_HARD || li.type == H5L_TYPE_SOFT)
+    return 0;
+  return LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s is %s link, which a stack file never holds "
+                   "(its data would come from another file)", r->path, obj,
+                   li.type == H5L_TYPE_EXTERNAL ? "an external" : "a user-defined");
+}
+
 static const char *type_desc(hid_t t, char *buf, size_t cap) {
   H5T_class_t c = H5Tget_class(t);
   size_t sz = H5Tget_size(t);
@@ -706,6 +719,14 @@ static int rd_attr_str(rd *r, hid_t obj, const char *objpath, const char *name, 
                    objpath, name, sz);
   } else if (H5Tset_strpad(mt, H5T_STR_NULLPAD) < 0 || H5Aread(a, mt, buf) < 0) {
     st = rfail_h5(r, objpath, "cannot read an attribute");
+  } else {
+    /* padding only after the first NUL: text past it would be dropped */
+    for (size_t i = strnlen(buf, sz); i < sz; i++)
+      if (buf[i]) {
+        st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: attribute %s holds a NUL byte inside its "
+                       "text", r->path, objpath, name);
+        break;
+      }
   }
 cleanup:
   buf[cap - 1] = 0;
@@ -908,9 +929,26 @@ static int rd_dset(rd *r, hid_t grp, const char *gpath, const char *name, dkind 
   htri_t ex = H5Lexists(grp, name, H5P_DEFAULT);
   if (ex < 0) return rfail_h5(r, gpath, "cannot list the group");
   if (ex == 0) return LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: missing dataset %s", r->path, obj);
+  if ((st = rd_own_link(r, grp, name, obj))) return st;
   if ((d = H5Dopen2(grp, name, H5P_DEFAULT)) < 0 || (t = H5Dget_type(d)) < 0 ||
       (sp = H5Dget_space(d)) < 0) {
     st = rfail_h5(r, obj, "cannot open the dataset");
+    goto cleanup;
+  }
+  /* its values in this file: not in external raw files (which HDF5 would
+   * open by the names the file gives, FIFOs and devices included) nor
+   * mapped from other datasets */
+  hid_t dcpl = H5Dget_create_plist(d);
+  int next = dcpl >= 0 ? H5Pget_external_count(dcpl) : -1;
+  H5D_layout_t lay = dcpl >= 0 ? H5Pget_layout(dcpl) : H5D_LAYOUT_ERROR;
+  if (dcpl >= 0) H5Pclose(dcpl);
+  if (next != 0 || (lay != H5D_CHUNKED && lay != H5D_CONTIGUOUS && lay != H5D_COMPACT)) {
+    st = next > 0 ? LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s keeps its values in %d external "
+                              "file%s, which a stack file never does", r->path, obj, next,
+                              next > 1 ? "s" : "")
+         : next < 0 ? rfail_h5(r, obj, "cannot read the dataset's storage")
+                    : LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s is a virtual dataset (values mapped "
+                                "from elsewhere), which a stack file never holds", r->path, obj);
     goto cleanup;
   }
   H5T_class_t c = H5Tget_class(t);
@@ -1046,7 +1084,9 @@ static herr_t links_cb(hid_t g, const char *name, const H5L_info_t *info, void *
   int64_t k = 0;
   int digits = 0;
   while (*p >= '0' && *p <= '9' && digits < 10) k = 10 * k + (*p++ - '0'), digits++;
-  if (digits < 3 || (*p && *p != '_') || strlen(name) >= LAM__LINK_MAX) {
+  if (info->type != H5L_TYPE_HARD && info->type != H5L_TYPE_SOFT) {
+    L->bad = 4;
+  } else if (digits < 3 || (*p && *p != '_') || strlen(name) >= LAM__LINK_MAX) {
     L->bad = 1;
   } else if (k >= L->count || L->name[k]) {
     L->bad = 2;
@@ -1086,7 +1126,7 @@ static int rd_level(rd *r, hid_t levels, const char *link, int j, lam_stack *s,
     goto cleanup;
   }
   if (!(fabs(l->weight) <= LAM_WEIGHT_MAX)) {
-    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %g is outside [-%g, %g]", r->path, obj,
+    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %.15g is outside [-%g, %g]", r->path, obj,
                    l->weight, LAM_WEIGHT_MAX, LAM_WEIGHT_MAX);
     goto cleanup;
   }
@@ -1131,7 +1171,7 @@ static int rd_level(rd *r, hid_t levels, const char *link, int j, lam_stack *s,
       LAM_TRY(st = check_finite(r, sub, l->weights, (size_t)nf));
       for (int32_t f = 0; f < nf; f++)
         if (!(fabs(l->weights[f]) <= LAM_WEIGHT_MAX)) {
-          st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %g of triangle %d is outside "
+          st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: weight %.15g of triangle %d is outside "
                          "[-%g, %g]", r->path, sub, l->weights[f], (int)f, LAM_WEIGHT_MAX,
                          LAM_WEIGHT_MAX);
           goto cleanup;
@@ -1233,7 +1273,9 @@ int lam_stack_peek(lam_ctx *ctx, const char *path, int32_t *nlevels, int64_t *nf
   int64_t count = 0;
   hsize_t dims[2] = {0, 0};
   int st = rd_open(&r, &fapl, &file);
-  if (st) goto cleanup;
+  if (st || (st = rd_own_link(&r, file, "domain", "/domain")) ||
+      (st = rd_own_link(&r, file, "levels", "/levels")))
+    goto cleanup;
   if ((d = H5Dopen2(file, "domain/faces", H5P_DEFAULT)) < 0 || (sp = H5Dget_space(d)) < 0 ||
       H5Sget_simple_extent_ndims(sp) != 2 || H5Sget_simple_extent_dims(sp, dims, NULL) < 0 ||
       dims[1] != 3) {
@@ -1283,6 +1325,8 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
     goto cleanup;
   }
   lam_domain_opts_default(&s->dopts);
+  LAM_TRY(st = rd_own_link(&r, file, "domain", "/domain"));
+  LAM_TRY(st = rd_own_link(&r, file, "levels", "/levels"));
   if ((dom = H5Gopen2(file, "domain", H5P_DEFAULT)) < 0) {
     st = rfail_h5(&r, "/domain", "cannot open the group");
     goto cleanup;
@@ -1360,8 +1404,10 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
   }
   if (L.bad) {
     st = LAM_ERROR(ctx, LAM_EFORMAT, "%s: /levels/%s: %s", path, L.badname,
-                   L.bad == 1 ? "not a level name (index of >= 3 digits, then _name or nothing)"
-                              : "level index repeated or not below /levels count");
+                   L.bad == 1   ? "not a level name (index of >= 3 digits, then _name or nothing)"
+                   : L.bad == 4 ? "an external or user-defined link, which a stack file never "
+                                  "holds (its data would come from another file)"
+                                : "level index repeated or not below /levels count");
     goto cleanup;
   }
   if (ir < 0 || L.seen != L.count) {
@@ -1389,7 +1435,12 @@ int lam_stack_read(lam_ctx *ctx, lam_stack **out, const char *path) {
 
   /* The domain from the stored base; its gauge must be the stored one,
    * because every pin offset in the file refers to it. */
-  LAM_TRY(st = lam__stack_init_domain(ctx, s));
+  if ((st = lam__stack_init_domain(ctx, s)) < 0) {
+    char m[sizeof ctx->err_msg];
+    snprintf(m, sizeof m, "%s", lam_errmsg(ctx));
+    st = LAM_ERROR(ctx, st, "%s: /domain: %s", path, m);
+    goto cleanup;
+  }
   int wst = st; /* a warning (degenerate triangles) is passed on */
   if (s->npins != npins || memcmp(s->pins, pins, sizeof *pins * (size_t)npins) != 0 ||
       memcmp(s->pin_tri, pin_tri, sizeof *pin_tri * (size_t)npins) != 0) {

@@ -156,6 +156,16 @@ static void test_columns_together(void **state) {
   double res;
   assert_int_equal(lam_solver_solve(ctx, s, b, pp, X, &res), LAM_OK);
   assert_true(res < 1e-12);
+  /* at scales whose squares leave the double range (1e+-200) the solve
+   * scales, and its residual is still measured, not inf/inf or 0/0 */
+  for (int e10 = -1; e10 <= 1; e10 += 2) {
+    double f = pow(10.0, 200 * e10), rs;
+    for (size_t k = 0; k < 3 * nv; k++) b1[k] = f * b[k];
+    for (int k = 0; k < 12; k++) pp1[k] = f * pp[k];
+    assert_int_equal(lam_solver_solve(ctx, s, b1, pp1, X1, &rs), LAM_OK);
+    assert_true(rs < 1e-12);
+    for (size_t k = 0; k < 3 * nv; k++) assert_true(fabs(X1[k] - f * X[k]) <= 1e-12 * f * 10);
+  }
   for (int c = 0; c < 3; c++) {
     memset(b1, 0, sizeof(double) * 3 * nv);
     memset(pp1, 0, sizeof pp1);

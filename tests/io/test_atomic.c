@@ -140,6 +140,47 @@ static void test_replace_and_relative(void **state) {
   fx_rmdir(dir);
 }
 
+/* Replacing keeps the file's permission bits; a symbolic link is written
+ * through (the file it names is replaced, the link stays a link); a
+ * dangling one is replaced by the file. */
+static void test_links_and_mode(void **state) {
+  const char *dir = fx_tmpdir();
+  char real[4200], link[4200], dang[4200];
+  snprintf(real, sizeof real, "%s/real.obj", dir);
+  snprintf(link, sizeof link, "%s/link.obj", dir);
+  snprintf(dang, sizeof dang, "%s/dangling.obj", dir);
+  lam_mesh *m = small_mesh(), *r = NULL;
+  iot_file(dir, "real.obj", "garbage", 7);
+  assert_int_equal(chmod(real, 0640), 0);
+  assert_int_equal(symlink("real.obj", link), 0);
+  assert_int_equal(lam_mesh_write(ctx, m, link, LAM_FMT_AUTO), LAM_OK);
+  struct stat sb;
+  assert_int_equal(lstat(link, &sb), 0);
+  assert_true(S_ISLNK(sb.st_mode));
+  assert_int_equal(stat(real, &sb), 0);
+  assert_int_equal(sb.st_mode & 07777, 0640);
+  assert_int_equal(lam_mesh_read(ctx, &r, real, LAM_FMT_AUTO, NULL), LAM_OK);
+  assert_int_equal(r->nv, m->nv);
+  lam_mesh_free(r);
+  assert_int_equal(fx_dir_count(dir), 2); /* no temporary left */
+  /* the same through the by-name mode (HDF5's) */
+  assert_int_equal(chmod(real, 0600), 0);
+  lam__atomic a;
+  assert_int_equal(lam__atomic_open(ctx, &a, link, 0), LAM_OK);
+  assert_int_equal(lam__atomic_commit(ctx, &a), LAM_OK);
+  assert_int_equal(lstat(link, &sb), 0);
+  assert_true(S_ISLNK(sb.st_mode));
+  assert_int_equal(stat(real, &sb), 0);
+  assert_int_equal(sb.st_mode & 07777, 0600);
+  assert_int_equal(sb.st_size, 0);
+  assert_int_equal(symlink("nowhere/x.obj", dang), 0);
+  assert_int_equal(lam_mesh_write(ctx, m, dang, LAM_FMT_AUTO), LAM_OK);
+  assert_int_equal(lstat(dang, &sb), 0);
+  assert_true(S_ISREG(sb.st_mode));
+  lam_mesh_free(m);
+  fx_rmdir(dir);
+}
+
 /* The mode for libraries that open files by name: create, let "them"
  * write through the temporary name, commit; and abort removes it all. */
 static void test_by_name_mode(void **state) {
@@ -253,6 +294,7 @@ int main(void) {
       cmocka_unit_test(test_rename_fails),
       cmocka_unit_test(test_replace_and_relative),
       cmocka_unit_test(test_by_name_mode),
+      cmocka_unit_test(test_links_and_mode),
       cmocka_unit_test(test_deferred_batch),
   };
   return cmocka_run_group_tests(tests, setup, teardown);

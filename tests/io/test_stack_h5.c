@@ -865,6 +865,75 @@ static void test_bad_content(void **state) {
   lam_ctx_free(ctx);
 }
 
+/* A stack file holds its own data: a dataset whose values live in an
+ * external raw file (holding the right values), an external link to the
+ * same object of an identical stack, for a dataset or a whole level, and a
+ * NUL byte inside a text attribute are each refused, naming the object. */
+static void test_foreign_storage(void **state) {
+  lam_ctx *ctx = fx_ctx(LAM_DEVICE_C);
+  const char *dir = fx_tmpdir();
+  lam_stack *s = make_stack(ctx, 2);
+  const char *p = path_in(dir, "s.h5"), *q = path_in(dir, "bad.h5");
+  const char *o = path_in(dir, "other.h5"), *raw = path_in(dir, "K.raw");
+  write_ok(ctx, s, p, NULL);
+  write_ok(ctx, s, o, NULL);
+  size_t n9 = 9 * (size_t)s->base->nf;
+  FILE *fp = fopen(raw, "wb");
+  assert_non_null(fp);
+  assert_int_equal(fwrite(s->lev[0].K, sizeof(double), n9, fp), n9);
+  fclose(fp);
+  file_copy(p, q);
+  hid_t f = H5Fopen(q, H5F_ACC_RDWR, H5P_DEFAULT);
+  assert_true(f >= 0 && H5Ldelete(f, "/levels/000_coarse/K", H5P_DEFAULT) >= 0);
+  hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  assert_true(H5Pset_external(dcpl, raw, 0, (hsize_t)(n9 * sizeof(double))) >= 0);
+  hsize_t dk[2] = {(hsize_t)s->base->nf, 9};
+  hid_t sp = H5Screate_simple(2, dk, NULL);
+  hid_t d = H5Dcreate2(f, "/levels/000_coarse/K", H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, dcpl,
+                       H5P_DEFAULT);
+  assert_true(d >= 0);
+  H5Dclose(d);
+  H5Sclose(sp);
+  H5Pclose(dcpl);
+  assert_true(H5Fclose(f) >= 0);
+  read_fails(ctx, q, LAM_EFORMAT, "/levels/000_coarse/K keeps its values in 1 external file");
+
+  static const struct { const char *obj, *why; } ext[] = {
+      {"/levels/000_coarse/K", "/levels/000_coarse/K is an external link"},
+      {"/levels/002_local", "/levels/002_local: an external or user-defined link"},
+      {"/domain", "/domain is an external link"}};
+  for (size_t k = 0; k < sizeof ext / sizeof ext[0]; k++) {
+    file_copy(p, q);
+    f = H5Fopen(q, H5F_ACC_RDWR, H5P_DEFAULT);
+    assert_true(f >= 0 && H5Ldelete(f, ext[k].obj, H5P_DEFAULT) >= 0);
+    assert_true(H5Lcreate_external(o, ext[k].obj, f, ext[k].obj, H5P_DEFAULT, H5P_DEFAULT) >= 0);
+    assert_true(H5Fclose(f) >= 0);
+    read_fails(ctx, q, LAM_EFORMAT, ext[k].why);
+  }
+
+  /* "co\0arse" as a fixed-size string: not read as "co" */
+  file_copy(p, q);
+  f = H5Fopen(q, H5F_ACC_RDWR, H5P_DEFAULT);
+  hid_t g = H5Oopen(f, "/levels/000_coarse", H5P_DEFAULT);
+  assert_true(g >= 0 && H5Adelete(g, "name") >= 0);
+  hid_t t = H5Tcopy(H5T_C_S1);
+  H5Tset_size(t, 7);
+  H5Tset_strpad(t, H5T_STR_NULLPAD);
+  sp = H5Screate(H5S_SCALAR);
+  hid_t a = H5Acreate2(g, "name", t, sp, H5P_DEFAULT, H5P_DEFAULT);
+  assert_true(a >= 0 && H5Awrite(a, t, "co\0arse") >= 0);
+  H5Aclose(a);
+  H5Sclose(sp);
+  H5Tclose(t);
+  H5Oclose(g);
+  assert_true(H5Fclose(f) >= 0);
+  read_fails(ctx, q, LAM_EFORMAT, "attribute name holds a NUL byte");
+
+  lam_stack_free(s);
+  fx_rmdir(dir);
+  lam_ctx_free(ctx);
+}
+
 static void test_foreign_and_version(void **state) {
   lam_ctx *ctx = fx_ctx(LAM_DEVICE_C);
   const char *dir = fx_tmpdir();
@@ -1336,7 +1405,8 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_roundtrip),        cmocka_unit_test(test_roundtrip_compose),
       cmocka_unit_test(test_f32),              cmocka_unit_test(test_truncated),
       cmocka_unit_test(test_bitflip_data),     cmocka_unit_test(test_bitflip_scan),
-      cmocka_unit_test(test_bad_content),      cmocka_unit_test(test_pipeline_compat),      cmocka_unit_test(test_foreign_and_version), cmocka_unit_test(test_deterministic),
+      cmocka_unit_test(test_bad_content),      cmocka_unit_test(test_pipeline_compat),      cmocka_unit_test(test_foreign_and_version),
+      cmocka_unit_test(test_foreign_storage), cmocka_unit_test(test_deterministic),
       cmocka_unit_test(test_kill_hook),        cmocka_unit_test(test_kill_timed),
       cmocka_unit_test(test_unwritable),       cmocka_unit_test(test_vtkhdf),
       cmocka_unit_test(test_tools),            cmocka_unit_test(test_idlist),
