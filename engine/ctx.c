@@ -102,7 +102,13 @@ int lam_ctx_seterror(lam_ctx *ctx, int code, const char *fmt, ...) {
   va_start(ap, fmt);
   vsnprintf(ctx->err_msg, sizeof ctx->err_msg, fmt, ap);
   va_end(ap);
+  lam__oneline(ctx->err_msg);
   return code;
+}
+
+void lam__oneline(char *s) {
+  for (unsigned char *c = (unsigned char *)s; *c; c++)
+    if (*c < 0x20 || *c == 0x7f) *c = *c == '\n' || *c == '\t' || *c == '\r' ? ' ' : '?';
 }
 
 int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
@@ -116,6 +122,7 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
   va_start(ap, fmt);
   vsnprintf(ctx->err_msg, sizeof ctx->err_msg, fmt, ap);
   va_end(ap);
+  lam__oneline(ctx->err_msg);
   return code;
 }
 

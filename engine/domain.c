@@ -61,12 +61,23 @@ static int validate(lam_ctx *ctx, const lam_mesh *m) {
         return LAM_ERROR(ctx, LAM_EINDEX, "face %d uses vertex %d of %d", (int)f,
                          (int)v, (int)m->nv);
     }
+  double big = 0, lo[3], hi[3];
   for (int32_t v = 0; v < m->nv; v++) {
     const double *p = m->V + 3 * (size_t)v;
     if (!isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2]))
       return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %d has a non-finite coordinate (%g, %g, %g)",
                        (int)v, p[0], p[1], p[2]);
+    big = fmax(big, fmax(fabs(p[0]), fmax(fabs(p[1]), fabs(p[2]))));
   }
+  /* Areas squared are products of four coordinates: past 1e+-77 they
+   * overflow or underflow, and well before that the cotangents lose their
+   * digits. The range below leaves every real unit system room. */
+  double diag = lam_mesh_bbox(m, lo, hi);
+  if (big > LAM__COORD_MAX || (diag > 0 && diag < 1 / LAM__COORD_MAX))
+    return LAM_ERROR(ctx, LAM_ENONFINITE,
+                     "the mesh is out of range (largest coordinate %g, %g across): lamina "
+                     "computes with coordinates up to %g and meshes at least %g across; "
+                     "rescale it", big, diag, LAM__COORD_MAX, 1 / LAM__COORD_MAX);
   return LAM_OK;
 }
 

@@ -14,6 +14,10 @@
  * that component (relative to its own size) would be noise (DESIGN §2). */
 #define LAM__ISLAND_AREA_REL 1e-20
 
+/* Largest coordinate, and 1 / the smallest bounding-box diagonal, that a
+ * domain accepts (domain.c validate: squared areas must stay normal). */
+#define LAM__COORD_MAX 1e50
+
 struct lam_domain {
   lam_mesh *mesh;          /* own copy */
   lam_topology *topo;      /* over kept triangles */

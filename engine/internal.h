@@ -33,6 +33,12 @@ struct lam_ctx {
  *   return LAM_ERROR(ctx, LAM_EINDEX, "%s: face %d uses vertex %d", ...);   */
 int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
                const char *fmt, ...) __attribute__((format(printf, 6, 7)));
+/* Control characters of s (from file names or file contents quoted in a
+ * message) made harmless in place: line breaks and tabs to spaces, the
+ * rest (a terminal's escape sequences) to '?', so a message stays one
+ * line. Every error message goes through it. */
+void lam__oneline(char *s);
+
 #define LAM_ERROR(ctx, code, ...) \
   lam__error((ctx), (code), 0, __FILE__, __LINE__, __VA_ARGS__)
 #define LAM_ERROR_BACKEND(ctx, code, backend, ...) \

@@ -306,8 +306,9 @@ typedef struct lam_domain_info {
  * vertex->triangle incidence, components and default pins. Per-triangle
  * work runs on the context's device. opts may be NULL. Returns LAM_OK, or
  * LAM_WDEGENERATE (usable; counts in lam_domain_get_info) or an error:
- * LAM_EEMPTY (no kept triangle), LAM_EINDEX, LAM_ENONFINITE, LAM_ENOMEM,
- * LAM_ECL. */
+ * LAM_EEMPTY (no kept triangle), LAM_EINDEX, LAM_ENONFINITE (also for a
+ * coordinate past 1e50 or a mesh under 1e-50 across: areas squared would
+ * leave the double range), LAM_ENOMEM, LAM_ECL. */
 int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
                    const lam_domain_opts *opts);
 void lam_domain_free(lam_domain *d);

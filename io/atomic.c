@@ -74,6 +74,12 @@ static int lam__atomic_open_at(lam_ctx *ctx, lam__atomic *a, const char *path, i
   const char *slash = strrchr(path, '/');
   int dlen = slash ? (int)(slash - path + 1) : 0;
   const char *base = path + dlen;
+  if (strlen(base) > LAM__ATOMIC_NAME_MAX) {
+    lam__atomic_abort(a);
+    return LAM_ERROR(ctx, LAM_EIO, "%s: the file name is %zu bytes, lamina writes names of at "
+                     "most %d (its temporary file beside it needs the rest of 255)", path,
+                     strlen(base), LAM__ATOMIC_NAME_MAX);
+  }
   /* A hidden name beside the target; O_EXCL and a fresh suffix per try so
    * concurrent writers never share a temporary file. */
   int fd = -1, err = 0;

@@ -24,6 +24,10 @@
 
 #include <stdio.h>
 
+/* Longest output file name: the temporary name beside it adds 25 bytes
+ * (".NAME.tmp-PID-XXXXXXXX") within the usual 255-byte name limit. */
+#define LAM__ATOMIC_NAME_MAX (255 - 25)
+
 typedef struct lam__atomic {
   char *path;  /* the target */
   char *tmp;   /* the temporary file, in the target's folder */

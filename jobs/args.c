@@ -2,6 +2,7 @@
  * (numbers, lists, region specs, contexts, error lines). */
 #define _DEFAULT_SOURCE /* realpath */
 #include "cli.h"
+#include "engine/internal.h" /* lam__oneline */
 
 #include <errno.h>
 #include <libgen.h>
@@ -174,7 +175,10 @@ void lam_cli_common_init(lam_cli_common *c) {
  * name the file (operations on data already read); returns the exit code. */
 int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status) {
   const char *msg = lam_errmsg(ctx);
-  fprintf(stderr, "lamina %s: %s: %s\n", cmd, file, *msg ? msg : lam_strerror(status));
+  char f[1024];
+  snprintf(f, sizeof f, "%s", file);
+  lam__oneline(f);
+  fprintf(stderr, "lamina %s: %s: %s\n", cmd, f, *msg ? msg : lam_strerror(status));
   return lam_cli_exit_code(status);
 }
 

@@ -38,6 +38,7 @@ __attribute__((format(printf, 3, 4))) static int verr(vctx *v, const char *where
   vsnprintf(msg, sizeof msg, fmt, ap);
   va_end(ap);
   snprintf(v->err, v->errlen, "%s: %s: %s", v->file, where, msg);
+  lam__oneline(v->err); /* values are quoted: one line whatever they hold */
   return -1;
 }
 
@@ -1016,9 +1017,13 @@ static int plan_outputs(vctx *v) {
   int rc = 0;
   for (size_t k = 0; k < n && !rc; k++) {
     const char *b = strrchr(all[k].path, '/');
-    if (all[k].task >= -1 && lam__atomic_temp_pid(b ? b + 1 : all[k].path))
+    const char *name = b ? b + 1 : all[k].path;
+    if (all[k].task >= -1 && lam__atomic_temp_pid(name))
       rc = verr(v, "output.pattern", "'%s' is named like lamina's temporary files (removed after "
                 "every run)", all[k].path);
+    else if (all[k].task >= -1 && strlen(name) > LAM__ATOMIC_NAME_MAX)
+      rc = verr(v, "output.pattern", "'%.60s...': the file name is %zu bytes, outputs may have at "
+                "most %d", all[k].path, strlen(name), LAM__ATOMIC_NAME_MAX);
   }
   for (size_t k = 1; k < n && !rc; k++) {
     if (strcmp(all[k - 1].key, all[k].key)) continue;

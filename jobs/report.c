@@ -197,7 +197,9 @@ void lam_summary_add(lam_summary *s, const json_t *line) {
   int ok = st && !strcmp(st, "ok");
   if (ok) {
     s->ok++;
-    s->triangles += (int64_t)lam__get(line, "triangles");
+    json_t *tv = json_object_get(line, "triangles");
+    int64_t tri = json_is_integer(tv) && json_integer_value(tv) > 0 ? json_integer_value(tv) : 0;
+    s->triangles = s->triangles > INT64_MAX - tri ? INT64_MAX : s->triangles + tri;
   } else {
     s->failed++;
   }
@@ -296,6 +298,29 @@ static int lam__entry_cmp(const void *a, const void *b) {
   return x->seq < y->seq ? -1 : x->seq > y->seq;
 }
 
+/* What is wrong with the numbers of report line l, or NULL: counts and
+ * times are finite and not negative (a merge sums them), triangles an
+ * integer (null: not measured); bounds far past any real run (1e15 ms is
+ * 30 000 years). */
+static const char *lam__bad_numbers(const json_t *l) {
+  json_t *v = json_object_get(l, "triangles");
+  if (v && !(json_is_integer(v) && json_integer_value(v) >= 0 &&
+             json_integer_value(v) <= ((json_int_t)1 << 50)))
+    return "\"triangles\" is not a count of triangles";
+  static const char *const top[] = {"peak_mb", "pred_mb", "finished"};
+  for (size_t k = 0; k < sizeof top / sizeof top[0]; k++)
+    if ((v = json_object_get(l, top[k])) && !json_is_null(v) &&
+        !(json_is_number(v) && json_number_value(v) >= 0 && json_number_value(v) <= 1e15))
+      return "a number (peak_mb, pred_mb or finished) is negative, too large or not a number";
+  json_t *ms = json_object_get(l, "ms");
+  if (ms && !json_is_object(ms)) return "\"ms\" is not an object of stage times";
+  const char *key;
+  json_object_foreach(ms, key, v)
+    if (!json_is_null(v) && !(json_is_number(v) && json_number_value(v) >= 0 && json_number_value(v) <= 1e15))
+      return "a stage time in \"ms\" is negative, too large or not a number";
+  return NULL;
+}
+
 int lam_report_merge(const char *out, const char *const *in, int nin, lam_summary *s, char *err,
                      size_t errlen) {
   lam__entry *e = NULL;
@@ -324,14 +349,17 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
       json_t *task = json_object_get(l, "task"), *jn = json_object_get(l, "ntasks");
       json_int_t nt = json_is_integer(jn) ? json_integer_value(jn) : -1;
       json_int_t t = json_is_integer(task) ? json_integer_value(task) : 0;
-      const char *why = !l                                                 ? je.text
-                        : !h                                               ? "no \"job\" hash"
-                        : !(json_is_integer(task) || json_is_string(task)) ? "no \"task\""
+      const char *prep = json_string_value(task);
+      const char *why = !l                        ? je.text
+                        : strlen(buf) != (size_t)len ? "holds a NUL byte"
+                        : !h                        ? "no \"job\" hash"
+                        : !(json_is_integer(task) || (prep && !strcmp(prep, "prepare")))
+                            ? "no \"task\" (an index, or \"prepare\")"
                         : hash && strcmp(hash, h) ? "comes from another job (job hash differs)"
                         : nt < 1                  ? "no \"ntasks\" (a positive integer)"
                         : ntasks >= 0 && nt != ntasks ? "\"ntasks\" differs from the lines before"
                         : t < 0 || t >= nt            ? "\"task\" outside 0 .. ntasks - 1"
-                                                      : NULL;
+                                                      : lam__bad_numbers(l);
       if (why) {
         snprintf(err, errlen, "%s:%ld: %s", in[f], lineno, why);
         json_decref(l);

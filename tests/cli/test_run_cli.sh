@@ -114,6 +114,18 @@ sed 's/"ntasks":8/"ntasks":9/' res/report.shard-1-of-2.jsonl >mixed.jsonl
 check "merge refuses mixed task counts" 2 "$LAMINA" report merge m2.jsonl res/report.shard-0-of-2.jsonl mixed.jsonl
 grep_in "mixed counts named" "$T/err" "mixed.jsonl:1: \"ntasks\" differs"
 ok "refused merges wrote nothing" test ! -e m2.jsonl
+# numbers a merge sums, and task ids, must be what a run writes
+sed '1s/"triangles":[0-9]*/"triangles":9000000000000000000/' res/report.shard-1-of-2.jsonl >big.jsonl
+check "merge refuses a huge triangle count" 2 "$LAMINA" report merge m2.jsonl big.jsonl
+grep_in "huge count named" "$T/err" "big.jsonl:1: \"triangles\" is not a count"
+sed '1s/"task":[0-9]*/"task":"whatever"/' res/report.shard-1-of-2.jsonl >tname.jsonl
+check "merge refuses a task that is no index" 2 "$LAMINA" report merge m2.jsonl tname.jsonl
+sed '1s/"total":[0-9.e+-]*/"total":-5/' res/report.shard-1-of-2.jsonl >neg.jsonl
+check "merge refuses a negative time" 2 "$LAMINA" report merge m2.jsonl neg.jsonl
+{ head -n 1 res/report.shard-1-of-2.jsonl | tr -d '\n'; printf '\0junk\n'; } >nul.jsonl
+check "merge refuses a NUL byte" 2 "$LAMINA" report merge m2.jsonl nul.jsonl
+grep_in "NUL named" "$T/err" "nul.jsonl:1: holds a NUL byte"
+ok "refused merges wrote nothing" test ! -e m2.jsonl
 head -c -20 res/report.shard-1-of-2.jsonl >cut.jsonl  # a last line cut by a kill
 check "merge ignores a cut last line" 4 "$LAMINA" report merge m3.jsonl res/report.shard-0-of-2.jsonl cut.jsonl
 # one run at a time per report: a second run of the same shard is refused

@@ -430,6 +430,32 @@ static void test_errors(void **state) {
   m->V[5] = INFINITY;
   assert_int_equal(lam_domain_new(ctx, &d, m, NULL), LAM_ENONFINITE);
   m->V[5] = 0;
+  /* scales whose squared areas leave the double range are refused; well
+   * inside it the cone's areas scale as s^2 */
+  lam_domain_info di;
+  assert_int_equal(lam_domain_new(ctx, &d, m, NULL), LAM_OK);
+  lam_domain_get_info(d, &di);
+  double diag0 = di.bbox_diag, area0 = lam_domain_areas(d)[0];
+  lam_domain_free(d);
+  static const double sc[] = {1e60, 1e-60, 1e40, 1e-40};
+  for (int k = 0; k < 4; k++) {
+    lam_mesh *c = fx_cone();
+    for (int32_t i = 0; i < 3 * c->nv; i++) c->V[i] *= sc[k];
+    d = NULL;
+    int st = lam_domain_new(ctx, &d, c, NULL);
+    if (k < 2) {
+      assert_int_equal(st, LAM_ENONFINITE);
+      assert_null(d);
+      assert_non_null(strstr(lam_errmsg(ctx), "out of range"));
+    } else {
+      assert_int_equal(st, LAM_OK);
+      lam_domain_get_info(d, &di);
+      assert_true(fabs(di.bbox_diag / (sc[k] * diag0) - 1) < 1e-12);
+      assert_true(fabs(lam_domain_areas(d)[0] / (sc[k] * sc[k] * area0) - 1) < 1e-12);
+      lam_domain_free(d);
+    }
+    lam_mesh_free(c);
+  }
   lam_domain_opts o;
   lam_domain_opts_default(&o);
   assert_true(fabs(o.cot_max - 1 / tan(pi / 180)) < 1e-12);

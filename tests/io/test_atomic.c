@@ -173,6 +173,17 @@ static void test_links_and_mode(void **state) {
   assert_int_equal(stat(real, &sb), 0);
   assert_int_equal(sb.st_mode & 07777, 0600);
   assert_int_equal(sb.st_size, 0);
+  /* a name the temporary file could not extend is refused up front */
+  char longp[4600];
+  int nl = snprintf(longp, sizeof longp, "%s/", dir);
+  for (int k = 0; k < LAM__ATOMIC_NAME_MAX - 3; k++) longp[nl++] = 'n';
+  snprintf(longp + nl, sizeof longp - (size_t)nl, ".obj"); /* one byte too long */
+  assert_int_equal(lam_mesh_write(ctx, m, longp, LAM_FMT_AUTO), LAM_EIO);
+  assert_non_null(strstr(lam_errmsg(ctx), "lamina writes names of at most 230"));
+  longp[strlen(longp) - 5] = 0; /* then the longest name: 226 + ".obj" */
+  snprintf(longp + strlen(longp), 8, ".obj");
+  assert_int_equal(lam_mesh_write(ctx, m, longp, LAM_FMT_AUTO), LAM_OK);
+  assert_int_equal(unlink(longp), 0);
   assert_int_equal(symlink("nowhere/x.obj", dang), 0);
   assert_int_equal(lam_mesh_write(ctx, m, dang, LAM_FMT_AUTO), LAM_OK);
   assert_int_equal(lstat(dang, &sb), 0);

@@ -48,7 +48,8 @@ static void expect_error(const char *dir, const char *json, const char *want, in
     fail();
   }
   assert_null(j);
-  assert_null(strchr(err, '\n'));
+  for (const char *c = err; *c; c++) /* one line, no terminal escapes */
+    assert_false((unsigned char)*c < 0x20 || *c == 0x7f);
   assert_int_equal(fx_dir_count(dir), nfiles);
 }
 
@@ -87,6 +88,13 @@ static void test_malformed(void **state) {
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}}", "job.json: steps: missing", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"smooth\"}]}",
                "job.json: steps[0].kind: 'smooth' is not one of: decompose, encode, compose", n);
+  char longjob[1024];
+  snprintf(longjob, sizeof longjob, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": "
+           "\"%0240d.ply\"}, \"steps\": [{\"kind\": \"rebuild\"}]}", 0);
+  expect_error(d, longjob, "the file name is 244 bytes, outputs may have at most 230", n);
+  /* a quoted value with a line break and an escape sequence stays one line */
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"re\\nbuild\\u001b[31m\"}]}",
+               "job.json: steps[0].kind: 're build?[31m' is not one of", n);
   /* missing files, empty globs, manifests */
   expect_error(d, "{\"inputs\": [\"a.off\", \"nope.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: inputs[1]: '", n);
