@@ -3,10 +3,13 @@
 #include "internal.h"
 #include "kernels/clrt.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <sched.h>
 #include <stdio.h>
 #include <sys/mman.h>
 #include <time.h>
+#include <unistd.h>
 
 static const struct { int code; const char *text; } lam__codes[] = {
   {LAM_OK, "LAM_OK: success"},
@@ -104,6 +107,19 @@ int lam_ctx_seterror(lam_ctx *ctx, int code, const char *fmt, ...) {
   va_end(ap);
   lam__oneline(ctx->err_msg);
   return code;
+}
+
+FILE *lam__fopen_read(const char *path) {
+  int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return NULL;
+  int fl = fcntl(fd, F_GETFL);
+  FILE *fp = fl < 0 || fcntl(fd, F_SETFL, fl & ~O_NONBLOCK) < 0 ? NULL : fdopen(fd, "rb");
+  if (!fp) {
+    int e = errno;
+    close(fd);
+    errno = e;
+  }
+  return fp;
 }
 
 void lam__oneline(char *s) {

@@ -8,6 +8,7 @@
 #include "lamina.h"
 
 #include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -38,6 +39,11 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
  * rest (a terminal's escape sequences) to '?', so a message stays one
  * line. Every error message goes through it. */
 void lam__oneline(char *s);
+
+/* fopen(path, "rb") that never blocks in the open: a FIFO without a writer
+ * reads as empty instead of hanging (reads still wait for a writer's data,
+ * so pipes and process substitution work). NULL with errno on failure. */
+FILE *lam__fopen_read(const char *path);
 
 #define LAM_ERROR(ctx, code, ...) \
   lam__error((ctx), (code), 0, __FILE__, __LINE__, __VA_ARGS__)

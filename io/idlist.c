@@ -19,7 +19,7 @@
 static int read_all(lam_ctx *ctx, const char *path, char **buf, size_t *len) {
   *buf = NULL;
   *len = 0;
-  FILE *fp = fopen(path, "rb");
+  FILE *fp = lam__fopen_read(path);
   if (!fp)
     return LAM_ERROR_BACKEND(ctx, LAM_EIO, errno, "%s: cannot open: %s", path, strerror(errno));
   int st = LAM_OK;

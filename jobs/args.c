@@ -5,6 +5,7 @@
 #include "engine/internal.h" /* lam__oneline */
 
 #include <errno.h>
+#include <fcntl.h>
 #include <libgen.h>
 #include <limits.h>
 #include <math.h>
@@ -12,13 +13,25 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/file.h>
 #include <sys/stat.h>
+#include <unistd.h>
+
+/* Plain decimal text: a sign or a digit first (strtol and strtod would skip
+ * blanks, and strtod reads hex: neither is what a user typing a count or a
+ * weight meant). */
+static int lam__plain_number(const char *s) {
+  const char *d = *s == '-' || *s == '+' ? s + 1 : s;
+  return (*d >= '0' && *d <= '9') || (*d == '.' && d[1] >= '0' && d[1] <= '9')
+             ? !(d[0] == '0' && (d[1] == 'x' || d[1] == 'X'))
+             : 0;
+}
 
 int lam_cli_parse_long(const char *s, long lo, long hi, long *out) {
   char *end;
   errno = 0;
   long v = strtol(s, &end, 10);
-  if (!*s || *end || errno || v < lo || v > hi) return -1;
+  if (!lam__plain_number(s) || *end || errno || v < lo || v > hi) return -1;
   *out = v;
   return 0;
 }
@@ -27,7 +40,7 @@ int lam_cli_parse_double(const char *s, double *out) {
   char *end;
   errno = 0;
   double v = strtod(s, &end);
-  if (!*s || *end || errno || !isfinite(v)) return -1;
+  if (!lam__plain_number(s) || *end || errno || !isfinite(v)) return -1;
   *out = v;
   return 0;
 }
@@ -180,6 +193,25 @@ int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int statu
   lam__oneline(f);
   fprintf(stderr, "lamina %s: %s: %s\n", cmd, f, *msg ? msg : lam_strerror(status));
   return lam_cli_exit_code(status);
+}
+
+int lam_cli_edit_lock(const char *cmd, const char *path) {
+  for (int tries = 0; tries < 1000; tries++) {
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) return -1;
+    if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+      if (tries == 0) fprintf(stderr, "lamina %s: waiting for another edit of %s\n", cmd, path);
+      if (flock(fd, LOCK_EX) != 0) {
+        close(fd);
+        return -1;
+      }
+    }
+    struct stat a, b;
+    if (fstat(fd, &a) == 0 && stat(path, &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino)
+      return fd;
+    close(fd); /* replaced while we waited: lock the new file */
+  }
+  return -1;
 }
 
 /* Prints a warning's message as a note (the command still succeeds). */

@@ -84,6 +84,14 @@ void lam_cli_common_init(lam_cli_common *c);
 int lam_cli_make_ctx(const char *cmd, const lam_cli_common *c, lam_ctx **ctx);
 /* "lamina CMD: FILE: <ctx message>" for errors on data already read. */
 int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status);
+
+/* Holds other lamina edits of the file at path off while this one reads,
+ * changes and rewrites it (an exclusive flock, waited for with a note on
+ * stderr). The atomic rewrite makes a new inode, so the lock is taken
+ * again whenever path no longer names the locked file. Returns the fd to
+ * close after the write, or -1 (path cannot be opened: the reader says
+ * why). */
+int lam_cli_edit_lock(const char *cmd, const char *path);
 /* Prints a warning's message as a note (st > 0 only). */
 void lam_cli_note(const char *cmd, lam_ctx *ctx, int st);
 

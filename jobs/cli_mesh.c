@@ -88,10 +88,9 @@ int lam_cmd_rebuild(int argc, char **argv) {
       if (++i >= argc) return lam_cli_usage_error("rebuild", "%s needs a file name", a);
       out = argv[i];
     } else if (!strcmp(a, "--demo-level")) {
-      char *end;
+      long l;
       if (++i >= argc) return lam_cli_usage_error("rebuild", "--demo-level needs a value");
-      long l = strtol(argv[i], &end, 10);
-      if (*end || l < 0 || l > 9)
+      if (lam_cli_parse_long(argv[i], 0, 9, &l))
         return lam_cli_usage_error("rebuild", "--demo-level must be 0..9 (got '%s')", argv[i]);
       demo_level = (int)l;
     } else if (a[0] == '-') {

@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include <sys/stat.h>
 
 static void print_levels(const lam_stack *s) {
@@ -616,11 +617,15 @@ int lam_cmd_level(int argc, char **argv) {
   lam_ctx *ctx = NULL;
   lam_stack *s = NULL;
   int32_t *ids = NULL;
+  int lock = -1;
   int st = lam_cli_make_ctx(cmd, &c, &ctx);
   if (st) {
     free(perm);
     return st;
   }
+  /* a concurrent edit would read the file before this one rewrites it and
+   * drop this change when it rewrites it in turn */
+  lock = lam_cli_edit_lock(cmd, path);
   if ((st = lam_stack_read(ctx, &s, path)) < 0) goto done;
   int J = (int)j;
   lam_level_info li;
@@ -688,6 +693,7 @@ int lam_cmd_level(int argc, char **argv) {
 done:
   st = st < 0 ? lam_cli_fail(cmd, ctx, st) : LAM_EXIT_OK;
 cleanup:
+  if (lock >= 0) close(lock);
   free(perm);
   free(ids);
   lam_stack_free(s);

@@ -1,6 +1,7 @@
 /* main.c — the `lamina` command line: dispatch to subcommands. */
 #include "cli.h"
 #include "run.h"
+#include "engine/internal.h" /* lam__oneline */
 
 #include <signal.h>
 #include <stdio.h>
@@ -65,6 +66,10 @@ int main(int argc, char **argv) {
     return LAM_EXIT_OK;
   }
   if (!strcmp(cmd, "version") || !strcmp(cmd, "--version")) {
+    if (argc > 2) {
+      fprintf(stderr, "lamina version: takes no arguments (got '%s')\n", argv[2]);
+      return LAM_EXIT_USAGE;
+    }
     printf("lamina %d.%d.%d\n", LAM_VERSION_MAJOR, LAM_VERSION_MINOR, LAM_VERSION_PATCH);
     return LAM_EXIT_OK;
   }
@@ -78,6 +83,9 @@ int main(int argc, char **argv) {
   if (!strcmp(cmd, "run")) return lam_cmd_run(argc - 1, argv + 1);
   if (!strcmp(cmd, "validate")) return lam_cmd_validate(argc - 1, argv + 1);
   if (!strcmp(cmd, "report")) return lam_cmd_report(argc - 1, argv + 1);
-  fprintf(stderr, "lamina: unknown command '%s'\n\n%s", cmd, lam_usage);
+  char c[128];
+  snprintf(c, sizeof c, "%s", cmd);
+  lam__oneline(c);
+  fprintf(stderr, "lamina: unknown command '%s' (`lamina --help` lists them)\n", c);
   return LAM_EXIT_USAGE;
 }

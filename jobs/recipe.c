@@ -7,6 +7,7 @@
  * continues the previous value. Each smoother accepts only its own keys, so
  * a typo ("sigma" for taubin) is an error rather than silently ignored. */
 #include "recipe.h"
+#include "engine/internal.h" /* lam__fopen_read */
 
 #include <errno.h>
 #include <math.h>
@@ -418,7 +419,7 @@ int lam_recipe_add_json(lam_recipe *r, const json_t *step, const char *where, co
 }
 
 json_t *lam_json_load(const char *path, json_error_t *je) {
-  FILE *fp = fopen(path, "rb");
+  FILE *fp = lam__fopen_read(path);
   if (!fp) return json_load_file(path, JSON_REJECT_DUPLICATES, je); /* its message */
   struct stat sb;
   if (fstat(fileno(fp), &sb) == 0 && S_ISDIR(sb.st_mode)) {

@@ -10,6 +10,12 @@ check "help" 0 "$LAMINA" --help
 grep_in "help lists rebuild" "$T/out" "rebuild"
 check "version" 0 "$LAMINA" version
 check "unknown command" 1 "$LAMINA" frobnicate
+ok_if "unknown command: one line" "$([ "$(wc -l <"$T/err")" = 1 ] && echo 1)"
+check "version takes no arguments" 1 "$LAMINA" version bogus
+# numbers as typed: no blanks before, no hex, nothing empty
+check "empty demo level" 1 "$LAMINA" rebuild --demo-level '' -o "$T/n.off"
+check "demo level after a blank" 1 "$LAMINA" rebuild --demo-level ' 1' -o "$T/n.off"
+check "hex thread count" 1 "$LAMINA" rebuild --threads 0x2 -o "$T/n.off"
 check "rebuild --help" 0 "$LAMINA" rebuild --help
 grep_in "rebuild help lists --device" "$T/out" "--device"
 check "info --help" 0 "$LAMINA" info --help

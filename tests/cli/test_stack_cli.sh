@@ -163,6 +163,19 @@ check "extract an empty region" 1 "$LAMINA" level "$T/s.h5" extract 0 --sphere 1
 grep_in "empty region named" "$T/err" "selects no triangle"
 check "id list from a device without end" 2 timeout 60 "$LAMINA" level "$T/s.h5" extract 0 --vertices /dev/zero $D
 grep_in "endless list named" "$T/err" "no end: not an id list"
+mkfifo "$T/ids.fifo"
+check "id list from a FIFO nobody writes" 2 timeout 20 "$LAMINA" level "$T/s.h5" extract 0 --faces "$T/ids.fifo" $D
+grep_in "writerless FIFO reads as empty" "$T/err" "no ids in the file"
+check "recipe from a FIFO nobody writes" 1 timeout 20 "$LAMINA" decompose "$T/x.off" -o "$T/r.h5" --recipe "$T/ids.fifo" $D
+check "id list from a pipe" 0 "$LAMINA" level "$T/s.h5" extract 0 --faces <(echo 1 2 3) --name piped $D
+check "remove the piped level" 0 "$LAMINA" level "$T/s.h5" remove 1 $D
+# two edits at once: the second waits for the first, both survive
+cp "$T/s.h5" "$T/cc.h5"
+"$LAMINA" level "$T/cc.h5" rename 0 first $D >/dev/null 2>&1 &
+"$LAMINA" level "$T/cc.h5" weight 0 2 $D >/dev/null 2>&1 &
+wait
+"$LAMINA" info "$T/cc.h5" >"$T/cc.txt" 2>&1
+ok_if "concurrent edits both kept" "$(grep -Eq '^ +0 +first +(yes|no) +2 ' "$T/cc.txt" && echo 1)"
 check "decompose float32" 0 "$LAMINA" decompose "$T/x.off" -o "$T/f32.h5" --passes 2 --f32 $D
 f32s() { h5dump -H "$1" | grep -c IEEE_F32; } # float32 datasets
 n32=$(f32s "$T/f32.h5")
