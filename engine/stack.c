@@ -92,6 +92,19 @@ static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
   for (size_t i = 0; i < n; i++)
     if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
       return LAM_ERROR(ctx, LAM_EINVAL, "level name has a control character (byte %zu)", i);
+  /* and is UTF-8 (HDF5 stores it as such; h5py decodes it) */
+  for (size_t i = 0; i < n;) {
+    const unsigned char *u = (const unsigned char *)name + i;
+    size_t k = u[0] < 0x80 ? 1 : (u[0] & 0xe0) == 0xc0 && u[0] >= 0xc2 ? 2
+               : (u[0] & 0xf0) == 0xe0 ? 3 : (u[0] & 0xf8) == 0xf0 && u[0] <= 0xf4 ? 4 : 0;
+    int ok = k > 0 && i + k <= n;
+    for (size_t c = 1; ok && c < k; c++) ok = (u[c] & 0xc0) == 0x80;
+    /* no overlong 3/4-byte forms, surrogates or code points past U+10FFFF */
+    if (ok && k == 3) ok = !(u[0] == 0xe0 && u[1] < 0xa0) && !(u[0] == 0xed && u[1] >= 0xa0);
+    if (ok && k == 4) ok = !(u[0] == 0xf0 && u[1] < 0x90) && !(u[0] == 0xf4 && u[1] >= 0x90);
+    if (!ok) return LAM_ERROR(ctx, LAM_EINVAL, "level name is not UTF-8 (byte %zu)", i);
+    i += k;
+  }
   memcpy(dst, name, n + 1);
   return LAM_OK;
 }
@@ -942,13 +955,21 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
      * the first bad vertex only when there is one */
     size_t n3 = 3 * (size_t)nv;
     int bad = 0;
-#pragma omp parallel for reduction(| : bad) num_threads(ctx->threads) if (n3 > 60000)
-    for (size_t i = 0; i < n3; i++)
+    double big = 0;
+#pragma omp parallel for reduction(| : bad) reduction(max : big) num_threads(ctx->threads) \
+    if (n3 > 60000)
+    for (size_t i = 0; i < n3; i++) {
       bad |= !isfinite(P[i]);
+      big = fmax(big, fabs(P[i]));
+    }
     for (size_t i = 0; bad && i < n3; i++)
       if (!isfinite(P[i]))
         return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the deformed base is not finite",
                          i / 3);
+    if (big > LAM__COORD_MAX) /* the domain's range (domain_priv.h) */
+      return LAM_ERROR(ctx, LAM_ENONFINITE, "the deformed base is out of range (largest "
+                       "coordinate %g): lamina computes with coordinates up to %g",
+                       big, LAM__COORD_MAX);
   }
 
   act = lam__alloc(ctx, (size_t)s->nlev + 1, sizeof *act, "active levels");
@@ -1015,11 +1036,21 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       nv, P, nf, m->F, d->kept, lam_domain_frames(d), d->tgrad, Kc_in, mode, d->tdiv, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
-  int32_t nflip = 0;
-#pragma omp parallel for reduction(+ : nflip) num_threads(ctx->threads) if (nf > 20000)
-  for (int32_t f = 0; f < nf; f++)
+  int32_t nflip = 0, ndeg = 0, nkept = 0;
+#pragma omp parallel for reduction(+ : nflip, ndeg, nkept) num_threads(ctx->threads) \
+    if (nf > 20000)
+  for (int32_t f = 0; f < nf; f++) {
     nflip += (flags[f] & LAM_LV_FLIPPED) != 0;
+    ndeg += (flags[f] & LAM_LV_DEGENERATE) != 0;
+    nkept += d->kept[f] != 0;
+  }
   cs->flipped += nflip;
+  /* a base collapsed everywhere has no tangent planes to carry the detail */
+  if (nkept > 0 && ndeg == nkept) {
+    st = LAM_ERROR(ctx, LAM_EEMPTY, "every triangle of the deformed base has zero area (%d "
+                   "triangles): there is no surface to rebuild the detail on", (int)nkept);
+    goto cleanup;
+  }
 
   /* pins: position on the current base plus the levels' offsets */
   const double *Q0 = lam_domain_frames(d);

@@ -462,6 +462,29 @@ static void test_rebuild_first_weighted(void **state) {
   lam_mesh_free(d);
 }
 
+/* A deformed base collapsed to a point has no surface to carry detail:
+ * refused, where one collapsed triangle among others is not. */
+static void test_collapsed_base(void **state) {
+  lam_ctx *ctx = ctx_of(state);
+  lam_mesh *d;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 2, 0.15), LAM_OK);
+  lam_stack *s = NULL;
+  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 2, 1.0));
+  size_t nv = (size_t)s->base->nv;
+  double *P = calloc(3 * nv, sizeof(double)), *X = malloc(sizeof(double) * 3 * nv);
+  lam_compose_opts o = {NULL, P, LAM_DEFORM_AREA, NULL};
+  assert_int_equal(lam_stack_compose(ctx, s, &o, X, NULL), LAM_EEMPTY);
+  assert_non_null(strstr(lam_errmsg(ctx), "every triangle of the deformed base has zero area"));
+  memcpy(P, s->base->V, sizeof(double) * 3 * nv);
+  const int32_t *t = s->base->F; /* one triangle collapsed */
+  for (int c = 0; c < 3; c++) P[3 * t[1] + c] = P[3 * t[2] + c] = P[3 * t[0] + c];
+  assert_true(lam_stack_compose(ctx, s, &o, X, NULL) >= 0);
+  free(P);
+  free(X);
+  lam_stack_free(s);
+  lam_mesh_free(d);
+}
+
 static void test_extract_sphere(void **state) {
   lam_ctx *ctx = ctx_of(state);
   lam_mesh *b, *d;
@@ -792,6 +815,14 @@ static void test_errors(void **state) {
   memset(longname, 'x', sizeof longname - 1);
   longname[sizeof longname - 1] = 0;
   assert_int_equal(lam_stack_set_name(ctx, s, 0, longname), LAM_EINVAL);
+  /* names are UTF-8: a stray byte, a cut sequence, an overlong form and a
+   * surrogate are refused; accents and CJK are fine */
+  static const char *const bad_utf8[] = {"a\xff" "b", "caf\xc3", "\xc0\xaf", "\xed\xa0\x80" "x"};
+  for (int k = 0; k < 4; k++) {
+    assert_int_equal(lam_stack_set_name(ctx, s, 0, bad_utf8[k]), LAM_EINVAL);
+    assert_non_null(strstr(lam_errmsg(ctx), "not UTF-8"));
+  }
+  su_ok(ctx, lam_stack_set_name(ctx, s, 0, "gr\xc3\xbcn \xe6\x97\xa5\xe6\x9c\xac"));
   double *A = malloc(sizeof(double) * 3 * b->nv);
   memcpy(A, b->V, sizeof(double) * 3 * b->nv);
   A[7] = NAN;
@@ -834,7 +865,7 @@ int main(void) {
       SU_BOTH(test_sparse_dense),
       SU_BOTH(test_polar_cache),
       SU_BOTH(test_rebuild_first_weighted),
-      SU_BOTH(test_extract_sphere),
+      SU_BOTH(test_collapsed_base), SU_BOTH(test_extract_sphere),
       SU_BOTH(test_insert_remove_reorder),
       SU_BOTH(test_deform_rigid_and_scale),
       SU_BOTH(test_factor_reuse),
