@@ -49,7 +49,7 @@ enum lam_status {
   LAM_EFORMAT = -10,    /* syntax error: bad token, bad header */
   LAM_ETRUNCATED = -11, /* file ends before the data its header announces */
   LAM_ECOUNT = -12,     /* header counts disagree with the data or are absurd */
-  LAM_EINDEX = -13,     /* a face references a vertex out of range */
+  LAM_EINDEX = -13,     /* an index out of range: a face's vertex, a region's id */
   LAM_ENONFINITE = -14, /* NaN or Inf coordinate */
   LAM_EEMPTY = -15,     /* no faces (or no vertices) */
   LAM_ENONMANIFOLD = -16,/* the operation needs a 2-manifold and the mesh is not */
@@ -470,8 +470,9 @@ typedef struct lam_region {
 /* Per-triangle weights of a region on the domain's base: 1 inside, 0
  * outside, smoothstep over the falloff band (geodesic-free: distance of the
  * centroid to the region, Euclidean for SPHERE/BOX, through the mesh's
- * vertex graph for FACES/VERTICES/GEODESIC). w is #F. LAM_OK / LAM_EINVAL
- * (ids or seed out of range, negative radius, lo > hi). */
+ * vertex graph for FACES/VERTICES/GEODESIC). w is #F. LAM_OK, LAM_EINDEX
+ * (an id out of range: ids come from files), LAM_EINVAL (seed out of range,
+ * negative radius, lo > hi). */
 int lam_region_weights(lam_ctx *ctx, const lam_domain *d, const lam_region *r,
                        double *w);
 

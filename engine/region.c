@@ -158,7 +158,7 @@ static int check_region(lam_ctx *ctx, const lam_mesh *m, const lam_region *r) {
                        r->ids ? "an" : "no");
     for (int32_t i = 0; i < r->nids; i++)
       if (r->ids[i] < 0 || r->ids[i] >= lim)
-        return LAM_ERROR(ctx, LAM_EINVAL,
+        return LAM_ERROR(ctx, LAM_EINDEX, /* ids come from files: bad input, as a face's */
                          "region id %d (entry %d) is not a %s of the mesh "
                          "[0, %d)",
                          (int)r->ids[i], (int)i, what, (int)lim);

@@ -111,7 +111,7 @@ grep_in "message names the list" "$T/err" "nope.txt"
 printf '0 1 x\n' >"$T/badlist.txt"
 check "extract bad list" 2 "$LAMINA" level "$T/s.h5" extract 0 --vertices "$T/badlist.txt" $D
 printf '0 1 999999\n' >"$T/range.txt"
-check "extract ids out of range" 1 "$LAMINA" level "$T/s.h5" extract 0 --faces "$T/range.txt" $D
+check "extract ids out of range" 2 "$LAMINA" level "$T/s.h5" extract 0 --faces "$T/range.txt" $D
 check "level on missing stack" 2 "$LAMINA" level "$T/nope.h5" remove 0 $D
 absent "no stack created by a failed edit" "$T/nope.h5"
 same "stack unchanged after failed edits" "$T/s.h5" "$before"

@@ -161,13 +161,13 @@ static void test_errors(void **state) {
   int32_t ids[2] = {0, 32};
   r.ids = ids;
   r.nids = 2;
-  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINVAL);
+  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINDEX);
   assert_non_null(strstr(lam_errmsg(ctx), "32"));
   r.kind = LAM_REGION_VERTICES;
   ids[1] = 25;
-  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINVAL);
+  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINDEX);
   ids[1] = -1;
-  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINVAL);
+  assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINDEX);
   r.kind = LAM_REGION_BOX;
   r.lo[1] = 1;
   assert_int_equal(lam_region_weights(ctx, d, &r, w), LAM_EINVAL);
