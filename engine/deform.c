@@ -356,7 +356,15 @@ int lam_handle_deformer_apply(lam_ctx *ctx, lam_handle_deformer *h, const double
       if (h->role[v] != ROLE_HANDLE) continue;
       double y[3];
       lam_affine_apply(M, 1, h->P + 3 * (size_t)v, y);
-      for (int k = 0; k < 3; k++) dc[i + k * nc] = y[k] - h->P[3 * (size_t)v + k];
+      for (int k = 0; k < 3; k++) {
+        if (!(fabs(y[k]) <= LAM__COORD_MAX)) { /* the domain's range (domain_priv.h) */
+          st = LAM_ERROR(ctx, LAM_EINVAL, "the handle transform moves vertex %lld to %g, out of "
+                         "the range lamina computes in (coordinates up to %g)", (long long)v,
+                         y[k], LAM__COORD_MAX);
+          goto cleanup;
+        }
+        dc[i + k * nc] = y[k] - h->P[3 * (size_t)v + k];
+      }
     }
     double mone[2] = {-1, 0}, one[2] = {1, 0}, zero[2] = {0, 0};
     if (nc > 0 && !cholmod_l_sdmult(h->Afc, 0, mone, zero, Dc, B, &h->cm)) {
