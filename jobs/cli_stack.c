@@ -60,7 +60,7 @@ static const char lam_decompose_help[] =
     "options:\n"
     "  -o, --output STACK.h5   the stack file to write (atomically)\n"
     "  --passes K              smoothing passes = detail levels (default 3)\n"
-    "  --t T                   time step in mean-edge^2 units (default 1.0)\n"
+    "  --t T                   time step in mean-edge^2 units, (0, 1e4] (default 1.0)\n"
     "  --step SPEC             one decomposition step (repeatable; one level each)\n"
     "  --recipe FILE.json      the steps from a recipe file\n"
     "\n";
@@ -114,8 +114,9 @@ int lam_cmd_decompose(int argc, char **argv) {
         ux = lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
     } else if (!strcmp(a, "--t")) {
       passes_given = 1;
-      if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) || !(t_rel > 0))
-        ux = lam_cli_usage_error(cmd, "--t needs a positive number");
+      /* the range of a recipe's t (recipe.c): past it the system is singular */
+      if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) || !(t_rel > 0) || t_rel > 1e4)
+        ux = lam_cli_usage_error(cmd, "--t needs a number in (0, 1e4] (mean-edge^2 units)");
     } else if (!strcmp(a, "--f32")) {
       wo.f32 = 1;
     } else if (a[0] == '-') {

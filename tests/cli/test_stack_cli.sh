@@ -25,6 +25,7 @@ grep_in "main help lists decompose" <("$LAMINA" --help) "decompose"
 check "decompose missing -o" 1 "$LAMINA" decompose "$T/x.off"
 check "decompose bad passes" 1 "$LAMINA" decompose "$T/x.off" -o "$T/a.h5" --passes 0
 check "decompose bad t" 1 "$LAMINA" decompose "$T/x.off" -o "$T/a.h5" --t -1
+check "decompose t past 1e4" 1 "$LAMINA" decompose "$T/x.off" -o "$T/a.h5" --t 1e19
 check "decompose unknown option" 1 "$LAMINA" decompose "$T/x.off" -o "$T/a.h5" --frob
 absent "nothing written on usage errors" "$T/a.h5"
 # bad input: exit 2, message names the file, nothing written
