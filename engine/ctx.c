@@ -122,6 +122,18 @@ FILE *lam__fopen_read(const char *path) {
   return fp;
 }
 
+int lam__utf8_len(const unsigned char *u, size_t n) {
+  if (n == 0) return 0;
+  int k = u[0] < 0x80 ? 1 : (u[0] & 0xe0) == 0xc0 && u[0] >= 0xc2 ? 2
+          : (u[0] & 0xf0) == 0xe0 ? 3 : (u[0] & 0xf8) == 0xf0 && u[0] <= 0xf4 ? 4 : 0;
+  if (k == 0 || (size_t)k > n) return 0;
+  for (int c = 1; c < k; c++)
+    if ((u[c] & 0xc0) != 0x80) return 0;
+  if (k == 3 && ((u[0] == 0xe0 && u[1] < 0xa0) || (u[0] == 0xed && u[1] >= 0xa0))) return 0;
+  if (k == 4 && ((u[0] == 0xf0 && u[1] < 0x90) || (u[0] == 0xf4 && u[1] >= 0x90))) return 0;
+  return k;
+}
+
 void lam__oneline(char *s) {
   for (unsigned char *c = (unsigned char *)s; *c; c++)
     if (*c < 0x20 || *c == 0x7f) *c = *c == '\n' || *c == '\t' || *c == '\r' ? ' ' : '?';

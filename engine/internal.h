@@ -40,6 +40,11 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
  * line. Every error message goes through it. */
 void lam__oneline(char *s);
 
+/* Bytes of the valid UTF-8 sequence at u (n bytes available), or 0 for a
+ * byte that breaks UTF-8 (a stray continuation, a cut sequence, an
+ * overlong form, a surrogate, a code point past U+10FFFF). */
+int lam__utf8_len(const unsigned char *u, size_t n);
+
 /* fopen(path, "rb") that never blocks in the open: a FIFO without a writer
  * reads as empty instead of hanging (reads still wait for a writer's data,
  * so pipes and process substitution work). NULL with errno on failure. */

@@ -695,6 +695,10 @@ typedef enum lam_smoother {
                                as boundary values (one solve) */
 } lam_smoother;
 
+/* Largest smoothing time step t and sigma (mean-edge units) accepted:
+ * beyond, the implicit system is numerically singular. */
+#define LAM_SMOOTH_T_MAX 1e4
+
 typedef struct lam_smooth_opts {
   lam_smoother kind;
   int iterations;       /* passes (implicit 1, poisson 1, taubin 10,

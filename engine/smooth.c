@@ -832,9 +832,9 @@ static int check_opts(lam_ctx *ctx, const lam_smooth_opts *o) {
     return LAM_ERROR(ctx, LAM_EINVAL, "time step %g (mean-edge^2 units) must be finite and > 0",
                      o->t);
   if ((o->kind == LAM_SMOOTH_POISSON || o->kind == LAM_SMOOTH_BILATERAL) &&
-      (!(o->sigma > 0) || !isfinite(o->sigma) || o->sigma > 1e4))
-    return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma %g must be in (0, 1e4] (mean-edge units)", n,
-                     o->sigma);
+      (!(o->sigma > 0) || !isfinite(o->sigma) || o->sigma > LAM_SMOOTH_T_MAX))
+    return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma %g must be in (0, %g] (mean-edge units)", n,
+                     o->sigma, LAM_SMOOTH_T_MAX);
   if (!(o->sigma_n >= 0) || !isfinite(o->sigma_n))
     return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma_n %g must be finite and >= 0", n, o->sigma_n);
   if (o->kind == LAM_SMOOTH_TAUBIN &&

@@ -552,10 +552,6 @@ int lam_solver_refactor(lam_ctx *ctx, lam_solver *s, const lam_domain *d2) {
 
 /* ---- solve ------------------------------------------------------------------ */
 
-/* Work space of the solve, allocated at the first solve and kept (a solve
- * allocates nothing): rhs / residual, the permuted columns, the solution in
- * free order (each n by 3 interleaved), and the back-substitution's plan for
- * the context's thread count (made again only when that count changes). */
 /* |v|_2 without overflow or underflow on the way: the plain sum unless it
  * left the normal range (coordinates near 1e+-154 and beyond), then scaled
  * by the largest entry. */
@@ -570,6 +566,10 @@ static double norm2(const double *v, size_t n) {
   return big * sqrt(ss);
 }
 
+/* Work space of the solve, allocated at the first solve and kept (a solve
+ * allocates nothing): rhs / residual, the permuted columns, the solution in
+ * free order (each n by 3 interleaved), and the back-substitution's plan for
+ * the context's thread count (made again only when that count changes). */
 static int solve_workspace(lam_ctx *ctx, lam_solver *s) {
   size_t n = (size_t)s->n_free;
   int T = lam_ctx_threads(ctx);

@@ -93,18 +93,9 @@ static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
     if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
       return LAM_ERROR(ctx, LAM_EINVAL, "level name has a control character (byte %zu)", i);
   /* and is UTF-8 (HDF5 stores it as such; h5py decodes it) */
-  for (size_t i = 0; i < n;) {
-    const unsigned char *u = (const unsigned char *)name + i;
-    size_t k = u[0] < 0x80 ? 1 : (u[0] & 0xe0) == 0xc0 && u[0] >= 0xc2 ? 2
-               : (u[0] & 0xf0) == 0xe0 ? 3 : (u[0] & 0xf8) == 0xf0 && u[0] <= 0xf4 ? 4 : 0;
-    int ok = k > 0 && i + k <= n;
-    for (size_t c = 1; ok && c < k; c++) ok = (u[c] & 0xc0) == 0x80;
-    /* no overlong 3/4-byte forms, surrogates or code points past U+10FFFF */
-    if (ok && k == 3) ok = !(u[0] == 0xe0 && u[1] < 0xa0) && !(u[0] == 0xed && u[1] >= 0xa0);
-    if (ok && k == 4) ok = !(u[0] == 0xf0 && u[1] < 0x90) && !(u[0] == 0xf4 && u[1] >= 0x90);
-    if (!ok) return LAM_ERROR(ctx, LAM_EINVAL, "level name is not UTF-8 (byte %zu)", i);
-    i += k;
-  }
+  for (size_t i = 0, k; i < n; i += k)
+    if (!(k = (size_t)lam__utf8_len((const unsigned char *)name + i, n - i)))
+      return LAM_ERROR(ctx, LAM_EINVAL, "level name is not UTF-8 (byte %zu)", i);
   memcpy(dst, name, n + 1);
   return LAM_OK;
 }
@@ -1036,13 +1027,11 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
       nv, P, nf, m->F, d->kept, lam_domain_frames(d), d->tgrad, Kc_in, mode, d->tdiv, lev};
   lam__deform_out dout = {W, NULL, NULL, flags, B};
   LAM_TRY(st = lam__k_deform(ctx, &in, &dout, NULL));
-  int32_t nflip = 0, ndeg = 0, nkept = 0;
-#pragma omp parallel for reduction(+ : nflip, ndeg, nkept) num_threads(ctx->threads) \
-    if (nf > 20000)
+  int32_t nflip = 0, ndeg = 0, nkept = nf - d->info.dropped;
+#pragma omp parallel for reduction(+ : nflip, ndeg) num_threads(ctx->threads) if (nf > 20000)
   for (int32_t f = 0; f < nf; f++) {
     nflip += (flags[f] & LAM_LV_FLIPPED) != 0;
-    ndeg += (flags[f] & LAM_LV_DEGENERATE) != 0;
-    nkept += d->kept[f] != 0;
+    ndeg += (flags[f] & LAM_LV_DEGENERATE) != 0; /* kept triangles only */
   }
   cs->flipped += nflip;
   /* a base collapsed everywhere has no tangent planes to carry the detail */

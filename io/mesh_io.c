@@ -200,7 +200,6 @@ static int32_t fan_corner(const int32_t *F, int64_t j) {
  * plane of its Newell normal, which keeps a concave polygon's triangles
  * inside it. A polygon that is not simple in that projection
  * (self-intersecting, or non-planar enough to fold) keeps its fan. */
-
 static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
   if (k > 4096) return; /* ear clipping is quadratic: beyond, the fan */
   double n[3] = {0, 0, 0};

@@ -188,7 +188,7 @@ void lam_cli_common_init(lam_cli_common *c) {
  * name the file (operations on data already read); returns the exit code. */
 int lam_cli_fail_file(const char *cmd, const char *file, lam_ctx *ctx, int status) {
   const char *msg = lam_errmsg(ctx);
-  char f[1024];
+  char f[PATH_MAX];
   snprintf(f, sizeof f, "%s", file);
   lam__oneline(f);
   fprintf(stderr, "lamina %s: %s: %s\n", cmd, f, *msg ? msg : lam_strerror(status));

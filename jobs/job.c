@@ -1281,8 +1281,10 @@ static int load(vctx *v, json_t *root) {
   json_object_del(ident, "description");
   json_object_del(ident, "limits");
   char *canon = json_dumps(ident, JSON_SORT_KEYS | JSON_COMPACT);
-  json_decref(ident);
-  if (!canon) return verr(v, "(top level)", "out of memory");
+  if (!canon) {
+    json_decref(ident);
+    return verr(v, "(top level)", "out of memory");
+  }
   lam__sha256 h;
   lam__sha256_init(&h);
   lam__sha256_add(&h, canon, strlen(canon));
@@ -1292,15 +1294,12 @@ static int load(vctx *v, json_t *root) {
     lam__sha256_add(&h, j->tasks[t].input, strlen(j->tasks[t].input));
   }
   lam__sha256_hex(&h, j->hash);
-  /* what a task's result depends on: the job without the keys that change
-   * no result (description, limits, block_size) and without the input list
-   * (a task's own input joins in lam_job_task_hash) */
-  json_t *core = json_deep_copy(root);
-  if (!core) return verr(v, "(top level)", "out of memory");
-  static const char *const inert[] = {"description", "limits", "block_size", "inputs"};
-  for (size_t k = 0; k < sizeof inert / sizeof *inert; k++) json_object_del(core, inert[k]);
-  canon = json_dumps(core, JSON_SORT_KEYS | JSON_COMPACT);
-  json_decref(core);
+  /* what a task's result depends on: that text also without block_size
+   * and the input list (a task's own input joins in lam_job_task_hash) */
+  json_object_del(ident, "block_size");
+  json_object_del(ident, "inputs");
+  canon = json_dumps(ident, JSON_SORT_KEYS | JSON_COMPACT);
+  json_decref(ident);
   if (!canon) return verr(v, "(top level)", "out of memory");
   lam__sha256_init(&h);
   lam__sha256_add(&h, canon, strlen(canon));

@@ -6,6 +6,7 @@
  * kernels + one 3-column solve. Every output is written atomically; when a
  * task fails, every output file of that task is removed. */
 #include "job_priv.h"
+#include "engine/internal.h" /* lam__oneline */
 
 #include <errno.h>
 #include <math.h>
@@ -54,8 +55,7 @@ static int noted(run *r, int st) {
   if (st > 0 && !r->res->warning[0]) {
     snprintf(r->res->warning, sizeof r->res->warning, "%s: %s", r->what,
              lam_errmsg(r->w->ctx));
-    for (char *c = r->res->warning; *c; c++)
-      if (*c == '\n') *c = ' ';
+    lam__oneline(r->res->warning);
   }
   return st;
 }
@@ -335,8 +335,7 @@ static int finish(run *r, int st, const char *const *outs, int nouts, double t_s
       snprintf(res->error, sizeof res->error, "%s", m);
     else
       snprintf(res->error, sizeof res->error, "%s: %s", r->what, m);
-    for (char *c = res->error; *c; c++)
-      if (*c == '\n') *c = ' ';
+    lam__oneline(res->error);
     for (int k = 0; k < nouts; k++)
       unlink(outs[k]);
   }

@@ -232,8 +232,9 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
       return fail(err, len, "%s%s%s: bdy must be 0 or 1 (got %ld)", where, sep, kk, lv);
     o->bdy = (int)lv;
   } else if (!strcmp(key, "t") || !strcmp(key, "sigma")) {
-    if (!(num > 0) || !isfinite(num) || num > 1e4)
-      return fail(err, len, "%s%s%s: %s %g must be in (0, 1e4]", where, sep, kk, key, num);
+    if (!(num > 0) || !isfinite(num) || num > LAM_SMOOTH_T_MAX)
+      return fail(err, len, "%s%s%s: %s %g must be in (0, %g]", where, sep, kk, key, num,
+                  LAM_SMOOTH_T_MAX);
     if (key[0] == 't')
       o->t = num;
     else

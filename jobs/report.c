@@ -1,6 +1,7 @@
 /* report.c — the JSON-lines report, its summary table and `report merge`. */
 #include "run.h"
 
+#include "engine/internal.h" /* lam__utf8_len */
 #include "io/atomic.h"
 
 #include <errno.h>
@@ -68,22 +69,12 @@ json_t *lam_json_path(const char *path) {
   char *e = malloc(4 * n + 1);
   if (!e) return NULL;
   size_t o = 0;
-  for (size_t k = 0; k < n; k++) {
-    unsigned char c = (unsigned char)path[k];
-    if (c < 0x80) {
-      e[o++] = (char)c;
-    } else { /* a valid multi-byte sequence is kept, a stray byte escaped */
-      int len = c >= 0xF0 && c < 0xF8 ? 4 : c >= 0xE0 ? 3 : c >= 0xC2 && c < 0xE0 ? 2 : 0;
-      int ok = len > 0 && k + (size_t)len <= n;
-      for (int q = 1; ok && q < len; q++) ok = ((unsigned char)path[k + q] & 0xC0) == 0x80;
-      json_t *seq = ok ? json_stringn(path + k, (size_t)len) : NULL; /* jansson's UTF-8 rules */
-      ok = seq != NULL;
-      json_decref(seq);
-      if (ok) {
-        memcpy(e + o, path + k, (size_t)len), o += (size_t)len, k += (size_t)len - 1;
-      } else {
-        o += (size_t)snprintf(e + o, 5, "\\x%02X", c);
-      }
+  for (size_t k = 0; k < n;) { /* valid sequences kept, a stray byte escaped */
+    size_t len = (size_t)lam__utf8_len((const unsigned char *)path + k, n - k);
+    if (len) {
+      memcpy(e + o, path + k, len), o += len, k += len;
+    } else {
+      o += (size_t)snprintf(e + o, 5, "\\x%02X", (unsigned char)path[k++]);
     }
   }
   e[o] = 0;

@@ -356,12 +356,19 @@ static void same_as_uncached(lam_ctx *ctx, lam_stack *s, const double *Kc, int32
   free(U);
 }
 
+/* A bumpy sphere of the given level decomposed by `passes` implicit steps. */
+static lam_stack *bumpy_stack(lam_ctx *ctx, int level, int passes) {
+  lam_mesh *d;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, level, 0.15), LAM_OK);
+  lam_stack *s = NULL;
+  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, passes, 1.0));
+  lam_mesh_free(d);
+  return s;
+}
+
 static void test_polar_cache(void **state) {
   lam_ctx *ctx = ctx_of(state);
-  lam_mesh *d;
-  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 3, 0.15), LAM_OK);
-  lam_stack *s = NULL;
-  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 3, 1.0));
+  lam_stack *s = bumpy_stack(ctx, 3, 3);
   assert_int_equal(s->nlev, 3);
   size_t nf = (size_t)s->base->nf;
   double *K1 = malloc(sizeof(double) * 9 * nf), *K2 = malloc(sizeof(double) * 9 * nf);
@@ -410,7 +417,6 @@ static void test_polar_cache(void **state) {
   assert_true(e <= 1e-12);
   free(K1); free(K2); free(mask); free(ones);
   lam_stack_free(s);
-  lam_mesh_free(d);
 }
 
 /* A weighted last level's first rebuild takes its weighted transforms
@@ -420,10 +426,7 @@ static void test_polar_cache(void **state) {
  * base. */
 static void test_rebuild_first_weighted(void **state) {
   lam_ctx *ctx = ctx_of(state);
-  lam_mesh *d;
-  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 3, 0.15), LAM_OK);
-  lam_stack *s = NULL;
-  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 3, 1.0));
+  lam_stack *s = bumpy_stack(ctx, 3, 3);
   size_t nv = (size_t)s->base->nv;
   double *P = malloc(sizeof(double) * 3 * nv), *X[3];
   for (size_t v = 0; v < nv; v++) {
@@ -459,17 +462,13 @@ static void test_rebuild_first_weighted(void **state) {
   for (int k = 0; k < 3; k++) free(X[k]);
   free(P);
   lam_stack_free(s);
-  lam_mesh_free(d);
 }
 
 /* A deformed base collapsed to a point has no surface to carry detail:
  * refused, where one collapsed triangle among others is not. */
 static void test_collapsed_base(void **state) {
   lam_ctx *ctx = ctx_of(state);
-  lam_mesh *d;
-  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &d, 2, 0.15), LAM_OK);
-  lam_stack *s = NULL;
-  su_ok(ctx, lam_decompose_implicit(ctx, &s, d, 2, 1.0));
+  lam_stack *s = bumpy_stack(ctx, 2, 2);
   size_t nv = (size_t)s->base->nv;
   double *P = calloc(3 * nv, sizeof(double)), *X = malloc(sizeof(double) * 3 * nv);
   lam_compose_opts o = {NULL, P, LAM_DEFORM_AREA, NULL};
@@ -482,7 +481,6 @@ static void test_collapsed_base(void **state) {
   free(P);
   free(X);
   lam_stack_free(s);
-  lam_mesh_free(d);
 }
 
 static void test_extract_sphere(void **state) {
