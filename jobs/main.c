@@ -3,9 +3,11 @@
 #include "run.h"
 #include "engine/internal.h" /* lam__oneline */
 
+#include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 static const char lam_usage[] =
     "usage: lamina <command> [options]\n"
@@ -45,7 +47,17 @@ static void lam__on_signal(int sig) {
   raise(sig);
 }
 
+/* A standard stream started closed (`>&-`, a daemon's exec) would hand its
+ * number to the next file opened: the report, or the run's signal pipe,
+ * which then takes progress lines for signals. Each closed one becomes
+ * /dev/null first. */
+static void lam__std_fds(void) {
+  for (int fd = 0; fd <= 2; fd++) /* in order: open() takes the lowest free number */
+    if (fcntl(fd, F_GETFD) < 0 && open("/dev/null", fd ? O_WRONLY : O_RDONLY) < 0) break;
+}
+
 int main(int argc, char **argv) {
+  lam__std_fds();
   lam_h5_skip_exit_cleanup();
   /* `run` handles its signals itself (jobs/RUNNING.md: finish, report, 75) */
   if (argc < 2 || strcmp(argv[1], "run")) {

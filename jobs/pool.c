@@ -184,6 +184,7 @@ typedef struct lam__cjob { /* a computed task waiting for its commit */
   lam_task_result r;
   lam_run_extra x;
   lam__atomic_batch *b; /* NULL: committed as written */
+  json_t *reads;        /* the task's inputs as they were before it read them */
 } lam__cjob;
 
 typedef struct lam__committer {
@@ -225,11 +226,12 @@ static int lam__commit_task(lam__committer *c, lam__cjob *q) {
   q->x.sync_ms = q->b ? lam_cli_now_ms() - t0 : 0;
   q->x.finished = lam__unix_now();
   json_t *line = lam_report_line(j, q->t, r, &q->x);
-  if (line && r->status >= 0 && lam_resume_record(j, q->t, line, err, sizeof err) != 0)
+  if (line && r->status >= 0 && lam_resume_record(j, q->t, line, q->reads, err, sizeof err) != 0)
     fprintf(stderr, "lamina run: task %lld: %s (it will be recomputed next run)\n",
             (long long)q->t, err);
   char *text = line ? json_dumps(line, JSON_COMPACT) : NULL;
   json_decref(line);
+  json_decref(q->reads);
   int sent = lam__csend(c, q->k, LAM__MSG_RESULT, text);
   free(text);
   return sent;
@@ -323,6 +325,9 @@ static void lam__worker_main(const lam_job *j, const int64_t *todo, int slot,
     /* the prepare phase commits at once: the tasks read its outputs */
     q->b = threaded && q->t >= 0 ? lam__atomic_batch_new() : NULL;
     lam__atomic_defer(lam_job_worker_ctx(w), q->b);
+    /* taken before the task reads them: an input replaced while the task
+     * runs then fails the next run's check, and the task is recomputed */
+    q->reads = lam_resume_reads(j, q->t);
     lam__hwm_reset();
     double t0 = lam_cli_now_ms();
     if (q->t < 0)

@@ -126,7 +126,7 @@ static void lam__add_read(void *arg, const char *path) {
                                        "mtime", ns));
 }
 
-static json_t *lam__reads(const lam_job *j, int64_t t) {
+json_t *lam_resume_reads(const lam_job *j, int64_t t) {
   lam__rd r = {json_array(), NULL, t >= 0 ? lam_job_prepare_outputs(j, &r.prep) : 0};
   if (!r.arr) return NULL;
   lam_job_task_reads(j, t, lam__add_read, &r);
@@ -180,7 +180,7 @@ int lam_resume_check(const lam_job *j, int64_t t, json_t **line) {
     snprintf(hex, sizeof hex, "%016" PRIx64, s);
     if (strcmp(hex, sum) != 0) goto done;
   }
-  json_t *now = lam__reads(j, t); /* the inputs as they are now */
+  json_t *now = lam_resume_reads(j, t); /* the inputs as they are now */
   ok = now && json_equal(now, json_object_get(rec, "reads"));
   json_decref(now);
   if (!ok) goto done;
@@ -198,7 +198,8 @@ done:
   return ok;
 }
 
-int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err, size_t errlen) {
+int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, json_t *reads, char *err,
+                      size_t errlen) {
   const char *const *outs;
   int nout = lam__outputs(j, t, &outs);
   char *path = lam_resume_path(j, t);
@@ -206,7 +207,7 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
   char *text = NULL;
   lam_ctx *ctx = NULL;
   int rc = -1;
-  if (!path || !rec || !arr) {
+  if (!path || !rec || !arr || !reads) {
     snprintf(err, errlen, "out of memory writing a resume record");
     goto done;
   }
@@ -229,7 +230,7 @@ int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err
   json_object_set_new(rec, "task_hash", json_string(th));
   json_object_set_new(rec, "task", json_integer(t));
   json_object_set(rec, "outputs", arr);
-  json_object_set_new(rec, "reads", lam__reads(j, t));
+  json_object_set(rec, "reads", reads);
   json_object_set_new(rec, "line", json_deep_copy(line));
   text = json_dumps(rec, JSON_COMPACT);
   char *slash = strrchr(path, '/');

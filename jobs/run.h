@@ -66,10 +66,16 @@ char *lam_resume_path(const lam_job *j, int64_t t);
  * report line in *line (caller json_decref's; NULL allowed) when all hold,
  * 0 otherwise (recompute). */
 int lam_resume_check(const lam_job *j, int64_t t, json_t **line);
+/* The files task t reads (t < 0: the prepare phase), each with its size and
+ * modification time now, as the record keeps them; NULL when out of
+ * memory. Taken before the task runs. */
+json_t *lam_resume_reads(const lam_job *j, int64_t t);
 /* Writes the record of task t after its outputs: the job hash, the size and
- * checksum of every output, and the report line. Atomic (temporary file,
- * fsync, rename). Returns 0, or -1 with a message in err. */
-int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, char *err, size_t errlen);
+ * checksum of every output, the report line and reads (from
+ * lam_resume_reads before the task ran; NULL fails). Atomic (temporary
+ * file, fsync, rename). Returns 0, or -1 with a message in err. */
+int lam_resume_record(const lam_job *j, int64_t t, const json_t *line, json_t *reads, char *err,
+                      size_t errlen);
 /* Removes the temporary files that writers of task t's outputs killed
  * before renaming them left behind (those whose process is gone). */
 void lam_resume_clean_temps(const lam_job *j, int64_t t);

@@ -197,6 +197,12 @@ grep_in "escaped name in the report" latin_out/report.jsonl 'caf\\\\xE9.off'
 check "resume a non-UTF-8 name" 0 "$LAMINA" run latin.json --json
 grep_in "non-UTF-8 task skipped" "$T/out" '"skipped":1'
 
+# Started with the standard streams closed: the report and the signal pipe
+# must not take their numbers (progress lines became "signals", exit 75).
+"$LAMINA" run latin.json --force --progress-seconds 0.01 <&- >&- 2>&-
+ok "closed standard streams: exit 0" [ $? = 0 ]
+ok "closed standard streams: a clean report" [ "$(grep -vc '^{' latin_out/report.jsonl)" = 0 ]
+
 # A Slurm array index runs its block (block_size 2: index 3 = tasks 6, 7).
 SLURM_ARRAY_TASK_ID=3 SLURM_ARRAY_TASK_MIN=3 check "slurm array index" 0 "$LAMINA" run job.json --force --quiet
 ok "array report has its block" [ "$(lines res/report.array-3.jsonl)" = 2 ]

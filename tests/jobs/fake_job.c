@@ -5,7 +5,9 @@
  *    "fail": [t...], "crash": [t...], "big": [t...] (predicts 1e6 MB),
  *    "sleep_ms": S, "slow": [t...] (only these sleep; default all; S < 0:
  *    lam_job_worker_new fails),
- *    "prepare": 1 (2: the prepare phase fails), "log": FILE (per task run: "S t PID OMP POCL
+ *    "prepare": 1 (2: the prepare phase fails), "reads": 1 (task t reads its input
+ *    DIR/in/<t>.off, which must exist), "edit": [t...] (those tasks append to their input while
+ *    they run, as a user replacing it mid-run would), "log": FILE (per task run: "S t PID OMP POCL
  * THREADS NS" at its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time), "limits":
  * {"threads": T, "workers": W, "memory_mb": M}} Task t writes DIR/t<t>.txt; with "prepare",
  * DIR/prepared.txt first (the tasks fail without it). */
@@ -29,8 +31,8 @@ struct lam_job {
   char *path, *outdir, *log, hash[17];
   int64_t n, block;
   double mem;
-  json_t *fail, *crash, *big, *slow;
-  int sleep_ms, prepare;
+  json_t *fail, *crash, *big, *slow, *edit;
+  int sleep_ms, prepare, reads;
   lam_job_limits lim;
   char **inputs, **outputs; /* per task */
   char *prep_out;
@@ -63,10 +65,11 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   double mem = 10;
   int sleep_ms = 0, prepare = 0;
   json_t *lim = NULL;
-  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o}", "tasks", &n,
-                     "output", &outdir, "block", &block, "mem_mb", &mem, "fail", &j->fail, "crash",
-                     &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow", &j->slow, "prepare",
-                     &prepare, "log", &log, "limits", &lim) ||
+  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o,s?i,s?o}",
+                     "tasks", &n, "output", &outdir, "block", &block, "mem_mb", &mem, "fail",
+                     &j->fail, "crash", &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow",
+                     &j->slow, "prepare", &prepare, "log", &log, "limits", &lim, "reads", &j->reads,
+                     "edit", &j->edit) ||
       n < 0) {
     snprintf(err, errlen, "%s: %s", path, n < 0 ? "tasks: negative" : je.text);
     json_decref(root);
@@ -77,6 +80,7 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
     json_unpack(lim, "{s?i,s?i,s?F}", "threads", &j->lim.threads, "workers", &j->lim.workers,
                 "memory_mb", &j->lim.memory_mb);
   json_incref(j->fail), json_incref(j->crash), json_incref(j->big), json_incref(j->slow);
+  json_incref(j->edit);
   char dir[PATH_MAX], full[PATH_MAX + 64];
   snprintf(dir, sizeof dir, "%s", path);
   char *slash = strrchr(dir, '/');
@@ -120,6 +124,7 @@ void lam_job_free(lam_job *j) {
     free(j->inputs[t]), free(j->outputs[t]);
   free(j->inputs), free(j->outputs), free(j->prep_out);
   json_decref(j->fail), json_decref(j->crash), json_decref(j->big), json_decref(j->slow);
+  json_decref(j->edit);
   free(j->path), free(j->outdir), free(j->log);
   free(j);
 }
@@ -153,7 +158,7 @@ void lam_job_task_hash(const lam_job *j, int64_t t, char out[65]) {
   snprintf(out, 65, "%.48s%016llx", lam_job_hash(j), (unsigned long long)t);
 }
 void lam_job_task_reads(const lam_job *j, int64_t t, void (*fn)(void *, const char *), void *arg) {
-  (void)j, (void)t, (void)fn, (void)arg; /* builtin-like inputs: no files */
+  if (j->reads) fn(arg, j->inputs[t]); /* else builtin-like inputs: no files */
 }
 double lam_job_task_mem_mb(const lam_job *j, int64_t t) {
   return in_list(j->big, t) ? 1e6 : j->mem;
@@ -241,6 +246,10 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
     nanosleep(&ts, NULL);
   }
   if (in_list(j->crash, t)) abort();
+  if (in_list(j->edit, t)) {
+    FILE *f = fopen(j->inputs[t], "a");
+    if (f) fputs("edited while its task ran\n", f), fclose(f);
+  }
   if (in_list(j->fail, t)) {
     snprintf(res->error, sizeof res->error, "%s: line 3: corrupt face", j->inputs[t]);
     return res->status = LAM_EFORMAT;

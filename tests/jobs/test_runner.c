@@ -474,6 +474,50 @@ static void test_resume_after_kill(void **state) {
   fx_rmdir(d);
 }
 
+/* An input replaced while its task runs: the record keeps the input as it
+ * was before the task read it, so the next run sees the change and
+ * recomputes that task (it used to keep the stale output for good); an
+ * input edited between runs is recomputed too, the others are skipped. */
+static void test_resume_input_edited(void **state) {
+  (void)state;
+  setup_env();
+  const char *d = fx_tmpdir();
+  char in[1024], p[1024], log[1024];
+  PATHF(in, sizeof in, "%s/in", d);
+  assert_int_equal(mkdir(in, 0777), 0);
+  for (int t = 0; t < 4; t++) {
+    PATHF(p, sizeof p, "%s/%d.off", in, t);
+    FILE *f = fopen(p, "w");
+    fprintf(f, "input %d\n", t);
+    fclose(f);
+  }
+  PATHF(log, sizeof log, "%s/log.txt", d);
+  char *job = job_file(d, "job.json", "{\"tasks\": 4, \"reads\": 1, \"edit\": [2], \"log\": \"log.txt\"}");
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
+  /* the job edits nothing now: what follows sees only the one mid-run edit */
+  job = job_file(d, "job.json", "{\"tasks\": 4, \"reads\": 1, \"log\": \"log.txt\"}");
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0); /* new hash: all 4 */
+  remove(log);
+  PATHF(p, sizeof p, "%s/1.off", in);
+  FILE *f = fopen(p, "a");
+  fputs("edited between runs\n", f);
+  fclose(f);
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
+  int counts[4] = {0};
+  assert_int_equal(log_starts(log, counts, 4, NULL, NULL), 1);
+  assert_int_equal(counts[1], 1);
+
+  /* the mid-run edit, with the job unchanged between the two runs */
+  job = job_file(d, "job.json", "{\"tasks\": 4, \"reads\": 1, \"edit\": [2], \"log\": \"log.txt\"}");
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
+  remove(log);
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
+  memset(counts, 0, sizeof counts);
+  assert_int_equal(log_starts(log, counts, 4, NULL, NULL), 1);
+  assert_int_equal(counts[2], 1); /* edited while it ran: recomputed */
+  fx_rmdir(d);
+}
+
 /* The commit thread (outputs synced and renamed beside the next task) and
  * LAMINA_COMMIT_THREAD=0 (each output synced and renamed as it is written)
  * give the same outputs, records and report lines (but for the times). */
@@ -759,6 +803,7 @@ int main(void) {
       cmocka_unit_test(test_fail_and_crash),
       cmocka_unit_test(test_threads_split),
       cmocka_unit_test(test_resume_after_kill),
+      cmocka_unit_test(test_resume_input_edited),
       cmocka_unit_test(test_commit_thread_same),
       cmocka_unit_test(test_sigterm),
       cmocka_unit_test(test_memory_budget),
