@@ -359,8 +359,11 @@ int lam_domain_new(lam_ctx *ctx, lam_domain **out, const lam_mesh *m,
       n += snprintf(msg + n, sizeof msg - n, "%s%d of %d triangles clamped (|cot| > %g)",
                     n ? ", " : "", (int)clamped, (int)m->nf, o.cot_max);
     if (d->islands && n < (int)sizeof msg)
-      snprintf(msg + n, sizeof msg - n, "%s%d tiny components (%d vertices) pinned whole",
-               n ? ", " : "", (int)d->islands, (int)d->island_vertices);
+      /* "tiny" alone misled: a whole mesh far from the origin is one too */
+      snprintf(msg + n, sizeof msg - n, "%s%d component%s (%d vertices) pinned whole, too small "
+               "for double precision at their distance from the origin (translate the mesh "
+               "near the origin if they are more than specks)",
+               n ? ", " : "", (int)d->islands, d->islands > 1 ? "s" : "", (int)d->island_vertices);
     st = LAM_ERROR(ctx, LAM_WDEGENERATE, "%s", msg);
   }
   *out = d;

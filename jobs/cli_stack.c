@@ -570,7 +570,7 @@ int lam_cmd_level(int argc, char **argv) {
                                    "x0,y0,z0,x1,y1,z1 with x0<=x1, ...)", a, argv[i]);
       reg.falloff = falloff;
     } else if (!strcmp(a, "--f32") || !strcmp(a, "--f64")) {
-      precision = a[2] == '3' ? 32 : 64;
+      precision = !strcmp(a, "--f32") ? 32 : 64;
     } else if (a[0] == '-' && !(op && a[1] >= '0' && a[1] <= '9')) {
       return lam_cli_usage_error(cmd, "unknown option '%s'", a);
     } else if (!path) {

@@ -184,6 +184,8 @@ check "edit a float32 stack" 0 "$LAMINA" level "$T/f32.h5" rename 0 renamed $D
 ok_if "an edit keeps float32 ($n32 float32 datasets)" "$([ "$n32" -gt 0 ] && [ "$(f32s "$T/f32.h5")" = "$n32" ] && echo 1)"
 check "edit it to float64" 0 "$LAMINA" level "$T/f32.h5" rename 0 again --f64 $D
 ok_if "--f64 stores float64" "$([ "$(f32s "$T/f32.h5")" = 0 ] && echo 1)"
+check "edit it back to float32" 0 "$LAMINA" level "$T/f32.h5" rename 0 back --f32 $D
+ok_if "--f32 stores float32" "$([ "$(f32s "$T/f32.h5")" = "$n32" ] && echo 1)"
 mkfifo "$T/fifo.h5"
 check "stack path is a FIFO" 2 timeout 20 "$LAMINA" info "$T/fifo.h5"
 cp "$T/s.h5" "$T/hdr.h5"

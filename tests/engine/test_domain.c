@@ -385,7 +385,7 @@ static void test_pins_islands(void **state) {
   assert_int_equal(lam_mesh_concat(ctx, &m, t2, small), LAM_OK);
   lam_domain *d = NULL;
   assert_int_equal(lam_domain_new(ctx, &d, m, NULL), LAM_WDEGENERATE);
-  assert_non_null(strstr(lam_errmsg(ctx), "1 tiny components (42 vertices)"));
+  assert_non_null(strstr(lam_errmsg(ctx), "1 component (42 vertices) pinned whole, too small"));
   lam_domain_info info;
   lam_domain_get_info(d, &info);
   assert_int_equal(info.components, 3);
