@@ -253,9 +253,10 @@ static int lam__cmd_run(int argc, char **argv) {
       todo[ntodo++] = t;
   }
   int prepare = ntodo > 0 && prep_stale;
+  int64_t nshard = hi - lo;
   long W = a.workers > 0     ? a.workers
            : lim.workers > 0 ? lim.workers
-                             : (ntodo < T ? (long)ntodo : T);
+                             : (nshard < T ? (long)nshard : T);
   if (W > T) {
     if (a.progress != LAM_PROGRESS_QUIET)
       fprintf(stderr, "lamina run: note: %ld workers asked, %d threads: %d workers of 1 thread\n",
@@ -263,7 +264,11 @@ static int lam__cmd_run(int argc, char **argv) {
     W = T; /* never oversubscribe */
   }
   if (W < 1) W = 1;
+  /* threads per worker from the shard's task count, not from what is left
+   * of it: a task recomputed on resume runs on as many threads as in the
+   * first run, hence to the same bytes (the solve's sums follow them) */
   int per = T / (int)W;
+  if (ntodo > 0 && W > ntodo) W = (long)ntodo;
 
   if (a.dry) {
     printf("job %s (hash %s): %lld tasks in %lld blocks of %lld; outputs under %s\n",

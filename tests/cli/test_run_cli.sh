@@ -197,6 +197,19 @@ grep_in "escaped name in the report" latin_out/report.jsonl 'caf\\\\xE9.off'
 check "resume a non-UTF-8 name" 0 "$LAMINA" run latin.json --json
 grep_in "non-UTF-8 task skipped" "$T/out" '"skipped":1'
 
+# A task recomputed on resume gets its first run's bytes: the threads per
+# worker follow the shard's task count, not the tasks left (a solve's sums
+# depend on its threads; 40 962 vertices is past the parallel solve's size).
+cat >thr.json <<'EOF'
+{"inputs": ["builtin:sphere:6@twist=10", "builtin:sphere:6@twist=20"], "steps": [{"kind": "rebuild"}],
+ "output": {"dir": "thr", "pattern": "{stem}.ply"}}
+EOF
+check "run on 2 x 1 threads" 0 "$LAMINA" run thr.json --threads 2 --quiet
+cp thr/sphere_6_twist_20.ply thr_first.ply && rm thr/sphere_6_twist_20.ply
+check "resume the one task left" 0 "$LAMINA" run thr.json --threads 2 --json
+grep_in "one task recomputed" "$T/out" '"skipped":1'
+ok "recomputed to the same bytes" cmp -s thr_first.ply thr/sphere_6_twist_20.ply
+
 # Started with the standard streams closed: the report and the signal pipe
 # must not take their numbers (progress lines became "signals", exit 75).
 "$LAMINA" run latin.json --force --progress-seconds 0.01 <&- >&- 2>&-
