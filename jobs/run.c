@@ -230,6 +230,9 @@ static int lam__cmd_run(int argc, char **argv) {
   int T = a.threads > 0     ? (int)a.threads
           : lim.threads > 0 ? (lim.threads < granted ? lim.threads : granted)
                             : granted;
+  if (a.threads > granted && a.progress != LAM_PROGRESS_QUIET)
+    fprintf(stderr, "lamina run: note: --threads %ld is more than the %d CPUs granted: the "
+            "threads will share them\n", a.threads, granted);
   double budget = a.memory_mb > 0 ? a.memory_mb : lim.memory_mb > 0 ? lim.memory_mb : 0;
 
   /* Resume: finished tasks keep their report line. */

@@ -45,6 +45,8 @@ grep_in "validate counts blocks" "$T/out" "8 tasks, 4 blocks of 2"
 check "dry run" 0 "$LAMINA" run job.json --dry-run --threads 2
 grep_in "dry run shows the pool" "$T/out" "2 workers x 1 threads"
 ok "dry run wrote nothing" test ! -e res
+check "dry run, more threads than CPUs" 0 "$LAMINA" run job.json --dry-run --threads 4096
+grep_in "more threads than CPUs are named" "$T/err" "more than the"
 
 # A full run: 2 failures, 6 ok; the failures don't stop the others.
 check "run: some tasks fail" 4 "$LAMINA" run job.json --workers 2 --threads 2
