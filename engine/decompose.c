@@ -15,8 +15,10 @@
  * moves, and so do the triangles just outside it): outside them the level
  * is the identity, so the weights leave the round trip exact, and the level
  * is stored sparse (only triangles with max|K - I| > 1e-13). Triangles
- * degenerate on an intermediate surface get K = I (counted,
- * LAM_WDEGENERATE): the round trip is exact up to them.
+ * degenerate on the smoother surface of a level get K = I (counted,
+ * LAM_WDEGENERATE): the round trip is exact up to them. Those degenerate
+ * only on the finer one (a collinear triangle of the input) are encoded
+ * and reproduced.
  */
 #include "smooth_priv.h"
 #include "stack_ops.h"
@@ -168,7 +170,7 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m, const lam_de
   st = wst;
   if (ndeg_total)
     st = LAM_ERROR(ctx, LAM_WDEGENERATE,
-                   "%d triangle transforms set to the identity (degenerate on an intermediate "
+                   "%d triangle transforms set to the identity (degenerate on a smoothed "
                    "surface; the round trip is exact up to them)%s%s",
                    (int)ndeg_total, smooth_warn ? "; " : "", smooth_msg);
   else if (smooth_warn)

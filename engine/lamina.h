@@ -525,8 +525,9 @@ int lam_stack_insert_identity(lam_ctx *ctx, lam_stack *s, int j, const char *nam
 /* Inserts at position j the level mapping surface A to surface B (both
  * #V by 3, the base's connectivity), expressed in the base's frames
  * (K = Q0^T E_B E_A^-1 Q0) with pin offsets recorded per DESIGN §3.
- * Triangles degenerate in A or B get K = I (counted in the message,
- * LAM_WDEGENERATE). */
+ * Triangles degenerate in A get K = I (counted in the message,
+ * LAM_WDEGENERATE); one degenerate only in B (a detail that collapses it)
+ * is encoded exactly: its K is singular, with A's normal in place of B's. */
 int lam_stack_insert_encoded(lam_ctx *ctx, lam_stack *s, int j, const char *name,
                              const double *A, const double *B);
 int lam_stack_remove(lam_ctx *ctx, lam_stack *s, int j);
@@ -951,15 +952,16 @@ int lam_metric_fit_residual(lam_ctx *ctx, const lam_domain *d, const double *W,
 
 /* The target field of the whole detail on a deformed base (DESIGN §3, §5):
  * K = Q0^T E_detail E_base^-1 Q0 per triangle (encoded on the domain's
- * frames; triangles degenerate in the detail get K = I), then W as §5 builds
+ * frames; a triangle degenerate in the base gets K = I, one collapsed only
+ * in the detail keeps its edges, lam_stack_insert_encoded), then W as §5 builds
  * it from the deformed base P' (#V by 3; NULL = the undeformed base) in
  * deform mode `mode`. It equals the field lam_stack_compose solves for when
  * every level of a decomposition of `detail` takes part with weight 1 and
  * no mask (the product of the levels' K telescopes), so
  * lam_metric_fit_residual(W, X) is the Poisson fit residual of that
  * rebuild, and measures any other result X (a displacement baseline)
- * against the same field. W #F by 9. *ndegenerate (nullable): detail
- * triangles given K = I. LAM_OK, LAM_EINVAL, LAM_ENONFINITE, LAM_ENOMEM,
+ * against the same field. W #F by 9. *ndegenerate (nullable): triangles
+ * given K = I. LAM_OK, LAM_EINVAL, LAM_ENONFINITE, LAM_ENOMEM,
  * LAM_ECL. */
 int lam_detail_field(lam_ctx *ctx, const lam_domain *d, const double *detail,
                      const double *P, lam_deform_mode mode, double *W,

@@ -389,28 +389,41 @@ int lam_stack_insert_identity(lam_ctx *ctx, lam_stack *s, int j, const char *nam
 }
 
 /* The encoded level A -> B (dense), not yet inserted; *ndeg counts the
- * triangles degenerate in A or B (K = I there). */
+ * triangles degenerate in A (K = I there). A B (named bname in messages)
+ * of zero area everywhere else is refused: a curve or a point is no detail
+ * (a wrong file, most likely), where a few collapsed triangles are
+ * encoded. */
 static int encode_level(lam_ctx *ctx, const lam_stack *s, const double *A, const double *B,
-                        lam__level *l, int32_t *ndeg) {
+                        const char *bname, lam__level *l, int32_t *ndeg) {
   int st = LAM_OK;
   const lam_mesh *m = s->base;
   size_t nf = (size_t)m->nf;
   *ndeg = 0;
   for (size_t i = 0; i < 3 * (size_t)m->nv; i++)
     if (!isfinite(A[i]) || !isfinite(B[i]))
-      return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the %s surface is not finite", i / 3,
-                       isfinite(A[i]) ? "target" : "source");
+      return LAM_ERROR(ctx, LAM_ENONFINITE, "vertex %zu of the %s is not finite", i / 3,
+                       isfinite(A[i]) ? bname : "source surface");
   level_defaults(l);
   l->nstored = (int64_t)nf;
   l->K = lam__alloc(ctx, nf, 9 * sizeof(double), "level transforms");
   l->pin_offset = lam__alloc(ctx, (size_t)s->npins, 3 * sizeof(double), "pin offsets");
-  if (!l->K || !l->pin_offset) {
+  uint8_t *fl = lam__alloc(ctx, nf, 1, "encode flags");
+  if (!l->K || !l->pin_offset || !fl) {
+    free(fl);
     st = LAM_ENOMEM;
     goto cleanup;
   }
   const double *Q0 = lam_domain_frames(s->domain);
-  LAM_TRY(st = lam__k_encode(ctx, m->nv, A, B, m->nf, m->F, Q0, s->dopts.degenerate_eps, l->K, NULL,
-                             ndeg));
+  st = lam__k_encode(ctx, m->nv, A, B, m->nf, m->F, Q0, s->dopts.degenerate_eps, l->K, fl, ndeg);
+  size_t ncol = 0;
+  for (size_t f = 0; f < nf; f++) ncol += (fl[f] & LAM_LV_COLLAPSED) != 0;
+  free(fl);
+  if (st < 0) goto cleanup;
+  if (ncol > 0 && ncol == nf - (size_t)*ndeg) {
+    st = LAM_ERROR(ctx, LAM_EEMPTY, "the %s has zero area everywhere (%zu triangles): nothing to "
+                   "encode", bname, ncol);
+    goto cleanup;
+  }
   for (int32_t k = 0; k < s->npins; k++) {
     size_t p = (size_t)s->pins[k];
     double dp[3] = {B[3 * p] - A[3 * p], B[3 * p + 1] - A[3 * p + 1], B[3 * p + 2] - A[3 * p + 2]};
@@ -424,13 +437,13 @@ cleanup:
 
 /* Inserts the level A -> B at j; *ndeg as in encode_level (no warning set). */
 static int insert_encoded(lam_ctx *ctx, lam_stack *s, int j, const char *name, const double *A,
-                          const double *B, int32_t *ndeg) {
+                          const double *B, const char *bname, int32_t *ndeg) {
   if (!s) return LAM_ERROR(ctx, LAM_EINVAL, "stack is NULL");
   if (!A || !B) return LAM_ERROR(ctx, LAM_EINVAL, "encoded level needs two surfaces");
   if (j < 0 || j > s->nlev)
     return LAM_ERROR(ctx, LAM_EINVAL, "insert position %d out of range [0, %d]", j, s->nlev);
   lam__level l;
-  int st = encode_level(ctx, s, A, B, &l, ndeg);
+  int st = encode_level(ctx, s, A, B, bname, &l, ndeg);
   if (st < 0) return st;
   if ((st = copy_name(ctx, l.name, name ? name : "encoded")) < 0 ||
       (st = insert_slot(ctx, s, j)) < 0) {
@@ -444,11 +457,11 @@ static int insert_encoded(lam_ctx *ctx, lam_stack *s, int j, const char *name, c
 int lam_stack_insert_encoded(lam_ctx *ctx, lam_stack *s, int j, const char *name, const double *A,
                              const double *B) {
   int32_t ndeg = 0;
-  int st = insert_encoded(ctx, s, j, name, A, B, &ndeg);
+  int st = insert_encoded(ctx, s, j, name, A, B, "target surface", &ndeg);
   if (st < 0) return st;
   if (ndeg)
     return LAM_ERROR(ctx, LAM_WDEGENERATE,
-                     "%d of %d triangles are degenerate in one of the two surfaces: their "
+                     "%d of %d triangles are degenerate in the source surface: their "
                      "transform is the identity",
                      (int)ndeg, (int)s->base->nf);
   return LAM_OK;
@@ -1332,24 +1345,22 @@ int lam_encode_base_first(lam_ctx *ctx, lam_stack **out, const lam_mesh *base,
     return LAM_ERROR(ctx, wst, "the base: %s", m);
   }
   int32_t ndeg = 0;
-  int st = insert_encoded(ctx, s, 0, "base-first", base->V, detail->V, &ndeg);
-  if (st >= 0 && ndeg == base->nf)
-    st = LAM_ERROR(ctx, LAM_EEMPTY, "the detail: all %d triangles are degenerate where the base's "
-                   "are not: nothing to encode", (int)ndeg);
+  /* ndeg counts the base's degenerate triangles, which its domain dropped
+   * (the warning wst says so); collapsed detail triangles are encoded */
+  int st = insert_encoded(ctx, s, 0, "base-first", base->V, detail->V, "detail", &ndeg);
   if (st < 0) {
     lam_stack_free(s);
     return st;
   }
   *out = s;
-  if (ndeg)
+  if (ndeg && wst == LAM_OK)
     return LAM_ERROR(ctx, LAM_WDEGENERATE,
-                     "%d of %d triangles are degenerate in the base or the detail: their "
-                     "transform is the identity (the round trip is exact up to them)",
-                     (int)ndeg, (int)base->nf);
+                     "%d of %d triangles are degenerate in the base: their transform is the "
+                     "identity", (int)ndeg, (int)base->nf);
   return wst;
 }
 
 int lam__stack_insert_encoded_count(lam_ctx *ctx, lam_stack *s, int j, const char *name,
                                     const double *A, const double *B, int32_t *ndeg) {
-  return insert_encoded(ctx, s, j, name, A, B, ndeg);
+  return insert_encoded(ctx, s, j, name, A, B, "finer surface", ndeg);
 }

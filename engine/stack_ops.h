@@ -8,7 +8,7 @@
 #include "stack_priv.h"
 
 /* lam_stack_insert_encoded without the per-level warning: *ndeg receives
- * the number of triangles degenerate in A or B (their K is I), so a caller
+ * the number of triangles degenerate in A (their K is I), so a caller
  * inserting several levels reports one summary. */
 int lam__stack_insert_encoded_count(lam_ctx *ctx, lam_stack *s, int j, const char *name,
                                     const double *A, const double *B, int32_t *ndeg);

@@ -13,9 +13,9 @@
 
 #define NARGS(a) ((int)(sizeof(a) / sizeof((a)[0])))
 
-static int32_t count_flags(const uint8_t *flags, size_t n) {
+static int32_t count_flags(const uint8_t *flags, size_t n, uint8_t mask) {
   int32_t c = 0;
-  for (size_t i = 0; i < n; i++) c += flags[i] != 0;
+  for (size_t i = 0; i < n; i++) c += (flags[i] & mask) != 0;
   return c;
 }
 
@@ -63,7 +63,7 @@ int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
                     LAM__SCALAR(&eps), LAM__OUT(K, sizeof(double) * 9 * n),
                     LAM__OUT(fl, n), LAM__SCALAR(&nf)};
   st = lam__cl_launch(ctx, "lam_lv_encode", chunks(n), a, NARGS(a));
-  if (st >= 0 && ndegenerate) *ndegenerate = count_flags(fl, n);
+  if (st >= 0 && ndegenerate) *ndegenerate = count_flags(fl, n, LAM_LV_DEGENERATE);
   free(scratch);
   return st;
 }
@@ -149,7 +149,7 @@ int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
                     LAM__OUT(S, sizeof(double) * 9 * n), LAM__OUT(fl, n), LAM__SCALAR(&nf)};
   st = lam__cl_launch(ctx, "lam_lv_polar", chunks(n), a, NARGS(a));
   if (st >= 0) st = polar_redo(ctx, n, K, fl, LAM_LV_REDO, q, S, NULL, NULL);
-  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
+  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n, 0xff);
   free(scratch);
   return st;
 }
@@ -230,7 +230,7 @@ int lam__k_polar_weight(lam_ctx *ctx, int32_t nf, const double *K,
   a[na++] = LAM__SCALAR(&nf);
   st = lam__cl_launch(ctx, "lam_lv_polar_weight", chunks(n), a, na);
   if (st >= 0) st = polar_redo(ctx, n, K, fl, LAM_LV_REDO, NULL, NULL, w, H);
-  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n);
+  if (st >= 0 && nflipped) *nflipped = count_flags(fl, n, 0xff);
   free(scratch);
   return st;
 }
@@ -386,7 +386,7 @@ int lam__k_deform(lam_ctx *ctx, const lam__deform_in *in,
     for (size_t i = 0; i < n; i++)
       if (fl[i] & LAM_LV_REDO) lam__ref_deform_tri(in, &o1, i);
   }
-  if (st >= 0 && nflagged) *nflagged = count_flags(fl, n);
+  if (st >= 0 && nflagged) *nflagged = count_flags(fl, n, 0xff);
   free(scratch);
   return st;
 }

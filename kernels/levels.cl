@@ -48,6 +48,7 @@
 #define LAM_LV_FLIPPED 2u
 #define LAM_LV_NEAR3 4u
 #define LAM_LV_REDO 8u
+#define LAM_LV_COLLAPSED 16u
 
 typedef struct lam_lv_v3 {
   double x, y, z;
@@ -483,10 +484,12 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
     double tA = sqrt(lam_lv_dot(NA, NA)), tB = sqrt(lam_lv_dot(NB, NB));
     double lA = fmax(lam_lv_dot(ea1, ea1), fmax(lam_lv_dot(ea2, ea2), lam_lv_dot(ea3, ea3)));
     double lB = fmax(lam_lv_dot(eb1, eb1), fmax(lam_lv_dot(eb2, eb2), lam_lv_dot(eb3, eb3)));
-    int ok = (tA > eps * lA) & (tB > eps * lB);
-    double iA = ok ? 1.0 / tA : 0.0, iB = ok ? 1.0 / tB : 0.0;
+    /* B collapsed (finite): its edges with A's normal, as in the C twin */
+    int okB = tB > eps * lB;
+    int ok = (tA > eps * lA) & (okB | (tB + lB < INFINITY));
+    double iA = ok ? 1.0 / tA : 0.0, iB = okB ? 1.0 / tB : 0.0;
     lam_lv_v3 nA = {NA.x * iA, NA.y * iA, NA.z * iA};
-    lam_lv_v3 nB = {NB.x * iB, NB.y * iB, NB.z * iB};
+    lam_lv_v3 nB = {okB ? NB.x * iB : nA.x, okB ? NB.y * iB : nA.y, okB ? NB.z * iB : nA.z};
     lam_lv_v3 r1 = lam_lv_cross(ea2, nA), r2 = lam_lv_cross(nA, ea1);
     lam_lv_m3 H = {LAM_LV_HE(x, x), LAM_LV_HE(x, y), LAM_LV_HE(x, z),
                    LAM_LV_HE(y, x), LAM_LV_HE(y, y), LAM_LV_HE(y, z),
@@ -494,7 +497,7 @@ __kernel void lam_lv_encode(__global const double *restrict A, __global const do
     lam_lv_m3 Q = lam_lv_m3_get(TQ, j);
     lam_lv_m3 Kt = lam_lv_m3_mul(lam_lv_m3_multn(Q, H), Q);
     lam_lv_m3_put(lam_lv_m3_pick(ok, Kt, lam_lv_m3_ident()), TK, j);
-    Tf[j] = (uchar)(ok ? 0u : LAM_LV_DEGENERATE);
+    Tf[j] = (uchar)(ok ? (okB ? 0u : LAM_LV_COLLAPSED) : LAM_LV_DEGENERATE);
   }
   lam_lv_chunk_out(TK, 9, lo, n, K);
   lam_lv_chunk_flags(Tf, lo, n, flags);

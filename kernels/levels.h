@@ -25,9 +25,11 @@
 #include "engine/internal.h"
 
 /* Per-triangle flags written by the level kernels. */
-#define LAM_LV_DEGENERATE 1u /* encode: E_A or E_B singular (K = I);
+#define LAM_LV_DEGENERATE 1u /* encode: E_A singular or B not finite (K = I);
                                 deform: zero-area deformed triangle (its
                                 normal replaced by the domain's) */
+#define LAM_LV_COLLAPSED  16u /* encode: degenerate in B only (encoded with
+                                 n_B = n_A, K singular) */
 #define LAM_LV_FLIPPED    2u /* polar: det K <= 0; deform: det G <= 0 */
 #define LAM_LV_NEAR3      4u /* internal to the polar dispatchers (never
                                 returned): the CL kernel's closed form asks
@@ -58,9 +60,12 @@
 /* ---- encode (DESIGN §3) -------------------------------------------------
  * K = Q0^T (E_B E_A^-1) Q0 per triangle, E_X = [x1-x0, x2-x0, n_X] (columns,
  * n_X the unit normal of X's triangle). A, B: #V by 3 (compatible surfaces,
- * one face array F). Q0: #F by 9. K: #F by 9 output. A triangle whose
- * E_A or E_B is degenerate (2 area <= eps * longest_edge^2, or not finite)
- * gets K = I and LAM_LV_DEGENERATE; *ndegenerate counts them. */
+ * one face array F). Q0: #F by 9. K: #F by 9 output. A triangle degenerate
+ * in A (2 area <= eps * longest_edge^2, or not finite), or not finite in B,
+ * gets K = I and LAM_LV_DEGENERATE; *ndegenerate counts them. One
+ * degenerate only in B (collapsed by the detail) is encoded, with n_B = n_A,
+ * and flagged LAM_LV_COLLAPSED: K is singular and maps A's edges onto B's
+ * exactly. */
 int lam__k_encode(lam_ctx *ctx, int32_t nv, const double *A, const double *B,
                   int32_t nf, const int32_t *F, const double *Q0, double eps,
                   double *K, uint8_t *flags, int32_t *ndegenerate);

@@ -29,6 +29,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <string.h>
 
 /* ---- small helpers ------------------------------------------------------ */
 
@@ -147,11 +148,17 @@ static void encode_one(const double *A, const double *B, const int32_t *t,
   double tA = sqrt(dot3(NA, NA)), tB = sqrt(dot3(NB, NB));
   double lA = fmax(dot3(ea1, ea1), fmax(dot3(ea2, ea2), dot3(ea3, ea3)));
   double lB = fmax(dot3(eb1, eb1), fmax(dot3(eb2, eb2), dot3(eb3, eb3)));
-  /* NaN compares false: non-finite triangles count as degenerate */
-  int ok = (tA > eps * lA) & (tB > eps * lB);
-  double iA = ok ? 1.0 / tA : 0.0, iB = ok ? 1.0 / tB : 0.0;
+  /* Only A's triangle must be proper (E_A inverted). A collapsed B keeps
+   * its edges, which is all a rebuild reads (H maps A's edges onto B's),
+   * and takes A's normal for the third column: K stays finite, singular,
+   * and the round trip exact. NaN compares false: a non-finite triangle
+   * counts as degenerate, K = I. */
+  int okB = tB > eps * lB;
+  int ok = (tA > eps * lA) & (okB | (tB + lB < INFINITY));
+  double iA = ok ? 1.0 / tA : 0.0, iB = okB ? 1.0 / tB : 0.0;
   double nA[3] = {NA[0] * iA, NA[1] * iA, NA[2] * iA};
   double nB[3] = {NB[0] * iB, NB[1] * iB, NB[2] * iB};
+  if (!okB) memcpy(nB, nA, sizeof nB);
   /* rows of E_A^-1: (ea2 x nA)/2A, (nA x ea1)/2A, nA */
   double r1[3], r2[3];
   cross3(r1, ea2, nA);
@@ -163,7 +170,7 @@ static void encode_one(const double *A, const double *B, const int32_t *t,
   mul33tn(T, Q0, H);
   mul33(Kt, T, Q0);
   for (int k = 0; k < 9; k++) K[k] = ok ? Kt[k] : ((k % 4 == 0) ? 1.0 : 0.0);
-  *flag = (uint8_t)(ok ? 0u : LAM_LV_DEGENERATE);
+  *flag = (uint8_t)(ok ? (okB ? 0u : LAM_LV_COLLAPSED) : LAM_LV_DEGENERATE);
 }
 
 int32_t lam__ref_encode(int32_t nv, const double *A, const double *B,
@@ -178,7 +185,7 @@ int32_t lam__ref_encode(int32_t nv, const double *A, const double *B,
     size_t i = (size_t)f;
     encode_one(A, B, F + 3 * i, Q0 + 9 * i, eps, K + 9 * i, &fl);
     if (flags) flags[i] = fl;
-    count += fl != 0;
+    count += (fl & LAM_LV_DEGENERATE) != 0;
   }
   return count;
 }

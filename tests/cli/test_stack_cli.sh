@@ -148,6 +148,7 @@ check "encode degenerate base" 2 "$LAMINA" encode "$T/colin.off" "$T/tri.off" -o
 grep_in "the base's file named" "$T/err" "colin.off: the base"
 check "encode all-degenerate detail" 2 "$LAMINA" encode "$T/tri.off" "$T/colin.off" -o "$T/d.h5" $D
 absent "no stack from a degenerate detail" "$T/d.h5"
+grep_in "a detail of zero area named" "$T/err" "colin.off: the detail has zero area everywhere"
 printf 'OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n' >"$T/nm.off"
 check "decompose a non-manifold mesh" 0 "$LAMINA" decompose "$T/nm.off" -o "$T/nm.h5" --passes 1 $D
 grep_in "non-manifold input noted" "$T/err" "nm.off is not a clean manifold (1 non-manifold edges"

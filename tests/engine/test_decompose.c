@@ -1,9 +1,10 @@
 /* test_decompose.c — implicit-smoothing decomposition (engine/decompose.c):
  * exact round trip of the full composition on generated meshes (closed,
- * with boundary, two components of very different sizes) and on CGAL
- * meshes, the two-level prefix property, that the passes really smooth,
- * fixed boundaries, per-component time steps, and enhancement of a
- * decomposed bumpy sphere. Runs on the C twin and on OpenCL. */
+ * with boundary, two components of very different sizes, an input with a
+ * collinear triangle) and on CGAL meshes, the two-level prefix property,
+ * that the passes really smooth, fixed boundaries, per-component time
+ * steps, and enhancement of a decomposed bumpy sphere. Runs on the C twin
+ * and on OpenCL. */
 #include "stack_util.h"
 
 static lam_ctx *ctx_of(void **state) {
@@ -69,6 +70,20 @@ static void test_roundtrip_cgal(void **state) {
     roundtrip(ctx, m, 3, 1.0, names[k]);
     lam_mesh_free(m);
   }
+}
+
+/* An input with a collinear triangle (a corner on the opposite edge): the
+ * finer surface of the first level is degenerate there, the smoothed one
+ * is not, so that level encodes it and the round trip stays exact. */
+static void test_roundtrip_collinear_input(void **state) {
+  lam_ctx *ctx = ctx_of(state);
+  lam_mesh *m;
+  assert_int_equal(lam_mesh_bumpy_sphere(ctx, &m, 3, 0.2), LAM_OK);
+  const int32_t *t = m->F + 3 * 11;
+  for (int c = 0; c < 3; c++)
+    m->V[3 * t[2] + c] = 0.3 * m->V[3 * t[0] + c] + 0.7 * m->V[3 * t[1] + c];
+  roundtrip(ctx, m, 2, 1.0, "collinear triangle");
+  lam_mesh_free(m);
 }
 
 /* Level 0 alone of a 2-pass stack rebuilds the first smoothed surface, which
@@ -241,7 +256,8 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       SU_BOTH(test_roundtrip_generated), SU_BOTH(test_roundtrip_cgal),
       SU_BOTH(test_two_levels),          SU_BOTH(test_smoothing),
-      SU_BOTH(test_enhance_decomposed),  cmocka_unit_test(test_errors),
+      SU_BOTH(test_enhance_decomposed),  SU_BOTH(test_roundtrip_collinear_input),
+      cmocka_unit_test(test_errors),
   };
   /* LAM_TEST_FILTER=pattern runs the matching tests only */
   if (getenv("LAM_TEST_FILTER")) cmocka_set_test_filter(getenv("LAM_TEST_FILTER"));

@@ -1,5 +1,5 @@
 /* test_stack.c — detail stacks (engine/stack.c): base-first encoding and
- * its round trip, weights (a = 0 base, a = 1 full, a = 2 enhances), inversion,
+ * its round trip (exact where the detail collapses triangles), weights (a = 0 base, a = 1 full, a = 2 enhances), inversion,
  * collapse = sequential composition, sparse = dense, extract, insert /
  * remove / reorder / rank consistency, the per-level polar cache (cached =
  * uncached, kept by attribute changes, dropped with new transforms) and
@@ -96,6 +96,35 @@ static void test_roundtrip_grid_boundary(void **state) {
   for (int32_t v = 0; v < d->nv; v++)
     d->V[3 * v] += 0.2 * d->V[3 * v + 1] * d->V[3 * v + 1];
   roundtrip_base_first(ctx, b, d, 1e-10);
+  lam_mesh_free(b);
+  lam_mesh_free(d);
+}
+
+/* A detail that collapses triangles (one corner onto the opposite edge's
+ * midpoint, one triangle to a point: its neighbours go collinear too) is
+ * encoded there with the detail's edges and the base's normal, so the
+ * round trip stays exact and no transform is lost. Weights keep it finite. */
+static void test_roundtrip_collapsed_detail(void **state) {
+  lam_ctx *ctx = ctx_of(state);
+  lam_mesh *b, *d;
+  sphere_pair(ctx, 3, 0.2, &b, &d);
+  const int32_t *t = d->F + 3 * 7, *u = d->F + 3 * 400;
+  for (int c = 0; c < 3; c++) {
+    d->V[3 * t[2] + c] = 0.5 * (d->V[3 * t[0] + c] + d->V[3 * t[1] + c]);
+    d->V[3 * u[1] + c] = d->V[3 * u[2] + c] = d->V[3 * u[0] + c];
+  }
+  lam_stack *s = NULL;
+  assert_int_equal(lam_encode_base_first(ctx, &s, b, d), LAM_OK);
+  double *X = su_compose(ctx, s, NULL);
+  double e = su_maxdist(X, d->V, d->nv) / su_diag(d);
+  print_message("collapsed detail triangles: round trip %.3e of the diagonal\n", e);
+  if (!(e <= 1e-10)) fail_msg("round trip error %.3e > 1e-10", e);
+  free(X);
+  su_ok(ctx, lam_stack_set_weight(ctx, s, 0, 0.5));
+  X = su_compose(ctx, s, NULL);
+  for (size_t i = 0; i < 3 * (size_t)d->nv; i++) assert_true(isfinite(X[i]));
+  free(X);
+  lam_stack_free(s);
   lam_mesh_free(b);
   lam_mesh_free(d);
 }
@@ -856,6 +885,7 @@ int main(void) {
       SU_BOTH(test_roundtrip_sphere),
       SU_BOTH(test_roundtrip_grid_boundary),
       SU_BOTH(test_roundtrip_two_components),
+      SU_BOTH(test_roundtrip_collapsed_detail),
       SU_BOTH(test_two_level_prefixes),
       SU_BOTH(test_weights_enhance),
       SU_BOTH(test_invert),

@@ -120,14 +120,15 @@ static void test_agree_encode(void **state) {
   size_t nf = (size_t)x->nf;
   double *Kc = malloc(sizeof(double) * 9 * nf), *Kl = malloc(sizeof(double) * 9 * nf);
   uint8_t *fc = malloc(nf), *fl = malloc(nf);
-  /* two mesh pairs, then one with degenerate triangles (collapsed, NaN) */
+  /* two mesh pairs, then degenerate triangles (collapsed, NaN) in the
+   * finer surface and in the coarser one */
   double *Jd = malloc(sizeof(double) * 3 * (size_t)x->nv);
   memcpy(Jd, x->J, sizeof(double) * 3 * (size_t)x->nv);
   const int32_t *F3 = x->S->F + 9;
   for (int c = 0; c < 3; c++) Jd[3 * F3[1] + c] = Jd[3 * F3[0] + c];
   Jd[3 * x->S->F[3 * 100]] = NAN;
-  const double *pairs[3][2] = {{x->S->V, x->B->V}, {x->B->V, x->J}, {x->J, Jd}};
-  for (int p = 0; p < 3; p++) {
+  const double *pairs[4][2] = {{x->S->V, x->B->V}, {x->B->V, x->J}, {x->J, Jd}, {Jd, x->J}};
+  for (int p = 0; p < 4; p++) {
     int32_t cc = -1, cl = -2;
     assert_int_equal(lam__k_encode(x->c, x->nv, pairs[p][0], pairs[p][1], x->nf, x->S->F,
                                    x->g.frame, 1e-8, Kc, fc, &cc), LAM_OK);
@@ -135,14 +136,36 @@ static void test_agree_encode(void **state) {
                                    x->g.frame, 1e-8, Kl, fl, &cl), LAM_OK);
     check("encode", Kl, Kc, 9 * nf);
     check_flags("encode", fl, fc, nf, cl, cc);
-    if (p == 2) assert_true(cc >= 2);
+    if (p < 2) assert_int_equal(cc, 0);
+    if (p >= 2) assert_true(cc >= 2); /* the NaN vertex's triangles */
+    /* collapsed in B only: encoded (finite, unflagged), singular, and it
+     * maps A's edges onto B's (one of them zero); collapsed in A: K = I,
+     * flagged */
+    const double *k = Kc + 27, *Q = x->g.frame + 27, *a = pairs[p][0], *b = pairs[p][1];
+    if (p == 2) {
+      assert_int_equal(fc[3], LAM_LV_COLLAPSED);
+      for (int j = 1; j < 3; j++) {
+        double e[3], q[3], r[3], g[3]; /* H e = Q0 K Q0^T e */
+        for (int c = 0; c < 3; c++) e[c] = a[3 * F3[j] + c] - a[3 * F3[0] + c];
+        tl_matvec_t(q, Q, e);
+        tl_matvec(r, k, q);
+        tl_matvec(g, Q, r);
+        for (int c = 0; c < 3; c++)
+          assert_true(fabs(g[c] - (b[3 * F3[j] + c] - b[3 * F3[0] + c])) <= 1e-12);
+      }
+      assert_true(fabs(tl_det(k)) <= 1e-12);
+    }
+    if (p == 3) {
+      assert_int_equal(fc[3], LAM_LV_DEGENERATE);
+      for (int i = 0; i < 9; i++) assert_true(k[i] == (i % 4 == 0 ? 1.0 : 0.0));
+    }
   }
   /* counts without a flags array */
   int32_t cl = -1;
-  assert_int_equal(lam__k_encode(x->cl, x->nv, x->J, Jd, x->nf, x->S->F, x->g.frame, 1e-8, Kl,
+  assert_int_equal(lam__k_encode(x->cl, x->nv, Jd, x->J, x->nf, x->S->F, x->g.frame, 1e-8, Kl,
                                  NULL, &cl), LAM_OK);
   int32_t cc = 0;
-  for (size_t i = 0; i < nf; i++) cc += fc[i] != 0;
+  for (size_t i = 0; i < nf; i++) cc += (fc[i] & LAM_LV_DEGENERATE) != 0;
   assert_int_equal(cl, cc);
   free(Kc); free(Kl); free(fc); free(fl); free(Jd);
 }

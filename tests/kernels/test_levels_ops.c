@@ -237,6 +237,28 @@ static void encode(lam_ctx *ctx, const lam_mesh *A, const double *B, const doubl
                    LAM_OK);
 }
 
+/* K of triangle t maps Q0^T(a1 - a0), Q0^T(a2 - a0), Q0^T n_A onto B's,
+ * with n_B = nb (for the frames of A, Q0^T n_A = e3). */
+static void check_maps(const lam_mesh *A, const double *B, const int32_t *t, const double *Q,
+                       const double *Kf, const double nb[3]) {
+  double ea[3][3], eb[3][3], x[3], y[3], z[3];
+  for (int c = 0; c < 3; c++) {
+    ea[0][c] = A->V[3 * t[1] + c] - A->V[3 * t[0] + c];
+    ea[1][c] = A->V[3 * t[2] + c] - A->V[3 * t[0] + c];
+    eb[0][c] = B[3 * t[1] + c] - B[3 * t[0] + c];
+    eb[1][c] = B[3 * t[2] + c] - B[3 * t[0] + c];
+    ea[2][c] = Q[3 * c + 2];
+    eb[2][c] = nb[c];
+  }
+  for (int e = 0; e < 3; e++) {
+    tl_matvec_t(x, Q, ea[e]);
+    tl_matvec(y, Kf, x);
+    tl_matvec_t(z, Q, eb[e]);
+    for (int c = 0; c < 3; c++) assert_true(fabs(y[c] - z[c]) <= 1e-12);
+  }
+  assert_true(fabs(x[0]) <= 1e-15 && fabs(x[1]) <= 1e-15 && fabs(x[2] - 1) <= 1e-15);
+}
+
 static void test_encode(void **state) {
   lam_ctx *ctx = tl_ctx(DEV(state));
   if (!ctx) skip();
@@ -257,33 +279,22 @@ static void test_encode(void **state) {
   encode(ctx, A, A->V, g.frame, K, fl, &ndeg);
   assert_int_equal(ndeg, 0);
   for (int32_t f = 0; f < nf; f++) assert_true(tl_diff9(K + 9 * f, I) <= 1e-12);
-  /* K maps Q0^T(a1 - a0), Q0^T(a2 - a0), Q0^T n_A onto B's, for the frames
-   * of A (then Q0^T n_A = e3) */
+  /* K maps A's edges and normal onto B's */
   encode(ctx, A, Bm->V, g.frame, K, fl, &ndeg);
   assert_int_equal(ndeg, 0);
   for (int32_t f = 0; f < nf; f++) {
     const int32_t *t = A->F + 3 * f;
-    const double *Q = g.frame + 9 * f, *Kf = K + 9 * f;
-    double ea[3][3], eb[3][3], x[3], y[3], z[3];
+    double u[3], v[3], nb[3];
     for (int c = 0; c < 3; c++) {
-      ea[0][c] = A->V[3 * t[1] + c] - A->V[3 * t[0] + c];
-      ea[1][c] = A->V[3 * t[2] + c] - A->V[3 * t[0] + c];
-      eb[0][c] = Bm->V[3 * t[1] + c] - Bm->V[3 * t[0] + c];
-      eb[1][c] = Bm->V[3 * t[2] + c] - Bm->V[3 * t[0] + c];
+      u[c] = Bm->V[3 * t[1] + c] - Bm->V[3 * t[0] + c];
+      v[c] = Bm->V[3 * t[2] + c] - Bm->V[3 * t[0] + c];
     }
-    double nb[3] = {eb[0][1] * eb[1][2] - eb[0][2] * eb[1][1],
-                    eb[0][2] * eb[1][0] - eb[0][0] * eb[1][2],
-                    eb[0][0] * eb[1][1] - eb[0][1] * eb[1][0]};
+    nb[0] = u[1] * v[2] - u[2] * v[1];
+    nb[1] = u[2] * v[0] - u[0] * v[2];
+    nb[2] = u[0] * v[1] - u[1] * v[0];
     double l = sqrt(nb[0] * nb[0] + nb[1] * nb[1] + nb[2] * nb[2]);
-    for (int c = 0; c < 3; c++) eb[2][c] = nb[c] / l;
-    ea[2][0] = Q[2], ea[2][1] = Q[5], ea[2][2] = Q[8];
-    for (int e = 0; e < 3; e++) {
-      tl_matvec_t(x, Q, ea[e]);
-      tl_matvec(y, Kf, x);
-      tl_matvec_t(z, Q, eb[e]);
-      for (int c = 0; c < 3; c++) assert_true(fabs(y[c] - z[c]) <= 1e-12);
-    }
-    assert_true(fabs(x[0]) <= 1e-15 && fabs(x[1]) <= 1e-15 && fabs(x[2] - 1) <= 1e-15);
+    for (int c = 0; c < 3; c++) nb[c] /= l;
+    check_maps(A, Bm->V, t, g.frame + 9 * f, K + 9 * f, nb);
   }
   /* rigid motion B = Rg A + t: H = Rg, so K = Q0^T Rg Q0 */
   double Rg[9], tr[3] = {3.5, -2, 40};
@@ -310,7 +321,8 @@ static void test_encode(void **state) {
   assert_int_equal(lam__k_compose(ctx, nf, 2, H2, NULL, Kc), LAM_OK);
   encode(ctx, A, X, g.frame, K2, fl, &ndeg);
   assert_true(fx_maxrel(Kc, K2, 9 * (size_t)nf) <= 1e-11);
-  /* degenerate triangles (collapsed in B, NaN in B) get I and a flag; the
+  /* a triangle collapsed in B is encoded with A's normal (finite, singular,
+   * A's edges onto B's); one with a NaN corner in B gets I and a flag; the
    * others keep their K exactly */
   encode(ctx, A, Bm->V, g.frame, K2, fl, &ndeg);
   memcpy(X, Bm->V, sizeof(double) * 3 * (size_t)nv);
@@ -321,20 +333,24 @@ static void test_encode(void **state) {
   encode(ctx, A, X, g.frame, K, fl, &ndeg);
   int32_t nflag = 0;
   for (int32_t f = 0; f < nf; f++) {
-    nflag += fl[f] != 0;
+    nflag += (fl[f] & LAM_LV_DEGENERATE) != 0;
     assert_true(tl_finite(K + 9 * f, 9));
   }
   assert_int_equal(ndeg, nflag);
-  assert_true(ndeg >= 2);
-  assert_int_equal(fl[t5], LAM_LV_DEGENERATE);
+  assert_true(ndeg >= 1);
+  assert_int_equal(fl[t5], LAM_LV_COLLAPSED);
   assert_int_equal(fl[t9], LAM_LV_DEGENERATE);
-  assert_true(tl_diff9(K + 9 * t5, I) == 0 && tl_diff9(K + 9 * t9, I) == 0);
+  assert_true(tl_diff9(K + 9 * t9, I) == 0);
+  const double *Q5 = g.frame + 9 * t5;
+  const double n5[3] = {Q5[2], Q5[5], Q5[8]};
+  check_maps(A, X, F5, Q5, K + 9 * t5, n5);
+  assert_true(fabs(tl_det(K + 9 * t5)) <= 1e-12);
   for (int32_t f = 0; f < nf; f++) {
     const int32_t *t = A->F + 3 * f;
     int touched = 0;
     for (int c = 0; c < 3; c++) touched |= t[c] == F5[1] || t[c] == F9[2];
     if (!touched) assert_true(fl[f] == 0 && tl_diff9(K + 9 * f, K2 + 9 * f) == 0);
-    else if (!fl[f]) assert_true(tl_diff9(K + 9 * f, K2 + 9 * f) > 1e-6);
+    else if (!(fl[f] & LAM_LV_DEGENERATE)) assert_true(tl_diff9(K + 9 * f, K2 + 9 * f) > 1e-6);
   }
   free(H2);
   free(Kc);
