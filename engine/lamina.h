@@ -589,7 +589,8 @@ typedef struct lam_compose_stats {
    * divergence terms; divergence_ms: their sum per vertex */
   double compose_ms, deform_ms, divergence_ms, solve_ms, factor_ms;
   double residual;
-  int32_t flipped;      /* triangles with det <= 0 met in polar decompositions */
+  int32_t flipped;      /* triangles with det K < 0 (beyond rounding: a collapsed one
+                           is not) met in polar decompositions */
 } lam_compose_stats;
 
 /* Rebuilds the surface of the selected levels on the (possibly deformed)

@@ -33,10 +33,11 @@
  */
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 
-/* must equal LAM_LV_SWEEPS, LAM_LV_NEAR3_GAP, LAM_LV_CHUNK and the LAM_LV_*
- * flags of kernels/levels.h */
+/* must equal LAM_LV_SWEEPS, LAM_LV_NEAR3_GAP, LAM_LV_FLIPS, LAM_LV_CHUNK and
+ * the LAM_LV_* flags of kernels/levels.h */
 #define LAM_LV_NSWEEPS 5
 #define LAM_LV_NNEAR3 1e-2
+#define LAM_LV_FLIPS(det) (!((det) >= -1e-13))
 #define LAM_LV_NCHUNK 16
 /* 8-wide vectors (AVX-512 lanes), LAM_LV_NSUB per chunk */
 #define LAM_LV_NSUB 2
@@ -607,7 +608,7 @@ LAM_LV_FN lam_lv_q lam_lv_polar_finish(lam_lv_q p, double d, lam_lv_m3 K, lam_lv
 }
 
 /* Jacobi polar of K: q (w >= 0, tie-break at w == 0), S = sym(R^T K);
- * *flip = det K <= 0. The twin's polar_jacobi, step by step (the fallback
+ * *flip = LAM_LV_FLIPS(det k). The twin's polar_jacobi, step by step (the fallback
  * of the closed form below for a near-triple top eigenvalue). */
 LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip) {
   lam_lv_m3 k = lam_lv_m3_scaled(K);
@@ -676,7 +677,7 @@ LAM_LV_FN lam_lv_q lam_lv_polar_jacobi_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip)
   double nrm = sqrt(p.w * p.w + p.x * p.x + p.y * p.y + p.z * p.z);
   double det = k.m00 * (k.m11 * k.m22 - k.m12 * k.m21) - k.m01 * (k.m10 * k.m22 - k.m12 * k.m20) +
                k.m02 * (k.m10 * k.m21 - k.m11 * k.m20);
-  *flip = !(det > 0);
+  *flip = LAM_LV_FLIPS(det);
   return lam_lv_polar_finish(p, nrm, K, S);
 }
 
@@ -915,7 +916,7 @@ LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *n
   two &= (x != 0) | (y != 0);
   lam_lv_q p = {two ? x * e.w + y * f.w : e.w, two ? x * e.x + y * f.x : e.x,
                 two ? x * e.y + y * f.y : e.y, two ? x * e.z + y * f.z : e.z};
-  *flip = !(ps.det > 0);
+  *flip = LAM_LV_FLIPS(ps.det);
   return lam_lv_polar_end(p, K, S);
 }
 
@@ -931,7 +932,7 @@ LAM_LV_FN lam_lv_q lam_lv_polar_simple(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int
   double best;
   lam_lv_q e = lam_lv_strongest(lam_lv_adj_top(&ps), &best);
   *redo = ps.pair | ps.near3;
-  *flip = !(ps.det > 0);
+  *flip = LAM_LV_FLIPS(ps.det);
   return lam_lv_polar_end(e, K, S);
 }
 

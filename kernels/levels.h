@@ -30,7 +30,7 @@
                                 normal replaced by the domain's) */
 #define LAM_LV_COLLAPSED  16u /* encode: degenerate in B only (encoded with
                                  n_B = n_A, K singular) */
-#define LAM_LV_FLIPPED    2u /* polar: det K <= 0; deform: det G <= 0 */
+#define LAM_LV_FLIPPED    2u /* polar: LAM_LV_FLIPS(det k); deform: det G <= 0 */
 #define LAM_LV_NEAR3      4u /* internal to the polar dispatchers (never
                                 returned): the CL kernel's closed form asks
                                 for the Jacobi redo of this triangle */
@@ -52,6 +52,13 @@
  * eps/gap (1e-2 leaves <= 7e-14 on the tests' classes). */
 #define LAM_LV_SWEEPS 5
 #define LAM_LV_NEAR3_GAP 1e-2
+
+/* The polar's flip test (LAM_LV_FLIPPED) on det k, k = K / max |K_ij|:
+ * a det within rounding of 0 is no flip. Collapsed triangles have one
+ * (det k ~ 1e-16 either sign: encode's singular K), and so has a detail
+ * scaled 1e40 in the plane (k's normal column is 1e-40 under 1e-16 noise,
+ * which made 183 of 1280 "flipped"). A NaN flips. */
+#define LAM_LV_FLIPS(det) (!((det) >= -1e-13))
 
 /* Triangles per OpenCL work-item (an explicit loop the vectorizer turns
  * into SIMD code across triangles; kernels/levels.cl says why). */
@@ -87,8 +94,8 @@ int32_t lam__ref_encode(int32_t nv, const double *A, const double *B,
  * R, rare) takes the former Jacobi method (warm start + LAM_LV_SWEEPS
  * sweeps; the CL dispatcher redoes those triangles with a second kernel).
  * R S = K to ~1e-13 |K| also for det K <= 0 and at ties. Zero /
- * rank-deficient K give some rotation, never NaN. det K <= 0 marks
- * LAM_LV_FLIPPED, counted in *nflipped.
+ * rank-deficient K give some rotation, never NaN. det K < 0 beyond
+ * rounding (LAM_LV_FLIPS) marks LAM_LV_FLIPPED, counted in *nflipped.
  * q: #F by 4, S: #F by 9 outputs. */
 int lam__k_polar(lam_ctx *ctx, int32_t nf, const double *K, double *q,
                  double *S, uint8_t *flags, int32_t *nflipped);
@@ -145,8 +152,8 @@ int lam__k_mask_mul(lam_ctx *ctx, int32_t nf, int nk, const double *const *K,
                     const uint8_t *const *mask, int first, double *C);
 void lam__ref_mask_mul(int32_t nf, int nk, const double *const *K, const uint8_t *const *mask,
                        int first, double *C, int threads);
-/* Number of K (#F by 9) the polar marks LAM_LV_FLIPPED (det <= 0, after
- * the same scaling), without the polar: the count the a = 1 path reports. */
+/* Number of K (#F by 9) the polar marks LAM_LV_FLIPPED (LAM_LV_FLIPS,
+ * after the same scaling), without the polar: the count the a = 1 path reports. */
 int32_t lam__polar_nflipped(int32_t nf, const double *K, int threads);
 
 /* ---- compose (DESIGN §3-4) ----------------------------------------------

@@ -266,7 +266,7 @@ static inline void polar_finish(const double p[4], double d, const double *K, do
 
 /* The Jacobi polar (the fallback of polar_one for a top eigenvalue of N
  * near triple): q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns
- * det K <= 0.
+ * LAM_LV_FLIPS(det k).
  * Warm start: v0 = the column of N + cI (c = |K|_F / sqrt 3) at N's largest
  * diagonal entry, exact for K = scaled rotation (N + cI = 4c q q^T) and
  * close for moderate stretch; then Jacobi on N(R(v0)^T K) and q = v0 p.
@@ -321,7 +321,7 @@ static int polar_jacobi(const double *K, double q[4], double S[9]) {
   polar_finish(p, sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3]), K, q, S);
   double det = k[0] * (k[4] * k[8] - k[5] * k[7]) - k[1] * (k[3] * k[8] - k[5] * k[6]) +
                k[2] * (k[3] * k[7] - k[4] * k[6]);
-  return !(det > 0);
+  return LAM_LV_FLIPS(det);
 }
 
 /* Spectrum of Horn's N(k) in closed form: its eigenvalues are s1 +- rt and
@@ -411,7 +411,7 @@ static inline double polar_scale(const double *K, double k[9], double cof[9]) {
   return k[0] * cof[0] + k[1] * cof[1] + k[2] * cof[2];
 }
 
-/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns det K <= 0.
+/* q (w >= 0, tie-break at w == 0), S = sym(R^T K); returns LAM_LV_FLIPS(det k).
  * Closed form: from the spectrum (horn_spectrum), a matrix whose columns
  * lie in N's top invariant subspace:
  *   adj(N - l1 I)            when l1 is simple (gap 2 rt to l2) and rt >= s1 - s2;
@@ -489,7 +489,7 @@ static int polar_closed(const double *K, double q[4], double S[9], int *near3) {
   double n0 = 1.0 / sqrt(v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2] + v0[3] * v0[3]);
   for (int r = 0; r < 4; r++) v0[r] *= n0;
   polar_finish(v0, 1.0, K, q, S);
-  return !(det > 0);
+  return LAM_LV_FLIPS(det);
 }
 
 static int polar_one(const double *K, double q[4], double S[9]) {
@@ -609,7 +609,7 @@ int32_t lam__polar_nflipped(int32_t nf, const double *K, int threads) {
     num_threads(threads > 0 ? threads : 1)
   for (int32_t f = 0; f < nf; f++) {
     double k[9], cof[9];
-    count += !(polar_scale(K + 9 * (size_t)f, k, cof) > 0);
+    count += LAM_LV_FLIPS(polar_scale(K + 9 * (size_t)f, k, cof));
   }
   return count;
 }

@@ -1,6 +1,7 @@
 /* test_stack.c — detail stacks (engine/stack.c): base-first encoding and
- * its round trip (exact where the detail collapses triangles), weights (a = 0 base, a = 1 full, a = 2 enhances), inversion,
- * collapse = sequential composition, sparse = dense, extract, insert /
+ * its round trip (exact where the detail collapses triangles), weights
+ * (a = 0 base, a = 1 full, a = 2 enhances), inversion, collapse =
+ * sequential composition, sparse = dense, extract, insert /
  * remove / reorder / rank consistency, the per-level polar cache (cached =
  * uncached, kept by attribute changes, dropped with new transforms) and
  * the a = 1 path, deforming factors (rigid motion,
@@ -103,7 +104,8 @@ static void test_roundtrip_grid_boundary(void **state) {
 /* A detail that collapses triangles (one corner onto the opposite edge's
  * midpoint, one triangle to a point: its neighbours go collinear too) is
  * encoded there with the detail's edges and the base's normal, so the
- * round trip stays exact and no transform is lost. Weights keep it finite. */
+ * round trip stays exact and no transform is lost. Weights keep it finite,
+ * and the collapsed triangles (det K ~ 0) are not counted as flipped. */
 static void test_roundtrip_collapsed_detail(void **state) {
   lam_ctx *ctx = ctx_of(state);
   lam_mesh *b, *d;
@@ -115,14 +117,17 @@ static void test_roundtrip_collapsed_detail(void **state) {
   }
   lam_stack *s = NULL;
   assert_int_equal(lam_encode_base_first(ctx, &s, b, d), LAM_OK);
-  double *X = su_compose(ctx, s, NULL);
+  double *X = malloc(sizeof(double) * 3 * (size_t)d->nv);
+  lam_compose_stats cs;
+  su_ok(ctx, lam_stack_compose(ctx, s, NULL, X, &cs));
   double e = su_maxdist(X, d->V, d->nv) / su_diag(d);
   print_message("collapsed detail triangles: round trip %.3e of the diagonal\n", e);
   if (!(e <= 1e-10)) fail_msg("round trip error %.3e > 1e-10", e);
-  free(X);
+  assert_int_equal(cs.flipped, 0);
   su_ok(ctx, lam_stack_set_weight(ctx, s, 0, 0.5));
-  X = su_compose(ctx, s, NULL);
+  su_ok(ctx, lam_stack_compose(ctx, s, NULL, X, &cs));
   for (size_t i = 0; i < 3 * (size_t)d->nv; i++) assert_true(isfinite(X[i]));
+  assert_int_equal(cs.flipped, 0);
   free(X);
   lam_stack_free(s);
   lam_mesh_free(b);

@@ -28,16 +28,17 @@ enum {
   C_NEAR_NEG,   /* -R (I + e E), e = 1e-14 .. 1e-2: near-triple top eigenvalue */
   C_REFLECT_TIE, /* U diag(s0, s1, -s1 (1 + e)) V^T: top pair, gap 2 e s1 */
   C_PI_STRETCH, /* rotation by pi times a stretch near I (K ~ diag(1, -1, -1)) */
+  C_PLANE_BIG,  /* U diag(s, s', 1) V^T, s ~ 1e20 .. 1e40: det > 0 far below rounding */
   C_COUNT
 };
 static const char *class_name[C_COUNT] = {"stretch", "tiny-sv", "rank2", "rank1", "zero",
                                           "near-pi", "rotation", "extrapolated",
                                           "reflection", "negated", "gaussian",
                                           "near-rank1", "near -R", "reflection tie",
-                                          "pi stretch"};
+                                          "pi stretch", "big in-plane"};
 static const int class_n[C_COUNT] = {300000, 100000, 50000, 50000, 1000, 100000,
                                      100000, 100000, 50000, 50000, 100000,
-                                     50000, 50000, 50000, 50000};
+                                     50000, 50000, 50000, 50000, 10000};
 
 /* One matrix of class c; returns 1 and the quaternion when K is a rotation. */
 static int gen(tl_rng *r, int c, double K[9], double qk[4]) {
@@ -100,6 +101,11 @@ static int gen(tl_rng *r, int c, double K[9], double qk[4]) {
   case C_REFLECT_TIE: {
     double s1 = 0.1 + tl_urand(r), e = pow(10, -15 + 13 * tl_urand(r));
     tl_svd_mat(r, K, 1 + tl_urand(r), s1, -s1 * (1 + e * tl_nrand(r)));
+    return 0;
+  }
+  case C_PLANE_BIG: {
+    double s = pow(10, 20 + 20 * tl_urand(r));
+    tl_svd_mat(r, K, s, s * (1 + tl_urand(r)), 1);
     return 0;
   }
   case C_PI_STRETCH: {
@@ -236,9 +242,11 @@ static void polar_class(lam_ctx *ctx, int c, uint64_t seed, worst *w, int64_t *n
   assert_int_equal(nflip, counted);
   *nflip_total += nflip;
   /* classes whose sign is known throughout */
-  if (c == C_STRETCH || c == C_ROT || c == C_NEAR_PI || c == C_PI_STRETCH)
-    assert_int_equal(nflip, 0);
-  if (c == C_REFLECT || c == C_NEGATED || c == C_ZERO || c == C_NEAR_NEG || c == C_REFLECT_TIE)
+  if (c == C_STRETCH || c == C_ROT || c == C_NEAR_PI || c == C_PI_STRETCH || c == C_ZERO ||
+      c == C_PLANE_BIG)
+    assert_int_equal(nflip, 0); /* K = 0 is collapsed, not reversed; a det within rounding
+                                   of 0 is no flip */
+  if (c == C_REFLECT || c == C_NEGATED || c == C_NEAR_NEG || c == C_REFLECT_TIE)
     assert_int_equal(nflip, n);
   free(K); free(q); free(S); free(qk); free(fl); free(known);
 }
