@@ -137,9 +137,11 @@ int lam_decompose(lam_ctx *ctx, lam_stack **out, const lam_mesh *m, const lam_de
     /* the input's domain was fine: the steps made this surface */
     char msg[sizeof ctx->err_msg];
     snprintf(msg, sizeof msg, "%s", lam_errmsg(ctx));
-    st = LAM_ERROR(ctx, st, "the base (the surface after step %d): %s%s", nsteps, msg,
-                   st == LAM_EEMPTY ? "; the smoothing collapsed the surface: a smaller t or "
-                                      "fewer steps" : "");
+    const char *why = st != LAM_EEMPTY ? ""
+                      : steps[nsteps - 1].base ? "; the given base has no area"
+                                               : "; the smoothing collapsed the surface: a "
+                                                 "smaller t or fewer steps";
+    st = LAM_ERROR(ctx, st, "the base (the surface after step %d): %s%s", nsteps, msg, why);
     goto cleanup;
   }
   for (int i = 0; i < nsteps; i++) {

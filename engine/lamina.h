@@ -462,6 +462,8 @@ typedef struct lam_region {
   double lo[3], hi[3];         /* BOX */
   const int32_t *ids;          /* FACES / VERTICES (lent) */
   int32_t nids;
+  const char *ids_source;      /* where the ids came from (a file name), named
+                                  in messages; nullable */
   double falloff;              /* width of a smooth band outside the region
                                   (distance, mesh units; 0 = hard edge) */
   int32_t seed;                /* GEODESIC: the seed vertex (radius above) */

@@ -49,8 +49,8 @@ double lam_mesh_bbox(const lam_mesh *m, double lo[3], double hi[3]) {
     for (int c = 0; c < 3; c++) lo[c] = hi[c] = 0;
     return 0;
   }
-  return sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
-              (hi[2] - lo[2]) * (hi[2] - lo[2]));
+  /* hypot: the squares underflow for coordinates ~1e-160 and below */
+  return hypot(hypot(hi[0] - lo[0], hi[1] - lo[1]), hi[2] - lo[2]);
 }
 
 double lam_mesh_mean_edge(const lam_mesh *m) {

@@ -159,9 +159,9 @@ static int check_region(lam_ctx *ctx, const lam_mesh *m, const lam_region *r) {
     for (int32_t i = 0; i < r->nids; i++)
       if (r->ids[i] < 0 || r->ids[i] >= lim)
         return LAM_ERROR(ctx, LAM_EINDEX, /* ids come from files: bad input, as a face's */
-                         "region id %d (entry %d) is not a %s of the mesh "
-                         "[0, %d)",
-                         (int)r->ids[i], (int)i, what, (int)lim);
+                         "%s%sregion id %d (id number %d) is not a %s of the mesh [0, %d)",
+                         r->ids_source ? r->ids_source : "", r->ids_source ? ": " : "",
+                         (int)r->ids[i], (int)i + 1, what, (int)lim);
     return LAM_OK;
   }
   case LAM_REGION_GEODESIC:

@@ -496,13 +496,16 @@ static int check_fixed(lam_ctx *ctx, const lam_domain *d, const uint8_t *nofix,
       pinned += t->comp[dp[i]] == c;
     for (int32_t v = 0; v < t->nv; v++)
       size += t->comp[v] == c;
+    int region = o->region && o->region->kind != LAM_REGION_ALL;
     if (pinned < size)
       return LAM_ERROR(ctx, LAM_EINVAL,
-                       "%s: connected component %d (%d vertices) has no fixed vertex (a closed "
-                       "surface and no region): its %s surface would collapse to a point; give "
-                       "a region, or a mesh with a boundary",
+                       "%s: connected component %d (%d vertices) has no fixed vertex (%s): its "
+                       "%s surface would collapse to a point; give %s, or a mesh with a boundary",
                        lam_smoother_name(o->kind), (int)c, (int)size,
-                       o->kind == LAM_SMOOTH_MEMBRANE ? "harmonic" : "thin-plate");
+                       region ? "a closed surface the region covers whole"
+                              : "a closed surface and no region",
+                       o->kind == LAM_SMOOTH_MEMBRANE ? "harmonic" : "thin-plate",
+                       region ? "a region that leaves part of it out" : "a region");
   }
   return LAM_OK;
 }

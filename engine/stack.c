@@ -1286,8 +1286,11 @@ int lam_stack_extract(lam_ctx *ctx, lam_stack *s, int j, const lam_region *reg, 
     inside += w[f] != 0;
   if (!inside) {
     free(w);
-    return LAM_ERROR(ctx, LAM_EINVAL, "the region selects no triangle of the stack's base: "
-                     "the extracted level would be empty");
+    return LAM_ERROR(ctx, LAM_EINVAL, "the region selects no triangle of the stack's base%s: "
+                     "the extracted level would be empty",
+                     reg->kind == LAM_REGION_VERTICES
+                         ? " (a vertex list selects the triangles with all three corners listed)"
+                         : "");
   }
   if ((st = level_copy(ctx, s, &r, &s->lev[j]))) {
     free(w);

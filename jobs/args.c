@@ -3,9 +3,11 @@
 #define _DEFAULT_SOURCE /* realpath */
 #include "cli.h"
 #include "engine/internal.h" /* lam__oneline */
+#include "io/mesh_io.h"        /* lam__mesh_format_of */
 
 #include <errno.h>
 #include <fcntl.h>
+#include <float.h>
 #include <libgen.h>
 #include <limits.h>
 #include <math.h>
@@ -40,7 +42,10 @@ int lam_cli_parse_double(const char *s, double *out) {
   char *end;
   errno = 0;
   double v = strtod(s, &end);
-  if (!lam__plain_number(s) || *end || errno || !isfinite(v)) return -1;
+  /* ERANGE on underflow too: a subnormal (or a value that rounds to 0) is
+   * still the number typed, to the precision a double has */
+  int under = errno == ERANGE && fabs(v) < DBL_MIN;
+  if (!lam__plain_number(s) || *end || (errno && !under) || !isfinite(v)) return -1;
   *out = v;
   return 0;
 }
@@ -169,6 +174,12 @@ int lam_cli_check_stack_out(const char *cmd, const char *out) {
   if (lam_cli_ends_with(out, ".h5")) return 0;
   return lam_cli_usage_error(cmd, "-o '%s': a stack file is HDF5 and its name must end in .h5",
                              out);
+}
+
+int lam_cli_check_surface_out(const char *cmd, const char *opt, const char *out) {
+  if (lam_cli_ends_with(out, ".hdf") || lam__mesh_format_of(out) != LAM_FMT_AUTO) return 0;
+  return lam_cli_usage_error(cmd, "%s '%s': the name must end in .off, .obj, .ply, .stl or .hdf "
+                             "(VTKHDF, for ParaView)", opt, out);
 }
 
 /* Makes the context of a command. */

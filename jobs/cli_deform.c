@@ -100,6 +100,11 @@ int lam_cmd_deform(int argc, char **argv) {
     st = lam_cli_usage_error(cmd, "missing -o OUT");
     goto cleanup;
   }
+  if (lam_cli_check_surface_out(cmd, "-o", out) ||
+      (base_out && lam_cli_check_surface_out(cmd, "--base-out", base_out))) {
+    st = LAM_EXIT_USAGE;
+    goto cleanup;
+  }
   if (base_out && lam_cli_same_file(out, base_out)) {
     st = lam_cli_usage_error(cmd, "-o and --base-out are the same file '%s'", out);
     goto cleanup;

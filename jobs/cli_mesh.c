@@ -102,6 +102,7 @@ int lam_cmd_rebuild(int argc, char **argv) {
     }
   }
 
+  if (out && lam_cli_check_surface_out("rebuild", "-o", out)) return LAM_EXIT_USAGE;
   lam_ctx *ctx = NULL;
   lam_mesh *m = NULL, *x = NULL;
   lam_domain *d = NULL;

@@ -381,6 +381,7 @@ static int compose_parse(int argc, char **argv, compose_args *o) {
   }
   if (!o->path) return lam_cli_usage_error(cmd, "missing STACK.h5");
   if (!o->out) return lam_cli_usage_error(cmd, "missing -o OUT");
+  if (lam_cli_check_surface_out(cmd, "-o", o->out)) return LAM_EXIT_USAGE;
   if (o->base_path && lam_cli_same_file(o->out, o->base_path))
     return lam_cli_usage_error(cmd, "-o '%s' is the --base mesh: write the result elsewhere",
                                o->out);
@@ -670,6 +671,7 @@ int lam_cmd_level(int argc, char **argv) {
       if ((st = lam_idlist_read(ctx, ids_path, &ids, &n)) < 0) goto done;
       reg.ids = ids;
       reg.nids = n;
+      reg.ids_source = ids_path;
     }
     st = lam_stack_extract(ctx, s, J, &reg, at >= 0 ? (int)at : J + 1, name);
     break;

@@ -285,6 +285,7 @@ static int region_flags(lam_ctx *ctx, const lam_domain *dom, const char *key, co
     if ((st = lam_idlist_read(ctx, path, &ids, &n)) < 0) goto cleanup;
     r.ids = ids;
     r.nids = n;
+    r.ids_source = path;
   }
   if (!(w = malloc(sizeof *w * ((size_t)m->nf + 1)))) {
     st = lam_ctx_seterror(ctx, LAM_ENOMEM, "out of memory for the %s region", key);
@@ -302,7 +303,12 @@ static int region_flags(lam_ctx *ctx, const lam_domain *dom, const char *key, co
     if (w[f] > 0)
       for (int c = 0; c < 3; c++) flags[m->F[3 * (size_t)f + c]] = 1;
   for (int32_t v = 0; v < m->nv; v++) count += flags[v];
-  if (count == 0) st = lam_ctx_seterror(ctx, LAM_EINVAL, "--%s %s selects no vertex of the mesh", key, spec);
+  /* a vertex list selects the triangles with all three corners listed */
+  if (count == 0 && r.kind == LAM_REGION_VERTICES)
+    st = lam_ctx_seterror(ctx, LAM_EINVAL, "--%s %s: no triangle has all three corners among the "
+                          "%d listed vertices, so nothing is selected", key, spec, (int)n);
+  else if (count == 0)
+    st = lam_ctx_seterror(ctx, LAM_EINVAL, "--%s %s selects no triangle of the mesh", key, spec);
 cleanup:
   free(ids);
   free(w);

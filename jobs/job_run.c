@@ -257,6 +257,7 @@ static int apply_edit(run *r, lam_stack *s, const job_edit *e) {
     if ((st = lam_idlist_read(ctx, e->ids_path, &ids, &n)) < 0) return st;
     reg.ids = ids;
     reg.nids = n;
+    reg.ids_source = e->ids_path;
   }
   st = lam_stack_extract(ctx, s, e->level, &reg, e->at >= 0 ? e->at : e->level + 1, e->name);
   free(ids);

@@ -506,6 +506,7 @@ int lam_recipe_run(lam_ctx *ctx, const lam_recipe *r, const lam_mesh *m, lam_sta
       st = lam_idlist_read(ctx, s->ids_path, &ids[i], &nids);
       regions[i].ids = ids[i];
       regions[i].nids = nids;
+      regions[i].ids_source = s->ids_path;
     }
     steps[i].smooth.region = &regions[i];
   }

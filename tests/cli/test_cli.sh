@@ -35,7 +35,7 @@ absent "nothing written on bad input" "$T/out_bad.off"
 printf 'OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n' >"$T/nan.off"
 check "info NaN" 2 "$LAMINA" info "$T/nan.off"
 
-check "rebuild unknown output format" 2 "$LAMINA" rebuild --demo-level 1 --device c -o "$T/out.xyz"
+check "rebuild unknown output format" 1 "$LAMINA" rebuild --demo-level 1 --device c -o "$T/out.xyz"
 absent "nothing written for unknown format" "$T/out.xyz"
 
 for dev in c cl; do

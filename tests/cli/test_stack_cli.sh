@@ -63,7 +63,8 @@ check "compose bad level" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --levels 0
 check "compose bad weight syntax" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --weight 1:2
 check "compose bad deform factor" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --deform-factor big
 check "compose weight out of range" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --weight 7=2 $D
-check "compose unknown format" 2 "$LAMINA" compose "$T/s.h5" -o "$T/q.xyz" $D
+check "compose unknown format" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.xyz" $D
+check "compose subnormal weight" 0 "$LAMINA" compose "$T/s.h5" -o "$T/sub.off" --weight 0=1e-320 $D
 check "compose incompatible base" 2 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --base "$T/bad.off" $D
 grep_in "message names the base" "$T/err" "bad.off"
 absent "nothing written by failed composes (off)" "$T/q.off"
@@ -113,6 +114,10 @@ printf '0 1 x\n' >"$T/badlist.txt"
 check "extract bad list" 2 "$LAMINA" level "$T/s.h5" extract 0 --vertices "$T/badlist.txt" $D
 printf '0 1 999999\n' >"$T/range.txt"
 check "extract ids out of range" 2 "$LAMINA" level "$T/s.h5" extract 0 --faces "$T/range.txt" $D
+grep_in "the id list is named" "$T/err" "range.txt: region id 999999 (id number 3) is not a face"
+printf '0 1\n' >"$T/two.txt"
+check "extract vertices with no whole triangle" 1 "$LAMINA" level "$T/s.h5" extract 0 --vertices "$T/two.txt" $D
+grep_in "vertex rule said" "$T/err" "a vertex list selects the triangles with all three corners listed"
 check "level on missing stack" 2 "$LAMINA" level "$T/nope.h5" remove 0 $D
 absent "no stack created by a failed edit" "$T/nope.h5"
 same "stack unchanged after failed edits" "$T/s.h5" "$before"
