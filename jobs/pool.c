@@ -41,6 +41,10 @@ enum { LAM__MSG_READY = 1, LAM__MSG_INITFAIL, LAM__MSG_COMPUTED, LAM__MSG_RESULT
 enum { LAM__PENDING = 0, LAM__RUNNING, LAM__DONE };
 enum { LAM__COMMIT_MAX = 4 };     /* tasks a worker's commit thread may hold */
 enum { LAM__COMMIT_RETRIES = 3 }; /* reruns of a task whose worker died in its commit */
+/* workers that may die before they are ready (killed, say by the OOM
+ * killer, while loading) and be replaced; one more ends the run, as a
+ * worker that cannot start at all would loop */
+enum { LAM__START_RETRIES = 3 };
 #define LAM__PREPARE (-1)
 #define LAM__IDLE INT64_MIN
 
@@ -390,6 +394,7 @@ typedef struct lam__pool {
   double t_start, t_last; /* monotonic ms: run start, last progress line */
   int tty;
   int progress_open; /* a \r line is on the terminal */
+  int start_deaths;  /* workers lost before they were ready */
 } lam__pool;
 
 static void lam__progress_clear(lam__pool *p) {
@@ -554,6 +559,12 @@ static int lam__dispatch(lam__pool *p, int slot, int64_t k) {
   return 0;
 }
 
+static int lam__holds_prepare(const lam__pool *p) {
+  for (int s = 0; s < p->nw; s++)
+    if (p->w[s].pid > 0 && p->w[s].task == LAM__PREPARE) return 1;
+  return 0;
+}
+
 /* Handles one message or the death of worker slot. Returns 0, or -1 when
  * the run cannot go on (a worker could not start: message printed). */
 static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
@@ -580,8 +591,24 @@ static int lam__on_worker(lam__pool *p, int slot, int *prepare_state) {
     free(text);
     lam__progress_clear(p);
     if (!was_ready) {
-      fprintf(stderr, "lamina run: worker %d (pid %d) %s while starting\n", slot, (int)pid, why);
-      return -1;
+      int last = ++p->start_deaths > LAM__START_RETRIES;
+      fprintf(stderr, "lamina run: worker %d (pid %d) %s while starting%s\n", slot, (int)pid, why,
+              last ? "" : "; starting another");
+      if (last) return -1;
+      /* its task never began (a worker reads its command once ready); the
+       * prepare phase goes to its replacement at once (a dispatch that
+       * found the worker dead left it with no holder) */
+      if (k >= 0) {
+        p->state[k] = LAM__PENDING;
+        if (k < p->next) p->next = k;
+      } else if (*prepare_state == 0 && !lam__holds_prepare(p)) {
+        if (lam__spawn(p, slot) != 0) {
+          fprintf(stderr, "lamina run: cannot start a worker: %s\n", strerror(errno));
+          return -1;
+        }
+        (void)lam__dispatch(p, slot, LAM__PREPARE); /* a death here comes back here */
+      }
+      return 0;
     }
     if (k == LAM__PREPARE) {
       fprintf(stderr, "lamina run: prepare phase: worker %d (pid %d) %s\n", slot, (int)pid, why);
@@ -726,7 +753,9 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
         fatal = 1;
         break;
       }
-    if (!fatal && o->prepare && lam__dispatch(&p, 0, LAM__PREPARE) != 0) fatal = 1;
+    /* a worker dead already: its death, polled below, hands the prepare
+     * phase on */
+    if (!fatal && o->prepare) (void)lam__dispatch(&p, 0, LAM__PREPARE);
   }
   for (;;) {
     if (fatal || abandon) break;

@@ -4,7 +4,9 @@
  *   {"tasks": N, "output": DIR, "block": B, "mem_mb": M,
  *    "fail": [t...], "crash": [t...], "big": [t...] (predicts 1e6 MB),
  *    "sleep_ms": S, "slow": [t...] (only these sleep; default all; S < 0:
- *    lam_job_worker_new fails),
+ *    lam_job_worker_new fails), "start_kill": K (the first K workers to start
+ *    SIGKILL themselves before they are ready, counted across processes
+ *    by the files JOB.startkill-<k>),
  *    "prepare": 1 (2: the prepare phase fails), "reads": 1 (task t reads its input
  *    DIR/in/<t>.off, which must exist), "edit": [t...] (those tasks append to their input while
  *    they run, as a user replacing it mid-run would), "log": FILE (per task run: "S t PID OMP POCL
@@ -16,8 +18,10 @@
 
 #include "io/atomic.h"
 
+#include <fcntl.h>
 #include <jansson.h>
 #include <limits.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,7 +36,7 @@ struct lam_job {
   int64_t n, block;
   double mem;
   json_t *fail, *crash, *big, *slow, *edit;
-  int sleep_ms, prepare, reads;
+  int sleep_ms, prepare, reads, start_kill;
   lam_job_limits lim;
   char **inputs, **outputs; /* per task */
   char *prep_out;
@@ -65,11 +69,11 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   double mem = 10;
   int sleep_ms = 0, prepare = 0;
   json_t *lim = NULL;
-  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o,s?i,s?o}",
+  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o,s?i,s?o,s?i}",
                      "tasks", &n, "output", &outdir, "block", &block, "mem_mb", &mem, "fail",
                      &j->fail, "crash", &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow",
                      &j->slow, "prepare", &prepare, "log", &log, "limits", &lim, "reads", &j->reads,
-                     "edit", &j->edit) ||
+                     "edit", &j->edit, "start_kill", &j->start_kill) ||
       n < 0) {
     snprintf(err, errlen, "%s: %s", path, n < 0 ? "tasks: negative" : je.text);
     json_decref(root);
@@ -172,6 +176,15 @@ int lam_job_worker_new(const lam_job *j, int threads, lam_job_worker **out, char
   if (j->sleep_ms < 0) { /* a worker that cannot start */
     snprintf(err, errlen, "no OpenCL device found (fake)");
     return -1;
+  }
+  for (int k = 0; k < j->start_kill; k++) { /* claim a death, if one is left */
+    char f[PATH_MAX + 32];
+    snprintf(f, sizeof f, "%s.startkill-%d", j->path, k);
+    int fd = open(f, O_CREAT | O_EXCL | O_WRONLY, 0644);
+    if (fd >= 0) {
+      close(fd);
+      raise(SIGKILL);
+    }
   }
   lam_job_worker *w = calloc(1, sizeof *w);
   if (!w || lam_ctx_new(&w->ctx, NULL) != LAM_OK) {

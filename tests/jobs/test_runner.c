@@ -259,7 +259,7 @@ static void test_slurm_array_block(void **state) {
   PATHF(log, sizeof log, "%s/log.txt", d);
   setenv("SLURM_ARRAY_TASK_ID", "2", 1);
   setenv("SLURM_ARRAY_TASK_MIN", "2", 1);
-  int rc = RUN(d, "run", job, "--quiet");
+  int rc = RUN(d, "run", job);
   setup_env();
   if (rc) dump_err(d);
   assert_int_equal(rc, 0);
@@ -764,6 +764,35 @@ static void test_prepare_worker_fail(void **state) {
   fx_rmdir(d);
 }
 
+/* Workers killed while they start (the OOM killer during loading, say)
+ * are replaced, their tasks (and the prepare phase) run on the next ones;
+ * past LAM__START_RETRIES such deaths the run ends with exit 3. */
+static void test_worker_start_killed(void **state) {
+  (void)state;
+  setup_env();
+  const char *d = fx_tmpdir();
+  char p[1024], out[1024];
+  PATHF(p, sizeof p, "%s/err.txt", d);
+  char *job = job_file(d, "a.json", "{\"tasks\": 4, \"prepare\": 1, \"start_kill\": 2, "
+                                    "\"limits\": {\"workers\": 2, \"threads\": 2}}");
+  int rc = RUN(d, "run", job, "--quiet");
+  if (rc != LAM_EXIT_OK) dump_err(d);
+  assert_int_equal(rc, LAM_EXIT_OK);
+  for (int t = 0; t < 4; t++) {
+    PATHF(out, sizeof out, "%s/out/t%d.txt", d, t);
+    assert_int_equal(access(out, F_OK), 0);
+  }
+  char *err = slurp(p);
+  assert_non_null(strstr(err, "while starting; starting another"));
+  free(err);
+  job = job_file(d, "b.json", "{\"tasks\": 2, \"output\": \"out2\", \"start_kill\": 9}");
+  assert_int_equal(RUN(d, "run", job, "--quiet"), LAM_EXIT_INTERNAL);
+  err = slurp(p);
+  assert_non_null(strstr(err, "killed by signal 9 (Killed) while starting\n"));
+  free(err);
+  fx_rmdir(d);
+}
+
 static void test_dry_run_json(void **state) {
   (void)state;
   setup_env();
@@ -810,6 +839,7 @@ int main(void) {
       cmocka_unit_test(test_shards_and_merge),
       cmocka_unit_test(test_dry_run_json),
       cmocka_unit_test(test_prepare_worker_fail),
+      cmocka_unit_test(test_worker_start_killed),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
