@@ -42,12 +42,15 @@ void lam_ctx_opts_default(lam_ctx_opts *o) {
   o->device = LAM_DEVICE_CL;
 }
 
-static int lam__env_int(const char *name) {
+/* A positive count, or 0. list: a comma-separated list counts by its
+ * first entry (OMP_NUM_THREADS=4,2: 4 threads at the outer level). */
+static int lam__env_int(const char *name, int list) {
   const char *s = getenv(name);
   if (!s || !*s) return 0;
   char *end;
   long v = strtol(s, &end, 10);
-  return (*end == 0 && v > 0 && v < 1 << 16) ? (int)v : 0;
+  int ok = *s >= '0' && *s <= '9' && (*end == 0 || (list && *end == ','));
+  return (ok && v > 0 && v < 1 << 16) ? (int)v : 0;
 }
 
 /* CPUs we may use: the smallest of the affinity mask, OMP_NUM_THREADS and
@@ -57,9 +60,9 @@ static int lam__default_threads(void) {
   cpu_set_t set;
   if (sched_getaffinity(0, sizeof set, &set) == 0) n = CPU_COUNT(&set);
   if (n <= 0) n = 1;
-  int omp = lam__env_int("OMP_NUM_THREADS");
+  int omp = lam__env_int("OMP_NUM_THREADS", 1);
   if (omp > 0 && omp < n) n = omp;
-  int slurm = lam__env_int("SLURM_CPUS_PER_TASK");
+  int slurm = lam__env_int("SLURM_CPUS_PER_TASK", 0);
   if (slurm > 0 && slurm < n) n = slurm;
   return n;
 }

@@ -66,7 +66,8 @@ static int lam__granted_threads(int quiet) {
     const char *v = getenv(vars[k]);
     char *end = NULL;
     long n = v && *v ? strtol(v, &end, 10) : 1;
-    if (v && *v && (*end || n < 1))
+    int list = k == 0 && end && *end == ','; /* an OpenMP list: its first entry */
+    if (v && *v && ((*end && !list) || n < 1 || *v < '0' || *v > '9'))
       fprintf(stderr, "lamina run: note: %s='%s' is not a positive count: ignored\n", vars[k], v);
   }
   lam_ctx *c = NULL;
@@ -277,9 +278,12 @@ static int lam__cmd_run(int argc, char **argv) {
     printf("job %s (hash %s): %lld tasks in %lld blocks of %lld; outputs under %s\n",
            lam_job_path(j), lam_job_hash(j), (long long)ntasks, (long long)nblocks,
            (long long)block, lam_job_output_dir(j));
-    printf("shard %s: tasks %lld..%lld: %lld to run, %lld done before (skipped)%s\n", shard,
-           (long long)lo, (long long)hi - 1, (long long)ntodo, (long long)ndone,
-           a.force ? " [--force]" : "");
+    if (hi > lo)
+      printf("shard %s: tasks %lld..%lld: %lld to run, %lld done before (skipped)%s\n", shard,
+             (long long)lo, (long long)hi - 1, (long long)ntodo, (long long)ndone,
+             a.force ? " [--force]" : "");
+    else
+      printf("shard %s: no tasks: the job has %lld blocks\n", shard, (long long)nblocks);
     printf("pool: %ld workers x %d threads (of %d; %d CPUs granted), memory budget ", W, per, T,
            granted);
     if (budget > 0)
@@ -341,8 +345,15 @@ static int lam__cmd_run(int argc, char **argv) {
                   "workers", (int)W, "threads", per, "memory_mb", budget);
     lam_report_event(ev);
   } else if (a.progress == LAM_PROGRESS_AUTO) {
-    fprintf(stderr, "lamina run: %lld tasks (%lld done before), %ld workers x %d threads\n",
-            (long long)(hi - lo), (long long)ndone, W, per);
+    if (ntodo > 0)
+      fprintf(stderr, "lamina run: %lld tasks (%lld done before), %ld workers x %d threads\n",
+              (long long)(hi - lo), (long long)ndone, W, per);
+    else if (hi > lo)
+      fprintf(stderr, "lamina run: %lld tasks, all done before: nothing to run\n",
+              (long long)(hi - lo));
+    else
+      fprintf(stderr, "lamina run: shard %s has no tasks (the job has %lld blocks)\n", shard,
+              (long long)nblocks);
   }
   double t0 = lam_cli_now_ms();
   lam_pool_stats ps;

@@ -40,6 +40,9 @@ void lam_shard_range(int64_t ntasks, int64_t block, int64_t i, int64_t n, int64_
 
 static int lam__int64(const char *s, int64_t lo, int64_t hi, int64_t *out) {
   if (!s || !*s) return -1;
+  /* digits only: strtoll alone takes " 1", "+1" */
+  for (const char *c = s; *c; c++)
+    if (*c < '0' || *c > '9') return -1;
   char *end;
   errno = 0;
   long long v = strtoll(s, &end, 10);

@@ -16,6 +16,7 @@ check "run --help" 0 "$LAMINA" run --help
 grep_in "help documents the requeue code" "$T/out" "75 interrupted"
 check "run without JOB" 1 "$LAMINA" run
 check "run bad --shard" 1 "$LAMINA" run job.json --shard 2/2
+check "run --shard with a sign" 1 "$LAMINA" run job.json --shard +1/2
 check "report without merge" 1 "$LAMINA" report
 printf '{"inputs": ["a.off"],\n "steps": [}\n' >bad.json
 check "validate bad syntax" 2 "$LAMINA" validate bad.json
@@ -47,6 +48,11 @@ grep_in "dry run shows the pool" "$T/out" "2 workers x 1 threads"
 ok "dry run wrote nothing" test ! -e res
 check "dry run, more threads than CPUs" 0 "$LAMINA" run job.json --dry-run --threads 4096
 grep_in "more threads than CPUs are named" "$T/err" "more than the"
+check "OMP_NUM_THREADS as a list" 0 env OMP_NUM_THREADS=1,2 "$LAMINA" run job.json --dry-run
+grep_in "a list counts by its first entry" "$T/out" "(of 1; 1 CPUs granted)"
+if grep -q "not a positive count" "$T/err"; then ko_ "OMP_NUM_THREADS=1,2 got a note"; else ok_; fi
+check "dry run of an empty shard" 0 "$LAMINA" run job.json --dry-run --shard 0/8
+grep_in "empty shard said" "$T/out" "shard 0/8: no tasks: the job has 4 blocks"
 
 # A full run: 2 failures, 6 ok; the failures don't stop the others.
 check "run: some tasks fail" 4 "$LAMINA" run job.json --workers 2 --threads 2

@@ -230,7 +230,8 @@ static void test_shard_parse_env(void **state) {
   assert_int_equal(i, 2);
   assert_int_equal(n, 5);
   assert_int_equal(lam_shard_parse("0/1", &i, &n), 0);
-  const char *bad[] = {"5/5", "-1/3", "1/0", "1", "a/3", "1/3x", "/3", "1/", ""};
+  const char *bad[] = {"5/5", "-1/3", "1/0", "1", "a/3", "1/3x", "/3", "1/", "", " 1/2", "+1/2",
+                       "1/ 2", "1/+2"};
   for (size_t k = 0; k < sizeof bad / sizeof *bad; k++)
     assert_int_equal(lam_shard_parse(bad[k], &i, &n), -1);
   lam_shard_slurm s;
@@ -246,6 +247,9 @@ static void test_shard_parse_env(void **state) {
   setenv("SLURM_ARRAY_TASK_COUNT", "x", 1);
   assert_int_equal(lam_shard_from_env(&s, err, sizeof err), -1);
   assert_non_null(strstr(err, "SLURM_ARRAY_TASK_COUNT"));
+  setenv("SLURM_ARRAY_TASK_COUNT", "3", 1);
+  setenv("SLURM_ARRAY_TASK_ID", "+7", 1);
+  assert_int_equal(lam_shard_from_env(&s, err, sizeof err), -1);
   setup_env();
 }
 
