@@ -389,7 +389,8 @@ int lam_report_merge(const char *out, const char *const *in, int nin, lam_summar
     }
   }
   if (n == 0) {
-    snprintf(err, errlen, "no report lines in the input%s", nin == 1 ? "" : "s");
+    snprintf(err, errlen, "no report lines in the input%s: nothing to merge (a shard with no "
+             "tasks, or one that has not run yet, leaves an empty report)", nin == 1 ? "" : "s");
     goto done;
   }
   qsort(e, n, sizeof *e, lam__entry_cmp);

@@ -26,7 +26,8 @@ static const char lam_run_help[] =
     "                     (default: job limits, capped by the CPUs granted: affinity,\n"
     "                     OMP_NUM_THREADS, SLURM_CPUS_PER_TASK)\n"
     "  --memory-mb M      budget of predicted task memory; tasks wait until theirs fits,\n"
-    "                     a task larger than M fails alone (default: job limits, else none)\n"
+    "                     a task larger than M fails alone (default: job limits, else none;\n"
+    "                     0: none, whatever the job says)\n"
     "  --report FILE      JSON-lines report (default OUTDIR/report.jsonl;\n"
     "                     report.shard-I-of-N.jsonl or report.array-ID.jsonl for shards)\n"
     "  --force            recompute every task, even finished ones\n"
@@ -118,8 +119,9 @@ static int lam__run_parse(int argc, char **argv, lam__run_args *a) {
       if (lam_cli_parse_long(v, 1, 4096, &a->threads))
         return lam_cli_usage_error("run", "bad --threads '%s'", v);
     } else if (!strcmp(o, "--memory-mb")) {
-      if (lam_cli_parse_double(v, &a->memory_mb) || a->memory_mb < 1)
-        return lam_cli_usage_error("run", "bad --memory-mb '%s'", v);
+      if (lam_cli_parse_double(v, &a->memory_mb) || (a->memory_mb < 1 && a->memory_mb != 0))
+        return lam_cli_usage_error("run", "bad --memory-mb '%s' (MB, at least 1; 0: no budget)",
+                                   v);
     } else if (!strcmp(o, "--progress-seconds")) {
       if (lam_cli_parse_double(v, &a->progress_s) || a->progress_s < 0)
         return lam_cli_usage_error("run", "bad --progress-seconds '%s'", v);
@@ -234,7 +236,7 @@ static int lam__cmd_run(int argc, char **argv) {
   if (a.threads > granted && a.progress != LAM_PROGRESS_QUIET)
     fprintf(stderr, "lamina run: note: --threads %ld is more than the %d CPUs granted: the "
             "threads will share them\n", a.threads, granted);
-  double budget = a.memory_mb > 0 ? a.memory_mb : lim.memory_mb > 0 ? lim.memory_mb : 0;
+  double budget = a.memory_mb >= 0 ? a.memory_mb : lim.memory_mb > 0 ? lim.memory_mb : 0;
 
   /* Resume: finished tasks keep their report line. */
   todo = malloc((size_t)(hi - lo + 1) * sizeof *todo);

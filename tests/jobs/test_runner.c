@@ -812,6 +812,17 @@ static void test_dry_run_json(void **state) {
   assert_non_null(strstr(s, "task 1  run   1000000 MB"));
   assert_non_null(strstr(s, "exceeds the memory budget"));
   free(s);
+  /* --memory-mb 0 lifts the job's budget */
+  job = job_file(d, "lim.json", "{\"tasks\": 3, \"big\": [1], \"limits\": {\"memory_mb\": 50}}");
+  assert_int_equal(RUN(d, "run", job, "--dry-run"), 0);
+  s = slurp(p);
+  assert_non_null(strstr(s, "memory budget 50 MB"));
+  free(s);
+  assert_int_equal(RUN(d, "run", job, "--dry-run", "--memory-mb", "0"), 0);
+  s = slurp(p);
+  assert_non_null(strstr(s, "memory budget none"));
+  assert_null(strstr(s, "exceeds the memory budget"));
+  free(s);
   /* --json: one event per task plus start and summary, all JSON. */
   job = job_file(d, "job.json", "{\"tasks\": 3}");
   assert_int_equal(RUN(d, "run", job, "--json"), 0);
