@@ -44,6 +44,9 @@ void lam__oneline(char *s);
  * byte that breaks UTF-8 (a stray continuation, a cut sequence, an
  * overlong form, a surrogate, a code point past U+10FFFF). */
 int lam__utf8_len(const unsigned char *u, size_t n);
+/* What is wrong with a level name (empty, longer than 127 bytes, a control
+ * character, not UTF-8), or NULL when it is fine; *at: the byte. */
+const char *lam__level_name_problem(const char *name, size_t *at);
 
 /* fopen(path, "rb") that never blocks in the open: a FIFO without a writer
  * reads as empty instead of hanging (reads still wait for a writer's data,

@@ -700,8 +700,11 @@ typedef enum lam_smoother {
 } lam_smoother;
 
 /* Largest smoothing time step t and sigma (mean-edge units) accepted:
- * beyond, the implicit system is numerically singular. */
+ * beyond, the implicit system is numerically singular. Smallest: below, a
+ * step moves the surface by less than rounding (and sigma's spatial hash
+ * would need more cells than fit). */
 #define LAM_SMOOTH_T_MAX 1e4
+#define LAM_SMOOTH_T_MIN 1e-9
 
 typedef struct lam_smooth_opts {
   lam_smoother kind;

@@ -831,13 +831,13 @@ static int check_opts(lam_ctx *ctx, const lam_smooth_opts *o) {
   if (o->iterations < 1 || o->iterations > (one ? 1 : LAM__MAX_ITER))
     return LAM_ERROR(ctx, LAM_EINVAL, "%s: iterations %d outside [1, %d]", n, o->iterations,
                      one ? 1 : LAM__MAX_ITER);
-  if (o->kind == LAM_SMOOTH_IMPLICIT && (!(o->t > 0) || !isfinite(o->t)))
-    return LAM_ERROR(ctx, LAM_EINVAL, "time step %g (mean-edge^2 units) must be finite and > 0",
-                     o->t);
+  if (o->kind == LAM_SMOOTH_IMPLICIT && (!(o->t >= LAM_SMOOTH_T_MIN) || !isfinite(o->t)))
+    return LAM_ERROR(ctx, LAM_EINVAL, "time step %g (mean-edge^2 units) must be finite and >= %g",
+                     o->t, LAM_SMOOTH_T_MIN);
   if ((o->kind == LAM_SMOOTH_POISSON || o->kind == LAM_SMOOTH_BILATERAL) &&
-      (!(o->sigma > 0) || !isfinite(o->sigma) || o->sigma > LAM_SMOOTH_T_MAX))
-    return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma %g must be in (0, %g] (mean-edge units)", n,
-                     o->sigma, LAM_SMOOTH_T_MAX);
+      (!(o->sigma >= LAM_SMOOTH_T_MIN) || o->sigma > LAM_SMOOTH_T_MAX))
+    return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma %g must be in [%g, %g] (mean-edge units)", n,
+                     o->sigma, LAM_SMOOTH_T_MIN, LAM_SMOOTH_T_MAX);
   if (!(o->sigma_n >= 0) || !isfinite(o->sigma_n))
     return LAM_ERROR(ctx, LAM_EINVAL, "%s: sigma_n %g must be finite and >= 0", n, o->sigma_n);
   if (o->kind == LAM_SMOOTH_TAUBIN &&

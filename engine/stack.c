@@ -82,21 +82,26 @@ static int check_index(lam_ctx *ctx, const lam_stack *s, int j, const char *what
   return LAM_OK;
 }
 
-static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
+const char *lam__level_name_problem(const char *name, size_t *at) {
   size_t n = strlen(name);
-  if (n >= LAM__NAME_MAX)
-    return LAM_ERROR(ctx, LAM_EINVAL, "level name '%.20s...' is %zu bytes long (at most %d)", name,
-                     n, LAM__NAME_MAX - 1);
+  *at = 0;
+  if (n >= LAM__NAME_MAX) return "is longer than 127 bytes";
   /* names are printed in listings and reports, one per line */
-  if (n == 0) return LAM_ERROR(ctx, LAM_EINVAL, "level name is empty");
+  if (n == 0) return "is empty";
   for (size_t i = 0; i < n; i++)
-    if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
-      return LAM_ERROR(ctx, LAM_EINVAL, "level name has a control character (byte %zu)", i);
+    if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f) return *at = i, "has a control character";
   /* and is UTF-8 (HDF5 stores it as such; h5py decodes it) */
   for (size_t i = 0, k; i < n; i += k)
     if (!(k = (size_t)lam__utf8_len((const unsigned char *)name + i, n - i)))
-      return LAM_ERROR(ctx, LAM_EINVAL, "level name is not UTF-8 (byte %zu)", i);
-  memcpy(dst, name, n + 1);
+      return *at = i, "is not UTF-8";
+  return NULL;
+}
+
+static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
+  size_t at;
+  const char *why = lam__level_name_problem(name, &at);
+  if (why) return LAM_ERROR(ctx, LAM_EINVAL, "level name %s (byte %zu)", why, at);
+  memcpy(dst, name, strlen(name) + 1);
   return LAM_OK;
 }
 

@@ -65,6 +65,9 @@ int lam_cli_same_file(const char *a, const char *b);
 /* -o of a command that writes a stack: a usage error (printed; returned)
  * unless it ends in .h5, so a stack never lands under a mesh's name. */
 int lam_cli_check_stack_out(const char *cmd, const char *out);
+/* Whether name ends in .hdf in another case than lowercase (.HDF, .Hdf),
+ * which the VTKHDF writer refuses. */
+int lam_cli_vtkhdf_case(const char *name);
 /* Usage error (exit 1) unless `out` names a surface format we write. */
 int lam_cli_check_surface_out(const char *cmd, const char *opt, const char *out);
 /* A note on stderr when mesh m (read from path) has non-manifold edges or

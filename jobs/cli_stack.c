@@ -114,10 +114,10 @@ int lam_cmd_decompose(int argc, char **argv) {
         ux = lam_cli_usage_error(cmd, "--passes needs an integer in [1, 64]");
     } else if (!strcmp(a, "--t")) {
       passes_given = 1;
-      if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) || !(t_rel > 0) ||
-          t_rel > LAM_SMOOTH_T_MAX)
-        ux = lam_cli_usage_error(cmd, "--t needs a number in (0, %g] (mean-edge^2 units)",
-                                 LAM_SMOOTH_T_MAX);
+      if (++i >= argc || lam_cli_parse_double(argv[i], &t_rel) ||
+          !(t_rel >= LAM_SMOOTH_T_MIN) || t_rel > LAM_SMOOTH_T_MAX)
+        ux = lam_cli_usage_error(cmd, "--t needs a number in [%g, %g] (mean-edge^2 units)",
+                                 LAM_SMOOTH_T_MIN, LAM_SMOOTH_T_MAX);
     } else if (!strcmp(a, "--f32")) {
       wo.f32 = 1;
     } else if (a[0] == '-') {

@@ -15,6 +15,7 @@
 #include "deformspec.h"
 
 #include "cli.h"
+#include "engine/domain_priv.h" /* LAM__COORD_MAX */
 
 #include <math.h>
 #include <stdarg.h>
@@ -123,6 +124,27 @@ static int parse_numbers_axis(const char *s, double *v, int n, int *axis) {
 }
 
 /* 12 numbers (3x4) or 16 (4x4 with last row 0 0 0 1) with det > 0. */
+/* Angles past this many degrees are a typo, and their radians lose every
+ * digit of the fraction of a turn that matters. */
+#define DS_MAX_DEG 1e9
+
+static int angle_ok(const char *key, double deg, char *err, size_t errlen) {
+  if (fabs(deg) <= DS_MAX_DEG) return 0;
+  return fail(err, errlen, "--%s: angle %g degrees is out of range (|angle| <= %g)", key, deg,
+              DS_MAX_DEG);
+}
+
+/* A translation past the coordinates the engine computes in can only move
+ * the surface out of range. */
+static int shift_ok(const char *key, const double *t, int n, int stride, char *err,
+                    size_t errlen) {
+  for (int k = 0; k < n; k++)
+    if (!(fabs(t[k * stride]) <= LAM__COORD_MAX))
+      return fail(err, errlen, "--%s: translation %g is beyond the coordinates lamina computes "
+                  "in (up to %g)", key, t[k * stride], LAM__COORD_MAX);
+  return 0;
+}
+
 static int parse_matrix(const char *key, const char *s, double M[12], char *err, size_t errlen) {
   double v[16];
   if (lam_cli_parse_doubles(s, v, 16) == 0) {
@@ -139,6 +161,9 @@ static int parse_matrix(const char *key, const char *s, double M[12], char *err,
     return fail(err, errlen,
                 "--%s: the linear part has determinant %g; it must be > 0 (a reflection or "
                 "collapse turns triangles inside out)", key, det);
+  if (!isfinite(det))
+    return fail(err, errlen, "--%s: the linear part's determinant overflows (%g)", key, det);
+  if (shift_ok(key, v + 3, 3, 4, err, errlen)) return -1;
   memcpy(M, v, 12 * sizeof *M);
   return 0;
 }
@@ -174,6 +199,7 @@ int lam_deformspec_set(lam_deformspec *d, const char *key, const char *value, ch
     if (d->has_translate) return fail(err, errlen, "--translate given twice");
     if (lam_cli_parse_doubles(value, d->translate, 3))
       return fail(err, errlen, "--translate needs x,y,z (got '%s')", value);
+    if (shift_ok(key, d->translate, 3, 1, err, errlen)) return -1;
     d->has_translate = 1;
   } else if (!strcmp(key, "rotate")) {
     if (d->has_rotate) return fail(err, errlen, "--rotate given twice");
@@ -182,6 +208,7 @@ int lam_deformspec_set(lam_deformspec *d, const char *key, const char *value, ch
     else return fail(err, errlen, "--rotate needs DEG,ax,ay,az[,cx,cy,cz] (got '%s')", value);
     if (!(v[1] * v[1] + v[2] * v[2] + v[3] * v[3] > 0))
       return fail(err, errlen, "--rotate: the axis (%g,%g,%g) is zero", v[1], v[2], v[3]);
+    if (angle_ok(key, v[0], err, errlen)) return -1;
     memcpy(d->rotate, v, sizeof d->rotate);
     d->has_rotate = 1;
   } else if (!strcmp(key, "scale")) {
@@ -217,6 +244,7 @@ int lam_deformspec_set(lam_deformspec *d, const char *key, const char *value, ch
   } else if (!strcmp(key, "twist")) {
     if (parse_numbers_axis(value, v, 2, &ax))
       return fail(err, errlen, "--twist needs DEG0,DEG1[,x|y|z] (got '%s')", value);
+    if (angle_ok(key, v[0], err, errlen) || angle_ok(key, v[1], err, errlen)) return -1;
     if (add_op(d, OP_TWIST, key, err, errlen)) return -1;
     d->warp[OP_TWIST] = (lam_warp){.kind = LAM_WARP_TWIST, .axis = 0, .a0 = v[0] * DS_PI / 180,
                                    .a1 = v[1] * DS_PI / 180};
@@ -224,6 +252,7 @@ int lam_deformspec_set(lam_deformspec *d, const char *key, const char *value, ch
   } else if (!strcmp(key, "bend")) {
     if (parse_numbers_axis(value, v, 1, &ax))
       return fail(err, errlen, "--bend needs DEG[,x|y|z] (got '%s')", value);
+    if (angle_ok(key, v[0], err, errlen)) return -1;
     if (add_op(d, OP_BEND, key, err, errlen)) return -1;
     d->warp[OP_BEND] = (lam_warp){.kind = LAM_WARP_BEND, .axis = 0, .a0 = v[0] * DS_PI / 180,
                                   .a1 = 0};

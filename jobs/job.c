@@ -377,6 +377,22 @@ static int v_deform(vctx *v, const json_t *o, const char *where, lam_deformspec 
       return verr(v, path, "must be a string, a number or a list of numbers (got %s)",
                   type_name(e));
     }
+    lam_region r;
+    const char *ids = NULL;
+    if ((!strcmp(k, "handle") || !strcmp(k, "fixed")) && !lam_cli_parse_region(val, &r, &ids) &&
+        ids) {
+      /* an id list, relative to the job's folder like every file it names */
+      char *p = resolve(v->j->dir, ids);
+      if (!p) return verr(v, path, "out of memory");
+      int rc = is_file(p) ? 0 : verr(v, path, "id list '%s' does not exist", p);
+      int pre = (int)(ids - val);
+      char full[sizeof val];
+      if (!rc && snprintf(full, sizeof full, "%.*s%s", pre, val, p) >= (int)sizeof full)
+        rc = verr(v, path, "the id list's path is too long");
+      free(p);
+      if (rc) return rc;
+      memcpy(val, full, sizeof val);
+    }
     if (lam_deformspec_set(*out, k, val, e2, sizeof e2)) return verr(v, path, "%s", e2);
   }
   char e3[512];
@@ -398,19 +414,14 @@ static int v_recipe(vctx *v, const json_t *x, const char *where, lam_recipe **ou
       json_t *s = json_array_get(x, k);
       char p2[540];
       snprintf(p2, sizeof p2, "%s[%zu]", where, k);
-      int r;
-      if (json_is_string(s)) {
-        r = lam_recipe_add_spec(*out, json_string_value(s), e, sizeof e);
-      } else if (json_is_object(s)) {
-        r = lam_recipe_add_json(*out, s, p2, v->j->dir, e, sizeof e);
-        if (r) { /* lam_recipe_add_json names the key path itself */
-          snprintf(v->err, v->errlen, "%s: %s", v->file, e);
-          return -1;
-        }
-      } else {
+      if (!json_is_string(s) && !json_is_object(s))
         return verr(v, p2, "must be a step text or object (got %s)", type_name(s));
+      /* files a step names are relative to the job's folder, in either form */
+      if (lam_recipe_add_json(*out, s, p2, v->j->dir, e, sizeof e)) {
+        /* lam_recipe_add_json names the key path itself */
+        snprintf(v->err, v->errlen, "%s: %s", v->file, e);
+        return -1;
       }
-      if (r) return verr(v, p2, "%s", e);
     }
   } else {
     return verr(v, where, "must be a non-empty list of steps or a recipe file name");
@@ -448,6 +459,9 @@ static int v_pattern(vctx *v, const char *where, const char *pat, const char *ex
   }
   if (ext ? !lam_cli_ends_with(pat, ext) : !is_mesh_ext(pat))
     return verr(v, where, "'%s' must end in %s", pat, ext ? ext : ".off .obj .ply .stl or .hdf");
+  if (lam_cli_vtkhdf_case(pat))
+    return verr(v, where, "'%s': a VTKHDF file ends in lowercase .hdf (ParaView picks its "
+                "reader by that extension)", pat);
   return 0;
 }
 
@@ -536,6 +550,9 @@ static int v_step(vctx *v, const json_t *o, int idx, const char *mesh_pat, const
     if (!v->j->src.present)
       return verr(v, where, "retarget needs a \"source\" section (the stack whose levels it applies)");
     nl = source_levels(v->j);
+    if (nl == 0)
+      return verr(v, where, "the source stack has no levels left after its edits: retarget would "
+                  "copy the targets");
     int d = 0;
     static const char *const doms[] = {"source", "target"};
     if (v_enum(v, o, "domain", where, doms, 2, &d)) return -1;
@@ -614,9 +631,10 @@ static int v_edit(vctx *v, const json_t *o, const char *where, int *nl, job_edit
   e->level = (int)lv;
   char path[512];
   join(path, sizeof path, where, "level");
-  /* insert may append (level == count); collapse needs level+1 too */
-  int limit = *nl < 0 ? -1 : op == EDIT_INSERT ? *nl + 1 : op == EDIT_COLLAPSE ? *nl - 1 : *nl;
-  if (limit >= 0 && lv >= limit) {
+  /* insert may append (level == count); collapse needs level+1 too; *nl < 0:
+   * the count is not known before the run */
+  int limit = op == EDIT_INSERT ? *nl + 1 : op == EDIT_COLLAPSE ? *nl - 1 : *nl;
+  if (*nl >= 0 && lv >= limit) {
     if (op == EDIT_COLLAPSE)
       return verr(v, path, "collapse %ld needs levels %ld and %ld (the stack has %d level%s here)",
                   lv, lv, lv + 1, *nl, *nl == 1 ? "" : "s");
@@ -624,6 +642,12 @@ static int v_edit(vctx *v, const json_t *o, const char *where, int *nl, job_edit
   }
   const char *name = NULL, *reg = NULL;
   if (v_str(v, o, "name", where, 0, &name)) return -1;
+  size_t bad_at;
+  const char *why = name ? lam__level_name_problem(name, &bad_at) : NULL;
+  if (why) {
+    join(path, sizeof path, where, "name");
+    return verr(v, path, "the level name %s (byte %zu)", why, bad_at);
+  }
   e->name = xstrdup(name);
   int needs_value = op == EDIT_WEIGHT, is_extract = op == EDIT_EXTRACT;
   if (needs_value && !json_object_get(o, "value")) {

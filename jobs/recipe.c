@@ -232,9 +232,9 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
       return fail(err, len, "%s%s%s: bdy must be 0 or 1 (got %ld)", where, sep, kk, lv);
     o->bdy = (int)lv;
   } else if (!strcmp(key, "t") || !strcmp(key, "sigma")) {
-    if (!(num > 0) || !isfinite(num) || num > LAM_SMOOTH_T_MAX)
-      return fail(err, len, "%s%s%s: %s %g must be in (0, %g]", where, sep, kk, key, num,
-                  LAM_SMOOTH_T_MAX);
+    if (!(num >= LAM_SMOOTH_T_MIN) || num > LAM_SMOOTH_T_MAX)
+      return fail(err, len, "%s%s%s: %s %g must be in [%g, %g]", where, sep, kk, key, num,
+                  LAM_SMOOTH_T_MIN, LAM_SMOOTH_T_MAX);
     if (key[0] == 't')
       o->t = num;
     else
@@ -251,8 +251,9 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
   } else if (!strcmp(key, "mu")) {
     o->mu = num;
   } else if (!strcmp(key, "name")) {
-    if (strlen(str) > 127)
-      return fail(err, len, "%s%s%s: name longer than 127 bytes", where, sep, kk);
+    size_t at;
+    const char *why = lam__level_name_problem(str, &at);
+    if (why) return fail(err, len, "%s%s%s: the level name %s (byte %zu)", where, sep, kk, why, at);
     free(s->name);
     s->name = resolve(NULL, str);
     if (!s->name) return fail(err, len, "%s: out of memory", where);

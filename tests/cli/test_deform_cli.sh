@@ -101,7 +101,7 @@ bad "handle without transform" 1 "needs a transform" "$S" --handle sphere:0,0,1,
 bad "fixed without handle" 1 "\-\-fixed needs a --handle" "$S" --fixed sphere:0,0,1,0.4 --bend 10 -o "$Q"
 bad "nothing to do" 1 "nothing to deform" "$S" -o "$Q"
 bad "short translate" 1 "\-\-translate needs x,y,z" "$S" --handle sphere:0,0,1,0.4 --translate 1,2 -o "$Q"
-bad "translate out of range" 1 "out of the range lamina computes in" "$S" --handle sphere:0,0,1,0.4 --translate 1e308,0,0 -o "$Q"
+bad "translate out of range" 1 "beyond the coordinates lamina computes in" "$S" --handle sphere:0,0,1,0.4 --translate 1e308,0,0 -o "$Q"
 bad "zero rotation axis" 1 "\-\-rotate: the axis" "$S" --handle sphere:0,0,1,0.4 --rotate 10,0,0,0 -o "$Q"
 bad "negative scale" 1 "\-\-scale: S" "$S" --handle sphere:0,0,1,0.4 --scale -1 -o "$Q"
 bad "reflection matrix" 1 "\-\-matrix: the linear part has determinant" "$S" --handle sphere:0,0,1,0.4 \

@@ -145,8 +145,10 @@ check "compose -o = --base" 1 "$LAMINA" compose "$T/s.h5" -o "$T/keep.off" --bas
 same "compose kept its base" "$T/keep.off" "$keep"
 check "compose weight past 100" 1 "$LAMINA" compose "$T/s.h5" -o "$T/q.off" --weight 1=1e300 $D
 grep_in "weight range named" "$T/err" "outside \[-100, 100\]"
-check "overflowing deformed base" 2 "$LAMINA" deform "$T/s.h5" --affine 1e300,0,0,0,0,1e300,0,0,0,0,1e300,0 -o "$T/q.off" $D
+check "overflowing deformed base" 2 "$LAMINA" deform "$T/s.h5" --affine 1e100,0,0,0,0,1e100,0,0,0,0,1e100,0 -o "$T/q.off" $D
 grep_in "overflow named" "$T/err" "deformed base is out of range"
+check "affine determinant overflowing" 1 "$LAMINA" deform "$T/s.h5" --affine 1e300,0,0,0,0,1e300,0,0,0,0,1e300,0 -o "$T/q.off" $D
+grep_in "determinant overflow named" "$T/err" "the linear part's determinant overflows"
 printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n' >"$T/colin.off"
 printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n' >"$T/tri.off"
 check "encode degenerate base" 2 "$LAMINA" encode "$T/colin.off" "$T/tri.off" -o "$T/d.h5" $D

@@ -68,7 +68,8 @@ static void test_malformed(void **state) {
   assert_int_equal(lam_stack_write(ctx, st, job_path(d, "s.h5"), NULL), LAM_OK);
   lam_stack_free(st);
   write_text(d, "bad.h5", "not a stack\n");
-  int n = 6; /* a.off sub list.txt s.h5 bad.h5 job.json */
+  write_text(d, "ids.txt", "0 1 2\n");
+  int n = 7; /* a.off sub list.txt s.h5 bad.h5 ids.txt job.json */
   char buf[4096], path[4096];
   /* syntax: file:line:column */
   expect_error(d, "{\n  \"inputs\": [\"a.off\",\n  ]\n}\n", "job.json:3:3:", n);
@@ -118,7 +119,7 @@ static void test_malformed(void **state) {
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"compose\", \"weights\": {\"0\": 1, \"00\": 2}}]}", RECIPE);
   expect_error(d, buf, "job.json: steps[1].weights.00: key must be a level index (plain digits", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"nosuchsmoother:x=1\"]}]}",
-               "job.json: steps[0].recipe[0]: ", n);
+               "job.json: steps[0].recipe[0] 'nosuchsmoother:x=1': unknown smoother", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": \"sphere:0,0,1\"}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
   expect_error(d, buf, "job.json: source.edits[0].region: bad region 'sphere:0,0,1'", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
@@ -151,6 +152,32 @@ static void test_malformed(void **state) {
                "job.json: output.pattern: would overwrite the input '", n);
   expect_error(d, "{\"inputs\": [\"a.off\", \"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "is listed twice (tasks 0 and 1)", n);
+  /* files named in step texts and deform regions are the job folder's (the
+   * test runs elsewhere), and checked before any work */
+  lam_job *ok = NULL;
+  char err[1024];
+  write_text(d, "job.json", "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"membrane:region=faces:ids.txt\"]}, {\"kind\": \"deform\", \"deform\": {\"handle\": \"faces:ids.txt\", \"translate\": [0, 0, 1]}}]}");
+  if (lam_job_load(job_path(d, "job.json"), &ok, err, sizeof err)) fail_msg("%s", err);
+  lam_job_free(ok);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"membrane:region=faces:nope.txt\"]}]}",
+               "/nope.txt: No such file", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"handle\": \"vertices:nope.txt\", \"translate\": [0, 0, 1]}}]}", RECIPE);
+  expect_error(d, buf, "steps[1].deform.handle: id list '", n);
+  /* parameters no mesh can take */
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"twist\": \"0,1e308\"}}]}", RECIPE);
+  expect_error(d, buf, "angle 1e+308 degrees is out of range", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"handle\": \"sphere:0,0,1,0.5\", \"translate\": [1e308, 0, 0]}}]}", RECIPE);
+  expect_error(d, buf, "translation 1e+308 is beyond the coordinates lamina computes in", n);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"poisson:sigma=1e-320\"]}]}",
+               "must be in [1e-09, 10000]", n);
+  expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.HDF\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
+               "a VTKHDF file ends in lowercase .hdf", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"rename\", \"level\": 0, \"name\": \"a\\u0001b\"}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
+  expect_error(d, buf, "source.edits[0].name: the level name has a control character (byte 1)", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}, {\"op\": \"collapse\", \"level\": 0}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
+  expect_error(d, buf, "collapse 0 needs levels 0 and 1 (the stack has 0 levels here)", n);
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
+  expect_error(d, buf, "the source stack has no levels left after its edits", n);
   lam_mesh_free(m);
   lam_ctx_free(ctx);
   fx_rmdir(d);
