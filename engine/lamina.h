@@ -180,6 +180,9 @@ typedef struct lam_read_info {
   int64_t polygons;     /* faces with more than 3 corners (triangulated: their fan,
                            or ear clipping where the fan would fold) */
   int64_t triangles_added;/* triangles those polygons became beyond one each */
+  int64_t polygons_folded;/* of them, concave ones left as their fan, which folds
+                           (not simple in their plane, or past the reader's
+                           work budget for ear clipping) */
   int64_t stl_welded;   /* STL: corner vertices merged into shared vertices */
   size_t bytes;         /* file size */
 } lam_read_info;

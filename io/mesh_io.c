@@ -199,9 +199,12 @@ static int32_t fan_corner(const int32_t *F, int64_t j) {
  * polygon's way (convex polygons, nearly all), else ear clipping in the
  * plane of its Newell normal, which keeps a concave polygon's triangles
  * inside it. A polygon that is not simple in that projection
- * (self-intersecting, or non-planar enough to fold) keeps its fan. */
-static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
-  if (k > 4096) return; /* ear clipping is quadratic: beyond, the fan */
+ * (self-intersecting, or non-planar enough to fold) keeps its fan, and so
+ * does one whose clipping would take the *budget left (the checks are
+ * quadratic in k and the clipping up to cubic: a file of large concave
+ * polygons must not take minutes). Returns 1 when the fan folds. */
+static int polygon_triangulate(const double *V, int32_t *F, int64_t k, int64_t *budget) {
+  int folds = 1;
   double n[3] = {0, 0, 0};
   for (int64_t j = 0; j < k; j++) {
     const double *a = V + 3 * (size_t)fan_corner(F, j), *b = V + 3 * (size_t)fan_corner(F, (j + 1) % k);
@@ -211,7 +214,7 @@ static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
   }
   int ax = fabs(n[0]) > fabs(n[1]) ? (fabs(n[0]) > fabs(n[2]) ? 0 : 2)
                                    : (fabs(n[1]) > fabs(n[2]) ? 1 : 2);
-  if (!(fabs(n[ax]) > 0)) return; /* no area: nothing better than the fan */
+  if (!(fabs(n[ax]) > 0)) return 0; /* no area: the fan, reported as degenerate faces */
   /* 2D coordinates in which the polygon runs counter-clockwise */
   int u = (ax + 1) % 3, w = (ax + 2) % 3;
   double sgn = n[ax] > 0 ? 1 : -1;
@@ -226,7 +229,8 @@ static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
     fan_ok = area2(p0, pa, pb) > 0;
     pa[0] = pb[0], pa[1] = pb[1];
   }
-  if (fan_ok) return;
+  if (fan_ok) return 0;
+  if ((*budget -= k * k / 2) < 0) return 1;
   double (*P)[2] = malloc((size_t)k * sizeof *P);
   int32_t *c = malloc((size_t)k * sizeof *c), *idx = malloc((size_t)k * sizeof *idx);
   int32_t *out = malloc(3 * (size_t)(k - 2) * sizeof *out);
@@ -251,12 +255,14 @@ static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
       int32_t a = idx[(i + m - 1) % m], b = idx[i], d = idx[(i + 1) % m];
       if (!(area2(P[a], P[b], P[d]) > 0)) continue; /* reflex or flat */
       int inside = 0;
-      for (int64_t q = 0; q < m && !inside; q++) {
+      int64_t q = 0;
+      for (; q < m && !inside; q++) {
         int32_t x = idx[q];
         if (x == a || x == b || x == d) continue;
         inside = area2(P[a], P[b], P[x]) >= 0 && area2(P[b], P[d], P[x]) >= 0 &&
                  area2(P[d], P[a], P[x]) >= 0;
       }
+      if ((*budget -= q + 1) < 0) goto done;
       if (!inside) ear = i;
     }
     if (ear < 0) goto done; /* no ear (self-intersecting): the fan stays */
@@ -270,11 +276,13 @@ static void polygon_triangulate(const double *V, int32_t *F, int64_t k) {
   out[3 * no] = idx[0], out[3 * no + 1] = idx[1], out[3 * no + 2] = idx[2];
   no++;
   for (int64_t e = 0; e < 3 * no; e++) F[e] = c[out[e]];
+  folds = 0;
 done:
   free(P);
   free(c);
   free(idx);
   free(out);
+  return folds;
 }
 
 int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
@@ -294,7 +302,7 @@ int lam__tris_grow(lam_ctx *ctx, lam__tris *t, size_t more, const char *name) {
 }
 
 int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, int64_t nv,
-                   lam__tris *t) {
+                   lam__tris *t, lam_read_info *info) {
   *out = NULL;
   int st = LAM_OK;
   if (t->n == 0) {
@@ -317,8 +325,14 @@ int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, in
     int32_t *F = realloc(t->F, 3 * t->n * sizeof *F);
     if (F) t->F = F;
   }
+  /* work in proportion to the faces read, past a floor that clips a few
+   * large polygons anyway (~0.3 s); a 100 MB file of concave 4096-gons
+   * stops clipping after ~2 s */
+  int64_t budget = 200000000 + 64 * (int64_t)t->n;
   for (size_t k = 0; k < t->npoly; k++)
-    polygon_triangulate(V, t->F + 3 * (size_t)t->poly[2 * k], t->poly[2 * k + 1]);
+    if (polygon_triangulate(V, t->F + 3 * (size_t)t->poly[2 * k], t->poly[2 * k + 1], &budget) &&
+        info)
+      info->polygons_folded++;
   free(t->poly);
   t->poly = NULL;
   t->npoly = t->polycap = 0;

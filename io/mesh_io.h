@@ -74,9 +74,10 @@ static inline void lam__tris_put(lam__tris *t, int32_t a, int32_t b, int32_t c) 
 
 /* Wraps V (#nv by 3) and the collected triangles into *out, taking
  * ownership of both arrays (freed on error too). Checks the counts:
- * LAM_EEMPTY without faces, LAM_ECOUNT beyond INT32_MAX. */
+ * LAM_EEMPTY without faces, LAM_ECOUNT beyond INT32_MAX. Polygons whose
+ * fan folds are counted in info->polygons_folded. */
 int lam__mesh_wrap(lam_ctx *ctx, lam_mesh **out, const char *name, double *V, int64_t nv,
-                   lam__tris *t);
+                   lam__tris *t, lam_read_info *info);
 
 /* Header counts whose smallest possible encoding needs more than twice the
  * bytes that follow, plus 1 MiB, are absurd: LAM_ECOUNT before anything is

@@ -188,7 +188,7 @@ int lam__read_obj(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
                    (long long)nvl, (long long)nv);
     goto cleanup;
   }
-  return lam__mesh_wrap(ctx, out, name, V, nv, &tr);
+  return lam__mesh_wrap(ctx, out, name, V, nv, &tr, info);
 cleanup:
   free(V);
   lam__tris_free(&tr);

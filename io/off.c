@@ -212,7 +212,7 @@ int lam__read_off(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
                  name, (long long)t.line, (long long)nf, lam__text_tok(&t, b));
     goto cleanup;
   }
-  return lam__mesh_wrap(ctx, out, name, V, nv, &tr);
+  return lam__mesh_wrap(ctx, out, name, V, nv, &tr, info);
 cleanup:
   free(V);
   lam__tris_free(&tr);

@@ -644,7 +644,7 @@ int lam__read_ply(lam_ctx *ctx, lam_mesh **out, const char *name, const char *bu
   else st = ply_binary(&o, (const unsigned char *)t.p, (const unsigned char *)t.end);
   if (st) goto cleanup;
   free(h);
-  return lam__mesh_wrap(ctx, out, name, o.V, o.nv, &o.tr);
+  return lam__mesh_wrap(ctx, out, name, o.V, o.nv, &o.tr, o.info);
 cleanup:
   free(h);
   free(o.V);

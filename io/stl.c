@@ -128,7 +128,7 @@ static int stl_weld(lam_ctx *ctx, lam_mesh **out, const char *name, const double
   slot = NULL;
   double *Vs = realloc(V, 3 * (size_t)(nv ? nv : 1) * sizeof *V);
   if (Vs) V = Vs;
-  return lam__mesh_wrap(ctx, out, name, V, nv, &tr);
+  return lam__mesh_wrap(ctx, out, name, V, nv, &tr, info);
 cleanup:
   free(slot);
   free(V);

@@ -45,6 +45,10 @@ int lam_cmd_info(int argc, char **argv) {
   if (ri.polygons)
     printf("polygons: %lld triangulated into %lld extra triangles\n",
            (long long)ri.polygons, (long long)ri.triangles_added);
+  if (ri.polygons_folded)
+    printf("folded polygons: %lld concave polygons kept their fan, whose triangles fold "
+           "(not simple in their plane, or too many corners to clip)\n",
+           (long long)ri.polygons_folded);
   if (ri.stl_welded) printf("welded corners: %lld\n", (long long)ri.stl_welded);
   lam_mesh_report rep;
   if ((st = lam_mesh_check(ctx, m, &rep)) < 0) goto done;

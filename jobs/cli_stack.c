@@ -60,7 +60,7 @@ static const char lam_decompose_help[] =
     "options:\n"
     "  -o, --output STACK.h5   the stack file to write (atomically)\n"
     "  --passes K              smoothing passes = detail levels (default 3)\n"
-    "  --t T                   time step in mean-edge^2 units, (0, 1e4] (default 1.0)\n"
+    "  --t T                   time step in mean-edge^2 units, [1e-9, 1e4] (default 1.0)\n"
     "  --step SPEC             one decomposition step (repeatable; one level each)\n"
     "  --recipe FILE.json      the steps from a recipe file\n"
     "\n";

@@ -874,6 +874,11 @@ static void test_errors(void **state) {
   r.radius = -1;
   assert_int_equal(lam_stack_extract(ctx, s, 0, &r, 0, NULL), LAM_EINVAL);
   assert_int_equal(lam_stack_nlevels(s), 2);
+  /* a level stretched 1e150 composes a surface past the domain's range:
+   * refused (it could be written, not read back) */
+  for (size_t i = 0; i < 9 * (size_t)s->lev[0].nstored; i++) s->lev[0].K[i] *= 1e150;
+  assert_int_equal(lam_stack_compose(ctx, s, NULL, X, NULL), LAM_ENONFINITE);
+  assert_non_null(strstr(lam_errmsg(ctx), "the composed surface is out of range"));
   lam_stack_free(s);
   lam_stack_free(NULL);
   free(A);

@@ -98,6 +98,7 @@ static void test_concave_polygons(void **state) {
     lam_mesh *m = read_ok(iot_file(dir, names[k], texts[k], strlen(texts[k])), &info);
     assert_int_equal(m->nf, 3 + 3 + 2);
     assert_int_equal(info.polygons, 3);
+    assert_int_equal(info.polygons_folded, 0);
     for (int p = 0; p < 2; p++) { /* counter-clockwise, then clockwise */
       double sum = 0, sign = p ? -1 : 1;
       for (int32_t f = 3 * p; f < 3 * p + 3; f++) {
@@ -112,6 +113,39 @@ static void test_concave_polygons(void **state) {
     for (int e = 0; e < 6; e++) assert_int_equal(m->F[18 + e], quad[e]);
     lam_mesh_free(m);
   }
+  fx_rmdir(dir);
+}
+
+/* A file of many large concave polygons (stars of 2048 corners): the
+ * first are ear-clipped, then the reader's work budget runs out and the
+ * rest keep their fan, counted as folded, instead of the read taking
+ * minutes (ear clipping is quadratic to cubic in the corners). */
+static void test_polygon_budget(void **state) {
+  (void)state;
+  const char *dir = fx_tmpdir();
+  enum { N = 2048, NP = 120 };
+  size_t cap = (size_t)N * 40 + (size_t)NP * N * 6 + 64, len = 0;
+  char *text = malloc(cap);
+  assert_non_null(text);
+  for (int i = 0; i < N; i++) {
+    double a = 2 * 3.141592653589793 * i / N, r = 1 + 0.9 * (i % 2);
+    len += (size_t)snprintf(text + len, cap - len, "v %.9f %.9f 0\n", r * cos(a), r * sin(a));
+  }
+  for (int p = 0; p < NP; p++) {
+    len += (size_t)snprintf(text + len, cap - len, "f");
+    for (int i = 0; i < N; i++) len += (size_t)snprintf(text + len, cap - len, " %d", i + 1);
+    len += (size_t)snprintf(text + len, cap - len, "\n");
+  }
+  lam_read_info info;
+  lam_mesh *m = read_ok(iot_file(dir, "stars.obj", text, len), &info);
+  free(text);
+  assert_int_equal(info.polygons, NP);
+  print_message("%lld of %d star polygons kept their folding fan\n",
+                (long long)info.polygons_folded, NP);
+  assert_true(info.polygons_folded > 0 && info.polygons_folded < NP);
+  for (int32_t f = 0; f < N - 2; f++) /* the first star is clipped: nothing folds */
+    if (!(xy_area(m, f) > 0)) fail_msg("triangle %d of the first star folds", f);
+  lam_mesh_free(m);
   fx_rmdir(dir);
 }
 
@@ -341,6 +375,7 @@ int main(void) {
       cmocka_unit_test(test_off_comments_quads),
       cmocka_unit_test(test_coff_pentagon),
       cmocka_unit_test(test_concave_polygons),
+      cmocka_unit_test(test_polygon_budget),
       cmocka_unit_test(test_noff_split),
       cmocka_unit_test(test_obj_features),
       cmocka_unit_test(test_ply_ascii_shuffled),

@@ -856,6 +856,9 @@ static void test_bad_content(void **state) {
   file_copy(p, q);
   set_attr_str(q, "/domain", "cot_max", "57");
   read_fails(ctx, q, LAM_EFORMAT, "cot_max");
+  file_copy(p, q); /* a name that would break a listing's line or the terminal */
+  set_attr_str(q, "/levels/000_coarse", "name", "co\narse\033[31m");
+  read_fails(ctx, q, LAM_EFORMAT, "/levels/000_coarse: attribute name has a control character");
   file_copy(p, q);
   set_attr_int(q, "/levels/002_local", "weight", 101); /* past LAM_WEIGHT_MAX */
   read_fails(ctx, q, LAM_EFORMAT, "weight 101 is outside [-100, 100]");
