@@ -387,6 +387,7 @@ static int solve(lam_ctx *ctx, lam_retarget *r, const lam_compose_opts *o, doubl
   t0 = lam__now_ms();
   LAM_TRY(st = lam_solver_solve(ctx, r->solver, b, pos, X, &cs->residual));
   cs->solve_ms = lam__now_ms() - t0;
+  st = lam__check_composed(ctx, 3 * (size_t)s->base->nv, X);
 cleanup:
   return st;
 }

@@ -1172,6 +1172,18 @@ cleanup:
   return st;
 }
 
+int lam__check_composed(lam_ctx *ctx, size_t n3, const double *X) {
+  double big = 0;
+#pragma omp parallel for reduction(max : big) num_threads(ctx->threads) if (n3 > 60000)
+  for (size_t i = 0; i < n3; i++)
+    big = fmax(big, fabs(X[i]));
+  if (big > LAM__COORD_MAX)
+    return LAM_ERROR(ctx, LAM_ENONFINITE, "the composed surface is out of range (largest "
+                     "coordinate %g): lamina computes with coordinates up to %g (a level's "
+                     "stretch or a weight too large for it)", big, LAM__COORD_MAX);
+  return LAM_OK;
+}
+
 int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *B,
                      const double *pos, double *b, double *X, lam_compose_stats *cs) {
   int st = LAM_OK;
@@ -1202,16 +1214,7 @@ int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, c
   t0 = lam__now_ms();
   LAM_TRY(st = lam_solver_solve(ctx, s->solver, b, pos, X, &cs->residual));
   cs->solve_ms = lam__now_ms() - t0;
-  /* a surface past the domain's range could be written but not read back
-   * (a level stretched 1e150, or a weight extrapolating far) */
-  double big = 0;
-#pragma omp parallel for reduction(max : big) num_threads(ctx->threads) if (n3 > 60000)
-  for (size_t i = 0; i < n3; i++)
-    big = fmax(big, fabs(X[i]));
-  if (big > LAM__COORD_MAX)
-    return LAM_ERROR(ctx, LAM_ENONFINITE, "the composed surface is out of range (largest "
-                     "coordinate %g): lamina computes with coordinates up to %g (a level's "
-                     "stretch or a weight too large for it)", big, LAM__COORD_MAX);
+  LAM_TRY(st = lam__check_composed(ctx, n3, X));
   st = LAM_OK;
 cleanup:
   return st;

@@ -92,6 +92,10 @@ int lam__stack_field(lam_ctx *ctx, lam_stack *s, const lam_compose_opts *opts,
  * (sopts, NULL: defaults with reuse on), one 3-column solve into X with the
  * pins at pos. Fills divergence_ms, factor_ms (when made), solve_ms and
  * residual of *cs. */
+/* LAM_ENONFINITE when a composed surface X (n3 values) is past the
+ * domain's range: it could be written, not read back (a level stretched
+ * 1e150, a weight extrapolating far). */
+int lam__check_composed(lam_ctx *ctx, size_t n3, const double *X);
 int lam__stack_solve(lam_ctx *ctx, lam_stack *s, const lam_solver_opts *sopts, const double *B,
                      const double *pos, double *b, double *X, lam_compose_stats *cs);
 /* Kc (#F by 9) = the composite transforms of the levels taking part
