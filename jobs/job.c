@@ -846,6 +846,12 @@ static int v_inputs(vctx *v, const json_t *x) {
     return 0;
   }
   char *mp = resolve(j->dir, m);
+  if (!is_file(mp)) {
+    int e = verr(v, "inputs.manifest", "'%s' is not a file (a list of mesh paths, one a line)",
+                 mp);
+    free(mp);
+    return e;
+  }
   FILE *fp = fopen(mp, "r");
   if (!fp) {
     int e = verr(v, "inputs.manifest", "cannot open '%s': %s", mp, strerror(errno));
@@ -860,7 +866,8 @@ static int v_inputs(vctx *v, const json_t *x) {
   while (!rc && fgets(line, sizeof line, fp)) {
     ln++;
     size_t l = strlen(line);
-    if (l == sizeof line - 1 && line[l - 1] != '\n') {
+    int more = l == sizeof line - 1 && line[l - 1] != '\n' ? getc(fp) : EOF;
+    if (more != EOF && more != '\n') { /* a full buffer, and the line goes on */
       rc = verr(v, "inputs.manifest", "%s:%d: line too long", mp, ln);
       break;
     }

@@ -105,6 +105,8 @@ static void test_malformed(void **state) {
                "/*.ply' matches no file", n);
   expect_error(d, "{\"inputs\": {\"manifest\": \"list.txt\"}, \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "list.txt:4: '", n);
+  expect_error(d, "{\"inputs\": {\"manifest\": \"sub\"}, \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
+               "/sub' is not a file (a list of mesh paths", n);
   expect_error(d, "{\"inputs\": [\"builtin:cube:3\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "job.json: inputs[0]: 'builtin:cube:3': unknown builtin", n);
   expect_error(d, "{\"inputs\": [\"builtin:sphere:2@twist=x\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
