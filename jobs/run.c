@@ -19,7 +19,7 @@ static const char lam_run_help[] =
     "  --dry-run          print the plan (tasks, predicted memory, workers x threads)\n"
     "                     and write nothing\n"
     "  --shard I/N        only the I-th (0-based) of N disjoint slices of the manifest\n"
-    "                     (whole blocks of limits.block_size tasks). Without it, inside\n"
+    "                     (whole blocks of the job's block_size tasks). Without it, inside\n"
     "                     a Slurm array task, block SLURM_ARRAY_TASK_ID is run\n"
     "  --workers W        concurrent tasks (default: job limits, else min(tasks, T))\n"
     "  --threads T        threads for the whole run, split evenly between workers\n"

@@ -24,21 +24,37 @@ LAMINA=${LAMINA:-lamina}
 # find the kernels compiled.
 # Cluster file systems often refuse HDF5's file locks.
 export HDF5_USE_FILE_LOCKING=${HDF5_USE_FILE_LOCKING:-FALSE}
+# the node-local scratch for those caches, rather than a shared TMPDIR
+export POCL_CACHE_DIR=${POCL_CACHE_DIR:-${SLURM_TMPDIR:-${TMPDIR:-/tmp}}/lamina-pocl-$(id -u)}
+# sbatch exports the login shell's environment: an OMP_NUM_THREADS set there
+# would cap the threads below the CPUs granted
+export OMP_NUM_THREADS=${SLURM_CPUS_PER_TASK:-2}
 
-# --signal=B: sends the warning to this shell, not to lamina: forward it.
-# lamina then finishes (or abandons) the task in flight, writes its report
-# and exits with 75 ("requeue me").
+# --signal=B:USR1 warns this shell, not lamina: forward it. lamina then
+# finishes the task in flight, writes its report and exits with 75 ("requeue
+# me"). At scancel or at a time limit with no warning first, Slurm sends
+# SIGTERM to every process of the job, lamina included; the shell only keeps
+# waiting, and does not requeue (a cancelled element must stay cancelled).
+warned=0 pid=
+trap 'warned=1; [ -n "$pid" ] && kill -USR1 "$pid" 2>/dev/null' USR1
+trap ':' TERM
 "$LAMINA" run "$JOB" "$@" &
 pid=$!
-trap 'kill -USR1 "$pid" 2>/dev/null' USR1 TERM
 rc=0
 wait "$pid" || rc=$?
-while kill -0 "$pid" 2>/dev/null; do # wait was interrupted by the trap
+while kill -0 "$pid" 2>/dev/null; do # wait was interrupted by a trap
   rc=0
   wait "$pid" || rc=$?
 done
-if [ "$rc" = 75 ] && [ -n "${SLURM_ARRAY_JOB_ID:-}" ]; then
+if [ "$rc" -gt 128 ]; then # interrupted as lamina ended: bash kept its status
+  wait "$pid"
+  r=$?
+  [ "$r" = 127 ] || rc=$r
+fi
+if [ "$warned" = 1 ] && { [ "$rc" = 75 ] || [ "$rc" -gt 128 ]; } &&
+   [ -n "${SLURM_ARRAY_JOB_ID:-}" ]; then
   # Requeue this array element; on restart, finished tasks are skipped.
   scontrol requeue "${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}" && exit 0
+  echo "array.sbatch: scontrol requeue failed: resubmit index $SLURM_ARRAY_TASK_ID" >&2
 fi
 exit "$rc"

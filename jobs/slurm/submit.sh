@@ -49,11 +49,23 @@ arr=$(sbatch --parsable --array="${array:-$full}" \
 arr=${arr%%;*}
 echo "array $arr"
 red_opts=(--parsable --dependency="afterany:$arr" --output="$outdir/slurm/reduce-%j.out")
+# where the cluster says a job may run applies to the reduce job too
+prev=""
+for o in "$@"; do
+  case "$prev" in -p|--partition|-A|--account|-q|--qos|--reservation) red_opts+=("$prev" "$o") ;; esac
+  case "$o" in --partition=*|--account=*|--qos=*|--reservation=*|-p?*|-A?*|-q?*) red_opts+=("$o") ;; esac
+  prev=$o
+done
 [ "$wait" = 1 ] && red_opts+=(--wait)
 set +e
 export LAMINA_REDUCE_SCRIPT="$here/reduce.sbatch"  # for its own resubmission
-red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr")
+red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr" "$job_abs")
 rc=$?
 set -e
-echo "reduce ${red%%;*}"
+if [ -z "$red" ]; then
+  echo "submit.sh: the reduce job was not submitted (rc $rc); after the array, merge with:" >&2
+  echo "  $LAMINA report merge $outdir/report.jsonl $outdir/report.array-*.jsonl" >&2
+else
+  echo "reduce ${red%%;*}"
+fi
 exit $rc

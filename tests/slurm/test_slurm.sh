@@ -115,4 +115,24 @@ grep -q 'no new tasks' "$work/rq/out/slurm/${arr}_0.out" || fail "lamina did not
 scontrol show job "${arr}_0" 2>/dev/null | grep -q 'Restarts=[1-9]' || fail "the array element was not requeued"
 [ "$(grep -c '"status": *"ok"' "$work/rq/out/report.jsonl")" = 7 ] || fail "requeued run: not 7 ok tasks"
 grep -q '"skipped": *true' "$rep0" || fail "the requeued element recomputed every task"
-echo "test_slurm: ok (7 tasks in 4 array tasks, merged; index 2 resubmitted; USR1 -> exit 75 -> requeue -> resume)"
+
+# scancel sends SIGTERM to every process of the element: lamina stops, and
+# the element stays cancelled (array.sbatch requeues only after a warning).
+mkdir -p "$work/cx"
+cp "$work/rq/job.json" "$work/cx/job.json"
+ids=$("$root/jobs/slurm/submit.sh" "$work/cx/job.json" -- --cpus-per-task=1) || fail "submitting the cancel job"
+arr=$(sed -n 's/^array //p' <<<"$ids")
+rep0="$work/cx/out/report.array-0.jsonl"
+for _ in $(seq 600); do
+  [ -f "$rep0" ] && [ "$(grep -c '"task": *[0-9]' "$rep0")" -ge 1 ] && break
+  sleep 0.2
+done
+scancel "${arr}_0" || fail "scancel"
+for _ in $(seq 300); do
+  [ -z "$(squeue -h -o %i 2>/dev/null)" ] && break
+  sleep 1
+done
+info=$(scontrol show job "${arr}_0" 2>/dev/null)
+grep -q 'JobState=CANCELLED' <<<"$info" || fail "the cancelled element is not CANCELLED: $(grep -o 'JobState=[A-Z_]*' <<<"$info")"
+grep -q 'Restarts=0' <<<"$info" || fail "the cancelled element was requeued"
+echo "test_slurm: ok (7 tasks in 4 array tasks, merged; index 2 resubmitted; USR1 -> exit 75 -> requeue -> resume; scancel stays cancelled)"
