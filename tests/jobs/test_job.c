@@ -53,6 +53,22 @@ static void expect_error(const char *dir, const char *json, const char *want, in
   assert_int_equal(fx_dir_count(dir), nfiles);
 }
 
+/* expect_error on a job whose source (a 2-level decomposition) gets the
+ * edits `edits` (the items of a JSON list), then one retarget step. */
+static void expect_source_error(const char *dir, const char *edits, const char *want, int nfiles) {
+  char buf[4096];
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [%s]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE, edits);
+  expect_error(dir, buf, want, nfiles);
+}
+
+/* expect_error on a job that decomposes, then deforms by `deform` (the
+ * body of a JSON object). */
+static void expect_deform_error(const char *dir, const char *deform, const char *want, int nfiles) {
+  char buf[4096];
+  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {%s}}]}", RECIPE, deform);
+  expect_error(dir, buf, want, nfiles);
+}
+
 static void test_malformed(void **state) {
   (void)state;
   const char *d = fx_tmpdir();
@@ -122,10 +138,10 @@ static void test_malformed(void **state) {
   expect_error(d, buf, "job.json: steps[1].weights.00: key must be a level index (plain digits", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"nosuchsmoother:x=1\"]}]}",
                "job.json: steps[0].recipe[0] 'nosuchsmoother:x=1': unknown smoother", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"extract\", \"level\": 0, \"region\": \"sphere:0,0,1\"}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
-  expect_error(d, buf, "job.json: source.edits[0].region: bad region 'sphere:0,0,1'", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
-  expect_error(d, buf, "job.json: source.edits[1].level: level 1 out of range (the stack has 1 level)", n);
+  expect_source_error(d, "{\"op\": \"extract\", \"level\": 0, \"region\": \"sphere:0,0,1\"}",
+                      "job.json: source.edits[0].region: bad region 'sphere:0,0,1'", n);
+  expect_source_error(d, "{\"op\": \"remove\", \"level\": 0}, {\"op\": \"weight\", \"level\": 1, \"value\": 2}",
+                      "job.json: source.edits[1].level: level 1 out of range (the stack has 1 level)", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s]}, \"steps\": [{\"kind\": \"retarget\", \"variants\": [{\"name\": \"a\"}, {\"name\": \"b\", \"levels\": [3]}]}]}", RECIPE);
   expect_error(d, buf, "job.json: steps[0].variants[1].levels[0]: level 3 out of range (the stack has 2 levels)", n);
   snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.ply\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s]}, \"steps\": [{\"kind\": \"retarget\", \"variants\": [{\"name\": \"a\"}, {\"name\": \"b\"}]}]}", RECIPE);
@@ -163,23 +179,23 @@ static void test_malformed(void **state) {
   lam_job_free(ok);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"membrane:region=faces:nope.txt\"]}]}",
                "/nope.txt: No such file", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"handle\": \"vertices:nope.txt\", \"translate\": [0, 0, 1]}}]}", RECIPE);
-  expect_error(d, buf, "steps[1].deform.handle: id list '", n);
+  expect_deform_error(d, "\"handle\": \"vertices:nope.txt\", \"translate\": [0, 0, 1]",
+                      "steps[1].deform.handle: id list '", n);
   /* parameters no mesh can take */
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"twist\": \"0,1e308\"}}]}", RECIPE);
-  expect_error(d, buf, "angle 1e+308 degrees is out of range", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [%s]}, {\"kind\": \"deform\", \"deform\": {\"handle\": \"sphere:0,0,1,0.5\", \"translate\": [1e308, 0, 0]}}]}", RECIPE);
-  expect_error(d, buf, "translation 1e+308 is beyond the coordinates lamina computes in", n);
+  expect_deform_error(d, "\"twist\": \"0,1e308\"",
+                      "angle 1e+308 degrees is out of range", n);
+  expect_deform_error(d, "\"handle\": \"sphere:0,0,1,0.5\", \"translate\": [1e308, 0, 0]",
+                      "translation 1e+308 is beyond the coordinates lamina computes in", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"steps\": [{\"kind\": \"decompose\", \"recipe\": [\"poisson:sigma=1e-320\"]}]}",
                "must be in [1e-09, 10000]", n);
   expect_error(d, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\", \"pattern\": \"{stem}.HDF\"}, \"steps\": [{\"kind\": \"rebuild\"}]}",
                "a VTKHDF file ends in lowercase .hdf", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"rename\", \"level\": 0, \"name\": \"a\\u0001b\"}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
-  expect_error(d, buf, "source.edits[0].name: the level name has a control character (byte 1)", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}, {\"op\": \"collapse\", \"level\": 0}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
-  expect_error(d, buf, "collapse 0 needs levels 0 and 1 (the stack has 0 levels here)", n);
-  snprintf(buf, sizeof buf, "{\"inputs\": [\"a.off\"], \"output\": {\"dir\": \"o\"}, \"source\": {\"mesh\": \"builtin:bumpy_sphere:1\", \"decompose\": [%s], \"edits\": [{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}]}, \"steps\": [{\"kind\": \"retarget\"}]}", RECIPE);
-  expect_error(d, buf, "the source stack has no levels left after its edits", n);
+  expect_source_error(d, "{\"op\": \"rename\", \"level\": 0, \"name\": \"a\\u0001b\"}",
+                      "source.edits[0].name: the level name has a control character (byte 1)", n);
+  expect_source_error(d, "{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}, {\"op\": \"collapse\", \"level\": 0}",
+                      "collapse 0 needs levels 0 and 1 (the stack has 0 levels here)", n);
+  expect_source_error(d, "{\"op\": \"remove\", \"level\": 0}, {\"op\": \"remove\", \"level\": 0}",
+                      "the source stack has no levels left after its edits", n);
   lam_mesh_free(m);
   lam_ctx_free(ctx);
   fx_rmdir(d);

@@ -23,9 +23,22 @@ cleanup() {
 trap cleanup EXIT
 fail() {
   echo "test_slurm: FAIL: $*" >&2
-  for f in "$work"/out/slurm/*.out "$work"/rq/out/slurm/*.out; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 20 "$f" >&2; }; done
+  for f in "$work"/out/slurm/*.out "$work"/rq/out/slurm/*.out "$work"/cx/out/slurm/*.out; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 20 "$f" >&2; }; done
   "$here/cluster.sh" logs "$work/cluster"
   exit 1
+}
+wait_lines() { # REPORT N: until the report holds N task lines (2 min at most)
+  for _ in $(seq 600); do
+    [ -f "$1" ] && [ "$(grep -c '"task": *[0-9]' "$1")" -ge "$2" ] && return 0
+    sleep 0.2
+  done
+  return 1
+}
+wait_idle() { # until the queue is empty (5 min at most)
+  for _ in $(seq 300); do
+    [ -z "$(squeue -h -o %i 2>/dev/null)" ] && return 0
+    sleep 1
+  done
 }
 
 eval "$("$here/cluster.sh" start "$work/cluster")" || fail "the cluster did not start"
@@ -91,11 +104,7 @@ ids=$("$root/jobs/slurm/submit.sh" "$work/rq/job.json" -- --cpus-per-task=1) || 
 arr=$(sed -n 's/^array //p' <<<"$ids")
 red=$(sed -n 's/^reduce //p' <<<"$ids")
 rep0="$work/rq/out/report.array-0.jsonl"
-for _ in $(seq 600); do
-  [ -f "$rep0" ] && [ "$(grep -c '"task": *[0-9]' "$rep0")" -ge 2 ] && break
-  sleep 0.2
-done
-[ "$(grep -c '"task": *[0-9]' "$rep0" 2>/dev/null)" -ge 2 ] || fail "the requeue job did not start its tasks"
+wait_lines "$rep0" 2 || fail "the requeue job did not start its tasks"
 scancel --signal=USR1 --batch "${arr}_0" || fail "scancel --signal=USR1"
 # Requeued elements wait ~2 min before they may start again; bring that to
 # 5 s (restarting at once can hit the old run's revoked credential).
@@ -107,10 +116,7 @@ scontrol update JobId="${arr}_0" StartTime=now+5 2>/dev/null || true
 # `afterany` may fire when the element is requeued: the reduce job then finds
 # it queued again and resubmits itself behind it (reduce.sbatch); either way
 # the last merge must see every task.
-for _ in $(seq 300); do
-  [ -z "$(squeue -h -o %i 2>/dev/null)" ] && break
-  sleep 1
-done
+wait_idle
 grep -q 'no new tasks' "$work/rq/out/slurm/${arr}_0.out" || fail "lamina did not see the forwarded signal"
 scontrol show job "${arr}_0" 2>/dev/null | grep -q 'Restarts=[1-9]' || fail "the array element was not requeued"
 [ "$(grep -c '"status": *"ok"' "$work/rq/out/report.jsonl")" = 7 ] || fail "requeued run: not 7 ok tasks"
@@ -123,15 +129,9 @@ cp "$work/rq/job.json" "$work/cx/job.json"
 ids=$("$root/jobs/slurm/submit.sh" "$work/cx/job.json" -- --cpus-per-task=1) || fail "submitting the cancel job"
 arr=$(sed -n 's/^array //p' <<<"$ids")
 rep0="$work/cx/out/report.array-0.jsonl"
-for _ in $(seq 600); do
-  [ -f "$rep0" ] && [ "$(grep -c '"task": *[0-9]' "$rep0")" -ge 1 ] && break
-  sleep 0.2
-done
+wait_lines "$rep0" 1 || fail "the cancel job did not start its tasks"
 scancel "${arr}_0" || fail "scancel"
-for _ in $(seq 300); do
-  [ -z "$(squeue -h -o %i 2>/dev/null)" ] && break
-  sleep 1
-done
+wait_idle
 info=$(scontrol show job "${arr}_0" 2>/dev/null)
 grep -q 'JobState=CANCELLED' <<<"$info" || fail "the cancelled element is not CANCELLED: $(grep -o 'JobState=[A-Z_]*' <<<"$info")"
 grep -q 'Restarts=0' <<<"$info" || fail "the cancelled element was requeued"
