@@ -44,9 +44,10 @@ void lam__oneline(char *s);
  * byte that breaks UTF-8 (a stray continuation, a cut sequence, an
  * overlong form, a surrogate, a code point past U+10FFFF). */
 int lam__utf8_len(const unsigned char *u, size_t n);
-/* What is wrong with a level name (empty, longer than 127 bytes, a control
- * character, not UTF-8), or NULL when it is fine; *at: the byte. */
-const char *lam__level_name_problem(const char *name, size_t *at);
+/* 0 when a level name is fine, else -1 and what is wrong with it in why
+ * ("is empty", "is longer than 127 bytes", "has a control character (byte
+ * 3)", "is not UTF-8 (byte 5)"). */
+int lam__level_name_check(const char *name, char *why, size_t len);
 
 /* fopen(path, "rb") that never blocks in the open: a FIFO without a writer
  * reads as empty instead of hanging (reads still wait for a writer's data,

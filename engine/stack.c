@@ -82,25 +82,25 @@ static int check_index(lam_ctx *ctx, const lam_stack *s, int j, const char *what
   return LAM_OK;
 }
 
-const char *lam__level_name_problem(const char *name, size_t *at) {
+int lam__level_name_check(const char *name, char *why, size_t len) {
   size_t n = strlen(name);
-  *at = 0;
-  if (n >= LAM__NAME_MAX) return "is longer than 127 bytes";
+  if (n >= LAM__NAME_MAX) return snprintf(why, len, "is longer than 127 bytes"), -1;
   /* names are printed in listings and reports, one per line */
-  if (n == 0) return "is empty";
+  if (n == 0) return snprintf(why, len, "is empty"), -1;
   for (size_t i = 0; i < n; i++)
-    if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f) return *at = i, "has a control character";
+    if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
+      return snprintf(why, len, "has a control character (byte %zu)", i), -1;
   /* and is UTF-8 (HDF5 stores it as such; h5py decodes it) */
   for (size_t i = 0, k; i < n; i += k)
     if (!(k = (size_t)lam__utf8_len((const unsigned char *)name + i, n - i)))
-      return *at = i, "is not UTF-8";
-  return NULL;
+      return snprintf(why, len, "is not UTF-8 (byte %zu)", i), -1;
+  return 0;
 }
 
 static int copy_name(lam_ctx *ctx, char dst[LAM__NAME_MAX], const char *name) {
-  size_t at;
-  const char *why = lam__level_name_problem(name, &at);
-  if (why) return LAM_ERROR(ctx, LAM_EINVAL, "level name %s (byte %zu)", why, at);
+  char why[64];
+  if (lam__level_name_check(name, why, sizeof why))
+    return LAM_ERROR(ctx, LAM_EINVAL, "level name %s", why);
   memcpy(dst, name, strlen(name) + 1);
   return LAM_OK;
 }

@@ -1114,11 +1114,9 @@ static int rd_level(rd *r, hid_t levels, const char *link, int j, lam_stack *s,
   if (g < 0) return rfail_h5(r, obj, "cannot open the level group");
   int64_t index = -1, stored = -1;
   LAM_TRY(st = rd_attr_str(r, g, obj, "name", l->name, sizeof l->name));
-  size_t at; /* the writer's rule: a name prints as one line of a listing */
-  const char *why = lam__level_name_problem(l->name, &at);
-  if (why) {
-    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: attribute name %s (byte %zu)", r->path, obj,
-                   why, at);
+  char why[64]; /* the writer's rule: a name prints as one line of a listing */
+  if (lam__level_name_check(l->name, why, sizeof why)) {
+    st = LAM_ERROR(r->ctx, LAM_EFORMAT, "%s: %s: attribute name %s", r->path, obj, why);
     goto cleanup;
   }
   LAM_TRY(st = rd_attr_num(r, g, obj, "index", 1, NULL, &index));

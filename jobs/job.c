@@ -642,11 +642,10 @@ static int v_edit(vctx *v, const json_t *o, const char *where, int *nl, job_edit
   }
   const char *name = NULL, *reg = NULL;
   if (v_str(v, o, "name", where, 0, &name)) return -1;
-  size_t bad_at;
-  const char *why = name ? lam__level_name_problem(name, &bad_at) : NULL;
-  if (why) {
+  char why[64];
+  if (name && lam__level_name_check(name, why, sizeof why)) {
     join(path, sizeof path, where, "name");
-    return verr(v, path, "the level name %s (byte %zu)", why, bad_at);
+    return verr(v, path, "the level name %s", why);
   }
   e->name = xstrdup(name);
   int needs_value = op == EDIT_WEIGHT, is_extract = op == EDIT_EXTRACT;

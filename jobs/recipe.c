@@ -251,9 +251,9 @@ static int set_key(rstep *s, const char *key, const char *text, const json_t *j,
   } else if (!strcmp(key, "mu")) {
     o->mu = num;
   } else if (!strcmp(key, "name")) {
-    size_t at;
-    const char *why = lam__level_name_problem(str, &at);
-    if (why) return fail(err, len, "%s%s%s: the level name %s (byte %zu)", where, sep, kk, why, at);
+    char why[64];
+    if (lam__level_name_check(str, why, sizeof why))
+      return fail(err, len, "%s%s%s: the level name %s", where, sep, kk, why);
     free(s->name);
     s->name = resolve(NULL, str);
     if (!s->name) return fail(err, len, "%s: out of memory", where);
