@@ -183,8 +183,7 @@ int lam_cli_vtkhdf_case(const char *name) {
 
 int lam_cli_check_surface_out(const char *cmd, const char *opt, const char *out) {
   if (lam_cli_vtkhdf_case(out))
-    return lam_cli_usage_error(cmd, "%s '%s': a VTKHDF file ends in lowercase .hdf (ParaView "
-                               "picks its reader by that extension)", opt, out);
+    return lam_cli_usage_error(cmd, "%s '%s': " LAM_CLI_VTKHDF_CASE, opt, out);
   if (lam_cli_ends_with(out, ".hdf") || lam__mesh_format_of(out) != LAM_FMT_AUTO) return 0;
   return lam_cli_usage_error(cmd, "%s '%s': the name must end in .off, .obj, .ply, .stl or .hdf "
                              "(VTKHDF, for ParaView)", opt, out);

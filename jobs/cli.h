@@ -66,8 +66,10 @@ int lam_cli_same_file(const char *a, const char *b);
  * unless it ends in .h5, so a stack never lands under a mesh's name. */
 int lam_cli_check_stack_out(const char *cmd, const char *out);
 /* Whether name ends in .hdf in another case than lowercase (.HDF, .Hdf),
- * which the VTKHDF writer refuses. */
+ * which the VTKHDF writer refuses; LAM_CLI_VTKHDF_CASE says why. */
 int lam_cli_vtkhdf_case(const char *name);
+#define LAM_CLI_VTKHDF_CASE \
+  "a VTKHDF file ends in lowercase .hdf (ParaView picks its reader by that extension)"
 /* Usage error (exit 1) unless `out` names a surface format we write. */
 int lam_cli_check_surface_out(const char *cmd, const char *opt, const char *out);
 /* A note on stderr when mesh m (read from path) has non-manifold edges or

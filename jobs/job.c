@@ -460,8 +460,7 @@ static int v_pattern(vctx *v, const char *where, const char *pat, const char *ex
   if (ext ? !lam_cli_ends_with(pat, ext) : !is_mesh_ext(pat))
     return verr(v, where, "'%s' must end in %s", pat, ext ? ext : ".off .obj .ply .stl or .hdf");
   if (lam_cli_vtkhdf_case(pat))
-    return verr(v, where, "'%s': a VTKHDF file ends in lowercase .hdf (ParaView picks its "
-                "reader by that extension)", pat);
+    return verr(v, where, "'%s': " LAM_CLI_VTKHDF_CASE, pat);
   return 0;
 }
 
