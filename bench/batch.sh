@@ -14,9 +14,10 @@
 # Datasets: CGAL's fandisk (12 946 faces) decomposed into 2 levels, targets =
 # its base deformed by N twists (`lamina deform --base-out`, PLY files); and
 # builtin:bumpy_sphere:LEVEL (20*4^LEVEL faces; 7 = 327 680, 8 = 1.3 M)
-# decomposed into 2 levels, targets = builtin:sphere:LEVEL twisted N ways
-# (generated in the worker: no input file is read). Each configuration runs
-# once after a warm-up run that fills the PoCL caches.
+# decomposed into 2 levels, targets = builtin:sphere:LEVEL twisted N ways,
+# written once as PLY files (a dataset is files: generating an icosphere in
+# the task cost more than reading it, ~5 ms against ~1.5 at level 7). Each
+# configuration runs once after a warm-up run that fills the PoCL caches.
 set -eu
 B=$(cd "$1" && pwd); N=${2:-32}; L=${3:-7}
 LAMINA=$B/jobs/lamina
@@ -42,6 +43,12 @@ cat >mkB.json <<EOF
 EOF
 "$LAMINA" run mkB.json --quiet
 "$LAMINA" decompose B/src.ply -o B.h5 --passes 2 >/dev/null
+tB=$(for k in $(seq 1 "$N"); do printf '"builtin:sphere:%d@twist=%d",' "$L" "$((k * 3))"; done)
+cat >mkT.json <<EOF
+{"inputs": [${tB%,}], "steps": [{"kind": "rebuild"}],
+ "output": {"dir": "BT", "pattern": "{stem}.ply"}}
+EOF
+"$LAMINA" run mkT.json --quiet
 fi
 
 job() { # name source inputs-json domain
@@ -52,7 +59,7 @@ job() { # name source inputs-json domain
 EOF
 }
 inA=$(for k in $(seq 1 "$N"); do printf '"A/t%d.ply",' "$k"; done); inA=${inA%,}
-inB=$(for k in $(seq 1 "$N"); do printf '"builtin:sphere:%d@twist=%d",' "$L" "$((k * 3))"; done); inB=${inB%,}
+inB=$(for k in $(seq 1 "$N"); do printf '"BT/sphere_%d_twist_%d.ply",' "$L" "$((k * 3))"; done); inB=${inB%,}
 for d in source target; do job "A-$d" A.h5 "$inA" $d; job "B-$d" B.h5 "$inB" $d; done
 
 printf '%-10s %-7s %9s %3s %8s %8s %11s %6s %8s %7s %6s %6s %7s %6s %8s\n' dataset domain faces W \
