@@ -41,6 +41,28 @@ if [ -z "$full" ] || [ -z "$outdir" ]; then
   echo "submit.sh: cannot read the block count from: $plan" >&2
   exit 3
 fi
+
+# Slurm refuses array indices from MaxArraySize up (default 1001) only when
+# sbatch runs, as an "Invalid job array specification": say what to change.
+spec=${array:-$full}
+top=-1
+IFS=, read -ra parts <<<"${spec%%\%*}"  # "3,7-9", "0-99:2", "0-15%4"
+for p in "${parts[@]}"; do
+  s=1
+  [[ $p == *:* ]] && s=${p##*:}
+  p=${p%%:*}; a=${p%%-*}; b=${p##*-}
+  if [[ $a =~ ^[0-9]+$ && $b =~ ^[0-9]+$ && $s =~ ^0*[1-9][0-9]*$ ]]; then
+    t=$((10#$a + (10#$b - 10#$a) / 10#$s * 10#$s))  # the range's last index
+    [ "$t" -gt "$top" ] && top=$t
+  fi
+done
+maxarr=$(scontrol show config 2>/dev/null | sed -n 's/^MaxArraySize *= *\([0-9][0-9]*\).*/\1/p' || true)
+if [ -n "$maxarr" ] && [ "$top" -ge "$maxarr" ]; then
+  ntasks=$(sed -n 's/.*valid: \([0-9][0-9]*\) tasks.*/\1/p' <<<"$plan")
+  echo "submit.sh: $job: array index $top is past this cluster's MaxArraySize ($maxarr: indices 0-$((maxarr - 1)))." >&2
+  [ -n "$ntasks" ] && echo "  Set \"block_size\": $(((ntasks + maxarr - 1) / maxarr)) or more at the top level of the job ($ntasks tasks), or submit the indices in parts with --array." >&2
+  exit 1
+fi
 mkdir -p "$outdir/slurm"
 job_abs=$(cd "$(dirname "$job")" && pwd)/$(basename "$job")
 

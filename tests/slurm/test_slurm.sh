@@ -60,6 +60,22 @@ JOB
 export LAMINA
 "$LAMINA" validate "$work/job.json" | grep -q -- '--array=0-3' || fail "validate does not plan 4 blocks"
 
+# An array past MaxArraySize (1001 here) is refused before anything is
+# queued, with the block size that fits; so is an --array index past it.
+mkdir -p "$work/big"
+ins=$(for k in $(seq 1 1002); do printf '"builtin:sphere:1@twist=%d",' "$k"; done)
+printf '{"inputs": [%s], "steps": [{"kind": "rebuild"}], "output": {"dir": "out"}}\n' "${ins%,}" >"$work/big/job.json"
+for a in ":1001" "--array 5,995-1004:4:1003"; do
+  top=${a##*:} a=${a%:*}
+  rc=0
+  # shellcheck disable=SC2086
+  msg=$("$root/jobs/slurm/submit.sh" "$work/big/job.json" $a 2>&1) || rc=$?
+  [ "$rc" = 1 ] || fail "an array past MaxArraySize ($a) gave exit $rc: $msg"
+  grep -q "array index $top is past this cluster.s MaxArraySize (1001" <<<"$msg" || fail "MaxArraySize message ($a): $msg"
+  grep -q '"block_size": 2 or more' <<<"$msg" || fail "no block size advice ($a): $msg"
+done
+[ ! -e "$work/big/out" ] && [ -z "$(squeue -h -o %i)" ] || fail "a refused array left a folder or a job"
+
 rc=0
 "$root/jobs/slurm/submit.sh" "$work/job.json" --wait -- --cpus-per-task=1 --mem-per-cpu=1G || rc=$?
 [ "$rc" = 0 ] || fail "the reduce job exited with $rc"
