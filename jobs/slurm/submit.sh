@@ -6,9 +6,9 @@
 #
 #   --array LIST   only these array indices (e.g. 3,7-9: resubmit failed
 #                  blocks; an index always means the same block of tasks)
-#   --wait         wait for the reduce job; exit with its exit code (if array
-#                  elements get requeued, the reduce job resubmits itself
-#                  behind them: then wait with `squeue`)
+#   --wait         wait for the merge; exit with the reduce job's exit code
+#                  (when array elements get requeued, the reduce job
+#                  resubmits itself behind them: that one is waited for)
 #   SBATCH_OPTIONS go to the array job (e.g. --cpus-per-task=4 --time=4:00:00
 #                  --partition=big); they override array.sbatch's defaults
 #
@@ -87,7 +87,32 @@ set -e
 if [ -z "$red" ]; then
   echo "submit.sh: the reduce job was not submitted (rc $rc); after the array, merge with:" >&2
   echo "  $LAMINA report merge $outdir/report.jsonl $outdir/report.array-*.jsonl" >&2
-else
-  echo "reduce ${red%%;*}"
+  exit $rc
 fi
+red=${red%%;*}
+echo "reduce $red"
+# --wait: a reduce job that found elements queued again resubmitted itself
+# (reduce.sbatch says so in its output) and ended; follow it to the merge.
+while [ "$wait" = 1 ]; do
+  next=$(sed -n 's/.*merging later, in job \([0-9][0-9]*\).*/\1/p' \
+           "$outdir/slurm/reduce-$red.out" 2>/dev/null | tail -n 1 || true)
+  [ -n "$next" ] || break
+  red=$next
+  echo "reduce $red (resubmitted behind requeued elements)"
+  while :; do
+    info=$(scontrol show job -o "$red" 2>/dev/null || true)
+    state=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<<"$info")
+    case "$state" in
+      PENDING|RUNNING|CONFIGURING|COMPLETING|REQUEUED|REQUEUE_HOLD|REQUEUE_FED|RESIZING|SUSPENDED|STAGE_OUT|SIGNALING) sleep 2 ;;
+      "") echo "submit.sh: reduce job $red is no longer known to Slurm; see $outdir/slurm/reduce-$red.out" >&2
+          exit 3 ;;
+      *) break ;;
+    esac
+  done
+  code=$(sed -n 's/.*ExitCode=\([0-9]*\):\([0-9]*\).*/\1 \2/p' <<<"$info")
+  read -r ec sig <<<"${code:-3 0}"
+  rc=$ec
+  [ "$sig" != 0 ] && rc=$((128 + sig))
+  [ "$state" = COMPLETED ] || [ "$rc" != 0 ] || rc=3  # cancelled, timed out, ...
+done
 exit $rc

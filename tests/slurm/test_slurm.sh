@@ -116,9 +116,13 @@ mkdir -p "$work/rq"
 sed -e 's/sphere:3/sphere:6/g' -e 's/"block_size": 2/"block_size": 7/' \
   -e 's/"steps": .*$/"steps": [{"kind": "retarget", "domain": "target"}],/' \
   -e 's/{variant}/{step}/' "$work/job.json" >"$work/rq/job.json"
-ids=$("$root/jobs/slurm/submit.sh" "$work/rq/job.json" -- --cpus-per-task=1) || fail "submitting the requeue job"
-arr=$(sed -n 's/^array //p' <<<"$ids")
-red=$(sed -n 's/^reduce //p' <<<"$ids")
+# --wait returns after the last merge, also when the reduce job resubmits
+# itself behind the requeued element
+"$root/jobs/slurm/submit.sh" "$work/rq/job.json" --wait -- --cpus-per-task=1 >"$work/rq/submit.out" 2>&1 &
+sub=$!
+for _ in $(seq 300); do grep -q '^array ' "$work/rq/submit.out" 2>/dev/null && break; sleep 0.2; done
+arr=$(sed -n 's/^array //p' "$work/rq/submit.out")
+[ -n "$arr" ] || fail "submitting the requeue job: $(cat "$work/rq/submit.out")"
 rep0="$work/rq/out/report.array-0.jsonl"
 wait_lines "$rep0" 2 || fail "the requeue job did not start its tasks"
 scancel --signal=USR1 --batch "${arr}_0" || fail "scancel --signal=USR1"
@@ -132,6 +136,12 @@ scontrol update JobId="${arr}_0" StartTime=now+5 2>/dev/null || true
 # `afterany` may fire when the element is requeued: the reduce job then finds
 # it queued again and resubmits itself behind it (reduce.sbatch); either way
 # the last merge must see every task.
+rc=0
+wait "$sub" || rc=$?
+[ "$rc" = 0 ] || fail "submit.sh --wait of the requeue job exited $rc: $(cat "$work/rq/submit.out")"
+[ "$(grep -c '"status": *"ok"' "$work/rq/out/report.jsonl" 2>/dev/null)" = 7 ] ||
+  fail "submit.sh --wait returned before the last merge: $(cat "$work/rq/submit.out")"
+echo "test_slurm: requeue job: $(tr '\n' ' ' <"$work/rq/submit.out")"
 wait_idle
 grep -q 'no new tasks' "$work/rq/out/slurm/${arr}_0.out" || fail "lamina did not see the forwarded signal"
 scontrol show job "${arr}_0" 2>/dev/null | grep -q 'Restarts=[1-9]' || fail "the array element was not requeued"
