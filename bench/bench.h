@@ -2,6 +2,9 @@
 #ifndef LAM_BENCH_H
 #define LAM_BENCH_H
 
+#include "engine/internal.h" /* lam__omp_spin_exec: each driver's first call, so
+                                 that it runs with lamina's OpenMP spin */
+
 #include <stdlib.h>
 #include <time.h>
 

@@ -53,6 +53,19 @@ static int lam__env_int(const char *name, int list) {
   return (ok && v > 0 && v < 1 << 16) ? (int)v : 0;
 }
 
+void lam__omp_spin_exec(char **argv) {
+  if (getenv("GOMP_SPINCOUNT") || getenv("OMP_WAIT_POLICY")) return;
+  /* the binary's own path, not /proc/self/exe: that would rename the
+   * process "exe" (ps, top, pkill) */
+  char self[4096];
+  ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+  if (n <= 0 || (size_t)n >= sizeof self - 1) return;
+  self[n] = 0;
+  if (setenv("GOMP_SPINCOUNT", "3000", 1) != 0) return;
+  execv(self, argv); /* returns only on failure: run as is */
+  unsetenv("GOMP_SPINCOUNT");
+}
+
 /* CPUs we may use: the smallest of the affinity mask, OMP_NUM_THREADS and
  * SLURM_CPUS_PER_TASK (PoCL and OpenBLAS ignore the mask, so we must not). */
 static int lam__default_threads(void) {

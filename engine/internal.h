@@ -40,6 +40,17 @@ int lam__error(lam_ctx *ctx, int code, int backend, const char *file, int line,
  * line. Every error message goes through it. */
 void lam__oneline(char *s);
 
+/* OpenMP's idle threads (libgomp: 300 000 spins, several ms here) keep
+ * spinning after each parallel loop on the cores the PoCL kernels that
+ * follow need: 327 680 faces on 2 cores, the kernels of a re-target took
+ * 10.3 ms with them, 5.7 with 3000 spins, and the solve's loops lost
+ * nothing (OMP_WAIT_POLICY=passive, no spin, slows it by a quarter).
+ * libgomp reads GOMP_SPINCOUNT when it loads, before main, so this sets it
+ * and executes the program again (argv, from main's first line); it
+ * returns when GOMP_SPINCOUNT or OMP_WAIT_POLICY is already set (the
+ * user's, or after the exec) or the exec fails. jobs/RUNNING.md. */
+void lam__omp_spin_exec(char **argv);
+
 /* Bytes of the valid UTF-8 sequence at u (n bytes available), or 0 for a
  * byte that breaks UTF-8 (a stray continuation, a cut sequence, an
  * overlong form, a surrogate, a code point past U+10FFFF). */

@@ -1,12 +1,11 @@
 /* main.c — the `lamina` command line: dispatch to subcommands. */
 #include "cli.h"
 #include "run.h"
-#include "engine/internal.h" /* lam__oneline */
+#include "engine/internal.h" /* lam__oneline, lam__omp_spin_exec */
 
 #include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
@@ -57,30 +56,15 @@ static void lam__std_fds(void) {
     if (fcntl(fd, F_GETFD) < 0 && open("/dev/null", fd ? O_WRONLY : O_RDONLY) < 0) break;
 }
 
-/* OpenMP's idle threads (libgomp: 300 000 spins, several ms here) keep
- * spinning after each parallel loop on the cores the PoCL kernels that
- * follow need: 327 680 faces on 2 cores, the kernels of a re-target took
- * 10.3 ms with them, 5.7 with 3000 spins, and the solve's loops lost
- * nothing (OMP_WAIT_POLICY=passive, no spin, slows it by a quarter).
- * libgomp reads GOMP_SPINCOUNT when it loads, before main, so lamina sets
- * it and runs itself again, once; a user's GOMP_SPINCOUNT or
- * OMP_WAIT_POLICY is kept (jobs/RUNNING.md). Commands that run no kernel
- * skip it. */
+/* The short OpenMP spin (lam__omp_spin_exec, engine/ctx.c) for every
+ * command that runs kernels. */
 static void lam__omp_spin(int argc, char **argv) {
   static const char *const light[] = {"info", "validate", "report", "version", "--version",
                                       "help", "--help", "-h"};
-  if (argc < 2 || getenv("GOMP_SPINCOUNT") || getenv("OMP_WAIT_POLICY")) return;
+  if (argc < 2) return;
   for (size_t k = 0; k < sizeof light / sizeof light[0]; k++)
     if (!strcmp(argv[1], light[k])) return;
-  /* the binary's own path, not /proc/self/exe: that would rename the
-   * process "exe" (ps, top, pkill) */
-  char self[4096];
-  ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-  if (n <= 0 || (size_t)n >= sizeof self - 1) return;
-  self[n] = 0;
-  if (setenv("GOMP_SPINCOUNT", "3000", 1) != 0) return;
-  execv(self, argv); /* returns only on failure: run as is */
-  unsetenv("GOMP_SPINCOUNT");
+  lam__omp_spin_exec(argv);
 }
 
 int main(int argc, char **argv) {
