@@ -814,9 +814,9 @@ LAM_LV_FN lam_lv_s4 lam_lv_adj_top(const lam_lv_pstart *ps) {
   return lam_lv_adj4(B);
 }
 
-/* J's row of largest norm, as it is (1, 0, 0, 0 when J = 0); *best its
- * squared norm, *z0 whether J = 0 */
-LAM_LV_FN lam_lv_q lam_lv_strongest_row(lam_lv_s4 J, double *best, int *z0) {
+/* e: J's row of largest norm, unit (1, 0, 0, 0 when J = 0); *best its
+ * squared norm */
+LAM_LV_FN lam_lv_q lam_lv_strongest(lam_lv_s4 J, double *best) {
   lam_lv_q c0 = LAM_LV_ROW(J, 0), c1 = LAM_LV_ROW(J, 1), c2 = LAM_LV_ROW(J, 2),
            c3 = LAM_LV_ROW(J, 3);
   *best = c0.w * c0.w + c0.x * c0.x + c0.y * c0.y + c0.z * c0.z;
@@ -824,16 +824,7 @@ LAM_LV_FN lam_lv_q lam_lv_strongest_row(lam_lv_s4 J, double *best, int *z0) {
   e = lam_lv_take_row(e, c1, best);
   e = lam_lv_take_row(e, c2, best);
   e = lam_lv_take_row(e, c3, best);
-  *z0 = !(*best > 1e-300);
-  lam_lv_q one = {1.0, 0.0, 0.0, 0.0};
-  return *z0 ? one : e;
-}
-
-/* e: J's row of largest norm, unit (1, 0, 0, 0 when J = 0); *best its
- * squared norm */
-LAM_LV_FN lam_lv_q lam_lv_strongest(lam_lv_s4 J, double *best) {
-  int z0;
-  lam_lv_q e = lam_lv_strongest_row(J, best, &z0);
+  int z0 = !(*best > 1e-300);
   double i0 = z0 ? 0.0 : 1.0 / sqrt(*best);
   e.w = z0 ? 1.0 : e.w * i0;
   e.x = z0 ? 0.0 : e.x * i0;
@@ -939,9 +930,7 @@ LAM_LV_FN lam_lv_q lam_lv_polar_one(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *n
 LAM_LV_FN lam_lv_q lam_lv_polar_simple(lam_lv_m3 K, lam_lv_m3 *S, int *flip, int *redo) {
   lam_lv_pstart ps = lam_lv_polar_start(K);
   double best;
-  int z0;
-  /* the row as it is: polar_end normalizes it (one sqrt and division less) */
-  lam_lv_q e = lam_lv_strongest_row(lam_lv_adj_top(&ps), &best, &z0);
+  lam_lv_q e = lam_lv_strongest(lam_lv_adj_top(&ps), &best);
   *redo = ps.pair | ps.near3;
   *flip = LAM_LV_FLIPS(ps.det);
   return lam_lv_polar_end(e, K, S);
