@@ -390,6 +390,7 @@ typedef struct lam__pool {
   unsigned char *state;   /* LAM__PENDING / RUNNING / DONE per todo entry */
   unsigned char *retried; /* reruns after its worker died during its commit */
   int64_t next;           /* no pending entry before this one */
+  int64_t ahead;          /* entries up to here had their input prefetched */
   double used_mb;         /* predicted MB of the running tasks */
   double t_start, t_last; /* monotonic ms: run start, last progress line */
   int tty;
@@ -549,6 +550,19 @@ static int64_t lam__pick(lam__pool *p) {
   return -1;
 }
 
+/* Read-ahead of an input file the pool hands out soon: the kernel reads it
+ * while the workers compute, so a task seldom waits on a cold file (a
+ * cluster file system, say). A hint: nothing but a regular file is opened
+ * (a builtin mesh's name is none). */
+static void lam__prefetch(const char *path) {
+  struct stat sb;
+  if (!path || stat(path, &sb) != 0 || !S_ISREG(sb.st_mode)) return;
+  int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) return;
+  (void)posix_fadvise(fd, 0, 0, POSIX_FADV_WILLNEED);
+  close(fd);
+}
+
 static int lam__dispatch(lam__pool *p, int slot, int64_t k) {
   lam__worker *w = &p->w[slot];
   if (lam__write_full(w->cmd, &k, sizeof k) != sizeof k) return -1;
@@ -556,6 +570,11 @@ static int lam__dispatch(lam__pool *p, int slot, int64_t k) {
   w->mem = k >= 0 ? lam_job_task_mem_mb(p->j, p->todo[k]) : 0;
   p->used_mb += w->mem;
   if (k >= 0) p->state[k] = LAM__RUNNING;
+  /* the inputs of the next tasks in line, one per worker */
+  for (int64_t a = p->ahead > k ? p->ahead : k + 1; k >= 0 && a < p->n && a <= k + p->nw; a++) {
+    if (p->state[a] == LAM__PENDING) lam__prefetch(lam_job_task_input(p->j, p->todo[a]));
+    p->ahead = a + 1;
+  }
   return 0;
 }
 

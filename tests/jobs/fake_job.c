@@ -10,7 +10,8 @@
  *    "prepare": 1 (2: the prepare phase fails), "reads": 1 (task t reads its input
  *    DIR/in/<t>.off, which must exist), "edit": [t...] (those tasks append to their input while
  *    they run, as a user replacing it mid-run would), "log": FILE (per task run: "S t PID OMP POCL
- * THREADS NS" at its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time), "limits":
+ * THREADS NS" at its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time; with "probe": 1
+ * also "R t P N" after its sleep: P of the N pages of task t+1's input are in the page cache), "limits":
  * {"threads": T, "workers": W, "memory_mb": M}} Task t writes DIR/t<t>.txt; with "prepare",
  * DIR/prepared.txt first (the tasks fail without it). */
 #define _GNU_SOURCE
@@ -20,6 +21,8 @@
 
 #include <fcntl.h>
 #include <jansson.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <limits.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -36,7 +39,7 @@ struct lam_job {
   int64_t n, block;
   double mem;
   json_t *fail, *crash, *big, *slow, *edit;
-  int sleep_ms, prepare, reads, start_kill;
+  int sleep_ms, prepare, reads, start_kill, probe;
   lam_job_limits lim;
   char **inputs, **outputs; /* per task */
   char *prep_out;
@@ -69,11 +72,11 @@ int lam_job_load(const char *path, lam_job **out, char *err, size_t errlen) {
   double mem = 10;
   int sleep_ms = 0, prepare = 0;
   json_t *lim = NULL;
-  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o,s?i,s?o,s?i}",
+  if (json_unpack_ex(root, &je, 0, "{s:I,s?s,s?I,s?F,s?o,s?o,s?o,s?i,s?o,s?i,s?s,s?o,s?i,s?o,s?i,s?i}",
                      "tasks", &n, "output", &outdir, "block", &block, "mem_mb", &mem, "fail",
                      &j->fail, "crash", &j->crash, "big", &j->big, "sleep_ms", &sleep_ms, "slow",
                      &j->slow, "prepare", &prepare, "log", &log, "limits", &lim, "reads", &j->reads,
-                     "edit", &j->edit, "start_kill", &j->start_kill) ||
+                     "edit", &j->edit, "start_kill", &j->start_kill, "probe", &j->probe) ||
       n < 0) {
     snprintf(err, errlen, "%s: %s", path, n < 0 ? "tasks: negative" : je.text);
     json_decref(root);
@@ -223,6 +226,26 @@ static void log_line(const lam_job *j, const char *fmt, ...) {
   fclose(f);
 }
 
+/* Pages of the file at path in the page cache (*total: its pages), -1 when
+ * it cannot be mapped. Also used by test_runner.c. */
+long fake_resident_pages(const char *path, long *total);
+long fake_resident_pages(const char *path, long *total) {
+  int fd = open(path, O_RDONLY);
+  struct stat sb;
+  long n = -1, ps = sysconf(_SC_PAGESIZE);
+  if (fd < 0 || fstat(fd, &sb) != 0 || sb.st_size == 0) goto done;
+  *total = (long)((sb.st_size + ps - 1) / ps);
+  void *m = mmap(NULL, (size_t)sb.st_size, PROT_READ, MAP_SHARED, fd, 0);
+  unsigned char *vec = malloc((size_t)*total);
+  if (m != MAP_FAILED && vec && mincore(m, (size_t)sb.st_size, vec) == 0)
+    for (long k = n = 0; k < *total; k++) n += vec[k] & 1;
+  free(vec);
+  if (m != MAP_FAILED) munmap(m, (size_t)sb.st_size);
+done:
+  if (fd >= 0) close(fd);
+  return n;
+}
+
 static int write_file(lam_job_worker *w, const char *path, int64_t t, lam_task_result *res) {
   lam__atomic a;
   if (lam__atomic_open(w->ctx, &a, path, 1) != LAM_OK) goto fail;
@@ -257,6 +280,10 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
   if (j->sleep_ms > 0 && (!j->slow || in_list(j->slow, t))) {
     struct timespec ts = {j->sleep_ms / 1000, (long)(j->sleep_ms % 1000) * 1000000L};
     nanosleep(&ts, NULL);
+  }
+  if (j->probe && t + 1 < j->n) {
+    long total = 0, in = fake_resident_pages(j->inputs[t + 1], &total);
+    log_line(j, "R %lld %ld %ld\n", (long long)t, in, total);
   }
   if (in_list(j->crash, t)) abort();
   if (in_list(j->edit, t)) {

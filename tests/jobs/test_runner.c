@@ -10,6 +10,7 @@
 
 #include <dirent.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -522,6 +523,57 @@ static void test_resume_input_edited(void **state) {
   fx_rmdir(d);
 }
 
+/* The pool reads ahead the inputs of the tasks next in line: while task t
+ * runs (one worker), task t+1's input is in the page cache, though every
+ * input was evicted from it before the run. */
+long fake_resident_pages(const char *path, long *total); /* fake_job.c */
+static void test_prefetch_inputs(void **state) {
+  (void)state;
+  setup_env();
+  const char *d = fx_tmpdir();
+  char in[1024], p[1024], log[1024];
+  PATHF(in, sizeof in, "%s/in", d);
+  assert_int_equal(mkdir(in, 0777), 0);
+  static char block[1 << 20];
+  memset(block, 'x', sizeof block);
+  long total = 0, res = 0;
+  for (int t = 0; t < 4; t++) {
+    PATHF(p, sizeof p, "%s/%d.off", in, t);
+    int fd = open(p, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    assert_true(fd >= 0);
+    assert_int_equal(write(fd, block, sizeof block), (ssize_t)sizeof block);
+    assert_int_equal(fsync(fd), 0); /* clean pages can be dropped */
+    assert_int_equal(posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED), 0);
+    close(fd);
+    if (t == 1) res = fake_resident_pages(p, &total);
+  }
+  if (res != 0) { /* tmpfs keeps every page: nothing to see */
+    printf("  (page cache not droppable here: %ld of %ld pages stay; not checked)\n", res, total);
+    fx_rmdir(d);
+    return;
+  }
+  PATHF(log, sizeof log, "%s/log.txt", d);
+  char *job = job_file(d, "job.json",
+                       "{\"tasks\": 4, \"reads\": 1, \"probe\": 1, \"sleep_ms\": 200, "
+                       "\"log\": \"log.txt\"}");
+  assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
+  FILE *f = fopen(log, "r");
+  assert_non_null(f);
+  char line[512];
+  int seen = 0;
+  while (fgets(line, sizeof line, f)) {
+    long long t;
+    long in_cache, pages;
+    if (sscanf(line, "R %lld %ld %ld", &t, &in_cache, &pages) != 3) continue;
+    assert_int_equal(pages, total);
+    assert_int_equal(in_cache, pages); /* task t+1's input, read ahead */
+    seen++;
+  }
+  fclose(f);
+  assert_int_equal(seen, 3);
+  fx_rmdir(d);
+}
+
 /* The commit thread (outputs synced and renamed beside the next task) and
  * LAMINA_COMMIT_THREAD=0 (each output synced and renamed as it is written)
  * give the same outputs, records and report lines (but for the times). */
@@ -848,6 +900,7 @@ int main(void) {
       cmocka_unit_test(test_threads_split),
       cmocka_unit_test(test_resume_after_kill),
       cmocka_unit_test(test_resume_input_edited),
+      cmocka_unit_test(test_prefetch_inputs),
       cmocka_unit_test(test_commit_thread_same),
       cmocka_unit_test(test_sigterm),
       cmocka_unit_test(test_memory_budget),
