@@ -479,17 +479,23 @@ static void test_resume_after_kill(void **state) {
   fx_rmdir(d);
 }
 
+/* A fresh run folder (returned) with an empty input folder in it (in). */
+static const char *inputs_dir(char *in, size_t len) {
+  setup_env();
+  const char *d = fx_tmpdir();
+  PATHF(in, len, "%s/in", d);
+  assert_int_equal(mkdir(in, 0777), 0);
+  return d;
+}
+
 /* An input replaced while its task runs: the record keeps the input as it
  * was before the task read it, so the next run sees the change and
  * recomputes that task (it used to keep the stale output for good); an
  * input edited between runs is recomputed too, the others are skipped. */
 static void test_resume_input_edited(void **state) {
   (void)state;
-  setup_env();
-  const char *d = fx_tmpdir();
   char in[1024], p[1024], log[1024];
-  PATHF(in, sizeof in, "%s/in", d);
-  assert_int_equal(mkdir(in, 0777), 0);
+  const char *d = inputs_dir(in, sizeof in);
   for (int t = 0; t < 4; t++) {
     PATHF(p, sizeof p, "%s/%d.off", in, t);
     FILE *f = fopen(p, "w");
@@ -529,11 +535,8 @@ static void test_resume_input_edited(void **state) {
 long fake_resident_pages(const char *path, long *total); /* fake_job.c */
 static void test_prefetch_inputs(void **state) {
   (void)state;
-  setup_env();
-  const char *d = fx_tmpdir();
   char in[1024], p[1024], log[1024];
-  PATHF(in, sizeof in, "%s/in", d);
-  assert_int_equal(mkdir(in, 0777), 0);
+  const char *d = inputs_dir(in, sizeof in);
   static char block[1 << 20];
   memset(block, 'x', sizeof block);
   long total = 0, res = 0;
