@@ -62,8 +62,8 @@ inA=$(for k in $(seq 1 "$N"); do printf '"A/t%d.ply",' "$k"; done); inA=${inA%,}
 inB=$(for k in $(seq 1 "$N"); do printf '"BT/sphere_%d_twist_%d.ply",' "$L" "$((k * 3))"; done); inB=${inB%,}
 for d in source target; do job "A-$d" A.h5 "$inA" $d; job "B-$d" B.h5 "$inB" $d; done
 
-printf '%-10s %-7s %9s %3s %8s %8s %11s %6s %8s %7s %6s %6s %7s %6s %8s\n' dataset domain faces W \
-  wall_s mesh/s tri/s io% kernels% factor% solve% other% start_s sync_s wall*W/fs
+printf '%-10s %-7s %9s %3s %8s %8s %11s %6s %8s %7s %6s %6s %7s %6s %8s %s\n' dataset domain faces W \
+  wall_s mesh/s tri/s io% kernels% factor% solve% other% start_s sync_s wall*W/fs "(<= 1.5)"
 for ds in ${DATASETS:-A B}; do
   for d in ${DOMAINS:-source target}; do
     "$LAMINA" run "$ds-$d.json" --workers 2 --threads 2 --force --quiet  # warm-up
@@ -79,15 +79,15 @@ faces = lines[0]["triangles"]
 fs = (st["factor"] + st["solve"]) * 1e-3
 share = lambda k: 100.0 * st[k] / st["total"]
 start = summ.get("startup_s", 0) / max(1, summ.get("workers", 1))
-print("%-10s %-7s %9d %3d %8.2f %8.2f %11.4g %6.1f %8.1f %7.1f %6.1f %6.1f %7.3f %6.2f %8.2f" % (
+ratio = summ["wall_s"] * w / fs if fs > 0 else float("inf")
+print("%-10s %-7s %9d %3d %8.2f %8.2f %11.4g %6.1f %8.1f %7.1f %6.1f %6.1f %7.3f %6.2f %8.2f %s" % (
     {"A": "fandisk", "B": "sphere"}[ds], dom, faces, w, summ["wall_s"], summ["meshes_per_s"],
     summ["triangles_per_s"], share("io"), share("kernels"), share("factor"), share("solve"),
-    share("other"), start, summ.get("sync_s", 0),
-    summ["wall_s"] * w / fs if fs > 0 else float("inf")))
+    share("other"), start, summ.get("sync_s", 0), ratio, "met" if ratio <= 1.5 else "missed"))
 EOF
     done
   done
 done
 echo "# shares are of the tasks' summed wall time (ms.total); start_s = a worker's start-up (mean);"
 echo "# sync_s = the commit threads' time making outputs durable (beside the tasks, not in the shares);"
-echo "# wall*W/fs = wall x workers / (factor + solve)"
+echo "# wall*W/fs = wall x workers / (factor + solve); issue 5's target: <= 1.5"
