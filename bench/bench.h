@@ -2,11 +2,16 @@
 #ifndef LAM_BENCH_H
 #define LAM_BENCH_H
 
-#include "engine/internal.h" /* lam__omp_spin_exec: each driver's first call, so
-                                 that it runs with lamina's OpenMP spin */
+#include "engine/internal.h" /* lam__omp_spin_exec */
 
 #include <stdlib.h>
 #include <time.h>
+
+/* Each driver's first call: it runs with lamina's OpenMP spin. */
+static inline void bench_start(char **argv) {
+  lam__omp_spin_exec(argv);
+  lam__omp_spin_release(1);
+}
 
 /* Wall clock (monotonic) and this process's CPU time (user + system: on a
  * shared machine the wall clock also counts other processes' time), ms. */

@@ -529,7 +529,7 @@ static int write_csv(lam_ctx *ctx, const rows *t, const char *path) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   const char *csv = NULL, *only = NULL, *dir = LAM_CGAL_DATA;
   int reps = 5, threads = 0, iters = 0, smoother = -1, big = 0;
   lam_device dev = LAM_DEVICE_CL;

@@ -20,7 +20,7 @@ static const char *const meshes[] = {"fandisk.off", "bunny00.off", "ChineseDrago
                                      "elephant.off", "armadillo.off"};
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int reps = 3;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);

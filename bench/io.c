@@ -47,7 +47,7 @@ static bench_stats bench_fread(const char *path, int reps) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int level = argc > 1 ? atoi(argv[1]) : 8;
   int reps = argc > 2 ? atoi(argv[2]) : 7;
   if (reps < 5) reps = 5;

@@ -80,7 +80,7 @@ static int one_worker(const lam_job *j, int threads) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   if (argc < 2) {
     fprintf(stderr, "usage: bench_job_mem JOB.json [THREADS] [--one-worker]\n");
     return 1;

@@ -304,7 +304,7 @@ static void remove_tree(const char *dir) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   ssize_t len = readlink("/proc/self/exe", self_exe, sizeof self_exe - 1);
   if (len <= 0) return 1;
   self_exe[len] = 0;

@@ -180,7 +180,7 @@ static double time_ns(lam_ctx *ctx, bench *b, int k, int reps) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int reps = 5, level = 8, threads = 1;
   const char *mesh = NULL;
   for (int i = 1; i < argc; i++) {

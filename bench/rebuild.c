@@ -26,7 +26,7 @@ static void report(const char *what, double *v, int n) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int level = 8, reps = 5, threads = 0;
   lam_device dev = LAM_DEVICE_CL;
   for (int i = 1; i < argc; i++) {

@@ -301,7 +301,7 @@ done:
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   const char *name = "bunny00.off";
   int ntarg = 32, sub = 2, big = 1, threads = 0;
   lam_device dev = LAM_DEVICE_CL;

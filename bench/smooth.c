@@ -31,7 +31,7 @@ static double *med_of(double *t, int n, double *out) {
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int reps = 5, max_level = 8, pass_level = 7;
   double sigma = 1.0;
   for (int i = 1; i < argc; i++) {

@@ -241,7 +241,7 @@ done:
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   /* Freed memory stays in the heap (no trimming, no mmap per block): with
    * glibc's defaults the configuration that ran after Eigen's paid fresh
    * page faults for Eigen's freed blocks (fandisk factor 16 ms instead of

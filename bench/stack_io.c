@@ -125,7 +125,7 @@ static int f32_error(lam_ctx *ctx, lam_stack *s, const char *path, const double 
 }
 
 int main(int argc, char **argv) {
-  lam__omp_spin_exec(argv);
+  bench_start(argv);
   int level = argc > 1 ? atoi(argv[1]) : 8;
   int reps = argc > 2 ? atoi(argv[2]) : 5;
   int compose = argc > 3 ? atoi(argv[3]) : 1;

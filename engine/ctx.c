@@ -6,6 +6,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <sched.h>
+#include <signal.h>
 #include <stdio.h>
 #include <sys/mman.h>
 #include <time.h>
@@ -53,17 +54,75 @@ static int lam__env_int(const char *name, int list) {
   return (ok && v > 0 && v < 1 << 16) ? (int)v : 0;
 }
 
+extern char _start[]; /* the program's entry point (crt1.o) */
+
+/* Whether the file mapped at the program's entry point is path (the
+ * program was not started by the dynamic loader as `ld.so PROGRAM`, where
+ * /proc/self/exe is the loader). */
+static int lam__maps_program(const char *path) {
+  FILE *f = fopen("/proc/self/maps", "r");
+  if (!f) return 0;
+  uintptr_t at = (uintptr_t)_start;
+  char line[4200];
+  int same = 0;
+  while (fgets(line, sizeof line, f)) {
+    unsigned long lo, hi;
+    int off = 0;
+    if (sscanf(line, "%lx-%lx %*s %*s %*s %*s %n", &lo, &hi, &off) < 2 || !off) continue;
+    if (at < lo || at >= hi) continue;
+    line[strcspn(line, "\n")] = 0;
+    same = !strcmp(line + off, path);
+    break;
+  }
+  fclose(f);
+  return same;
+}
+
+static const int lam__stop_sigs[] = {SIGTERM, SIGINT, SIGHUP, SIGUSR1};
+#define LAM__NSTOP ((int)(sizeof lam__stop_sigs / sizeof lam__stop_sigs[0]))
+
 void lam__omp_spin_exec(char **argv) {
   if (getenv("GOMP_SPINCOUNT") || getenv("OMP_WAIT_POLICY")) return;
-  /* the binary's own path, not /proc/self/exe: that would rename the
-   * process "exe" (ps, top, pkill) */
+  /* the binary's path, not /proc/self/exe: that would rename the process
+   * "exe" (ps, top, pkill) */
   char self[4096];
   ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
   if (n <= 0 || (size_t)n >= sizeof self - 1) return;
   self[n] = 0;
-  if (setenv("GOMP_SPINCOUNT", "3000", 1) != 0) return;
-  execv(self, argv); /* returns only on failure: run as is */
+  if (!lam__maps_program(self)) return; /* the loader would take argv[1] for the program */
+  /* A stop signal would kill the new image before its handlers exist:
+   * blocked across the exec (the mask survives it), the ones blocked here
+   * listed for lam__omp_spin_release. */
+  sigset_t stops, old;
+  sigemptyset(&stops);
+  for (int k = 0; k < LAM__NSTOP; k++) sigaddset(&stops, lam__stop_sigs[k]);
+  sigprocmask(SIG_BLOCK, &stops, &old);
+  char list[64] = "";
+  for (int k = 0, len = 0; k < LAM__NSTOP; k++)
+    if (!sigismember(&old, lam__stop_sigs[k]))
+      len += snprintf(list + len, sizeof list - (size_t)len, "%d,", lam__stop_sigs[k]);
+  if (setenv("GOMP_SPINCOUNT", "3000", 1) == 0 && setenv("LAMINA_EXEC_BLOCKED", list, 1) == 0)
+    execv(self, argv); /* returns only on failure: run as is */
   unsetenv("GOMP_SPINCOUNT");
+  unsetenv("LAMINA_EXEC_BLOCKED");
+  sigprocmask(SIG_SETMASK, &old, NULL);
+}
+
+void lam__omp_spin_release(int unblock) {
+  const char *list = getenv("LAMINA_EXEC_BLOCKED");
+  if (!list) return;
+  sigset_t set;
+  sigemptyset(&set);
+  for (const char *p = list; *p;) {
+    char *end;
+    long s = strtol(p, &end, 10);
+    if (end == p) break;
+    for (int k = 0; k < LAM__NSTOP; k++)
+      if (s == lam__stop_sigs[k]) sigaddset(&set, (int)s);
+    p = *end == ',' ? end + 1 : end;
+  }
+  unsetenv("LAMINA_EXEC_BLOCKED");
+  if (unblock) sigprocmask(SIG_UNBLOCK, &set, NULL);
 }
 
 /* CPUs we may use: the smallest of the affinity mask, OMP_NUM_THREADS and

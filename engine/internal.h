@@ -48,8 +48,13 @@ void lam__oneline(char *s);
  * libgomp reads GOMP_SPINCOUNT when it loads, before main, so this sets it
  * and executes the program again (argv, from main's first line); it
  * returns when GOMP_SPINCOUNT or OMP_WAIT_POLICY is already set (the
- * user's, or after the exec) or the exec fails. jobs/RUNNING.md. */
+ * user's, or after the exec), when the program was started by the dynamic
+ * loader, or when the exec fails. SIGTERM, SIGINT, SIGHUP and SIGUSR1 stay
+ * blocked in the new image until lam__omp_spin_release(1), to be called
+ * once its handlers are in place (0: leaves them blocked, for code that
+ * unblocks them itself). jobs/RUNNING.md. */
 void lam__omp_spin_exec(char **argv);
+void lam__omp_spin_release(int unblock);
 
 /* Bytes of the valid UTF-8 sequence at u (n bytes available), or 0 for a
  * byte that breaks UTF-8 (a stray continuation, a cut sequence, an

@@ -56,15 +56,17 @@ static void lam__std_fds(void) {
     if (fcntl(fd, F_GETFD) < 0 && open("/dev/null", fd ? O_WRONLY : O_RDONLY) < 0) break;
 }
 
-/* The short OpenMP spin (lam__omp_spin_exec, engine/ctx.c) for every
- * command that runs kernels. */
+/* The short OpenMP spin (lam__omp_spin_exec, engine/ctx.c) for the
+ * commands that run OpenCL kernels (not a dry run). */
 static void lam__omp_spin(int argc, char **argv) {
-  static const char *const light[] = {"info", "validate", "report", "version", "--version",
-                                      "help", "--help", "-h"};
-  if (argc < 2) return;
-  for (size_t k = 0; k < sizeof light / sizeof light[0]; k++)
-    if (!strcmp(argv[1], light[k])) return;
-  lam__omp_spin_exec(argv);
+  static const char *const heavy[] = {"rebuild", "decompose", "encode", "compose",
+                                      "level",   "deform",    "run"};
+  int hit = 0;
+  for (size_t k = 0; argc >= 2 && k < sizeof heavy / sizeof heavy[0]; k++)
+    hit |= !strcmp(argv[1], heavy[k]);
+  for (int k = 2; k < argc; k++)
+    if (!strcmp(argv[k], "--dry-run")) hit = 0;
+  if (hit) lam__omp_spin_exec(argv);
 }
 
 int main(int argc, char **argv) {
@@ -80,6 +82,9 @@ int main(int argc, char **argv) {
     const int sigs[] = {SIGINT, SIGTERM, SIGHUP};
     for (int k = 0; k < 3; k++) sigaction(sigs[k], &sa, NULL);
   }
+  /* the stop signals blocked across that exec: `run` unblocks them itself
+   * once its handlers exist */
+  lam__omp_spin_release(argc < 2 || strcmp(argv[1], "run"));
   if (argc < 2) {
     fputs(lam_usage, stderr);
     return LAM_EXIT_USAGE;

@@ -47,4 +47,22 @@ for dev in c cl; do
   grep_in "rebuilt sphere has genus 0 ($dev)" "$T/out" "genus: *0$"
 done
 
+
+# lamina runs itself again with stop signals blocked (engine/ctx.c); once its
+# handlers exist they are unblocked, so Ctrl-C still stops a long command
+# (130), leaving nothing written
+"$LAMINA" rebuild --demo-level 7 -o "$T/sig.off" >/dev/null 2>&1 &
+pid=$!
+ready=""
+for _ in $(seq 1 500); do
+  st=$(cat "/proc/$pid/status" 2>/dev/null) || break
+  cgt=$(sed -n 's/^SigCgt:\s*//p' <<<"$st") blk=$(sed -n 's/^SigBlk:\s*//p' <<<"$st")
+  # SIGINT (bit 1) caught, and none of SIGHUP SIGINT SIGUSR1 SIGTERM blocked
+  if [ $((16#$cgt & 2)) != 0 ] && [ $((16#$blk & 16#4203)) = 0 ]; then ready=1; break; fi
+  sleep 0.01
+done
+ok_if "a long command's stop signals are unblocked" "$ready"
+kill -INT $pid; rc=0; wait $pid || rc=$?
+ok_if "Ctrl-C stops it (130)" "$([ "$rc" = 130 ] && echo 1)"
+absent "nothing written after Ctrl-C" "$T/sig.off"
 finish

@@ -91,10 +91,10 @@ for _ in $(seq 1 3000); do
 done
 # meanwhile: lamina runs itself again with a short OpenMP spin (jobs/main.c),
 # under its own name, keeping a user's setting
-spin=${GOMP_SPINCOUNT:-3000}
-[ -n "${OMP_WAIT_POLICY:-}" ] && [ -z "${GOMP_SPINCOUNT:-}" ] && spin=unset
+spin=${GOMP_SPINCOUNT-3000}  # the user's, even empty
+[ -z "${GOMP_SPINCOUNT+x}" ] && [ -n "${OMP_WAIT_POLICY+x}" ] && spin=""
 envof() { tr '\0' '\n' <"/proc/$pid/environ" | sed -n 's/^GOMP_SPINCOUNT=//p'; }
-ok "the run has GOMP_SPINCOUNT=$spin" [ "$(envof)" = "${spin/unset/}" ]
+ok "the run has GOMP_SPINCOUNT='$spin'" [ "$(envof)" = "$spin" ]
 ok "the run keeps its name" [ "$(cat /proc/$pid/comm)" = lamina ]
 kill -KILL $pid; wait $pid 2>/dev/null
 # its worker dies with it (PR_SET_PDEATHSIG) but may finish a system call
