@@ -531,7 +531,8 @@ static void test_resume_input_edited(void **state) {
 
 /* The pool reads ahead the inputs of the tasks next in line: while task t
  * runs (one worker), task t+1's input is in the page cache, though every
- * input was evicted from it before the run. */
+ * input was evicted from it before the run. 20 MiB inputs: past one call's
+ * read-ahead window (read_ahead_kb: 128 KiB to 8 MiB). */
 long fake_resident_pages(const char *path, long *total); /* fake_job.c */
 static void test_prefetch_inputs(void **state) {
   (void)state;
@@ -540,11 +541,12 @@ static void test_prefetch_inputs(void **state) {
   static char block[1 << 20];
   memset(block, 'x', sizeof block);
   long total = 0, res = 0;
-  for (int t = 0; t < 4; t++) {
+  for (int t = 0; t < 3; t++) {
     PATHF(p, sizeof p, "%s/%d.off", in, t);
     int fd = open(p, O_WRONLY | O_CREAT | O_TRUNC, 0644);
     assert_true(fd >= 0);
-    assert_int_equal(write(fd, block, sizeof block), (ssize_t)sizeof block);
+    for (int k = 0; k < 20; k++)
+      assert_int_equal(write(fd, block, sizeof block), (ssize_t)sizeof block);
     assert_int_equal(fsync(fd), 0); /* clean pages can be dropped */
     assert_int_equal(posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED), 0);
     close(fd);
@@ -557,7 +559,7 @@ static void test_prefetch_inputs(void **state) {
   }
   PATHF(log, sizeof log, "%s/log.txt", d);
   char *job = job_file(d, "job.json",
-                       "{\"tasks\": 4, \"reads\": 1, \"probe\": 1, \"sleep_ms\": 200, "
+                       "{\"tasks\": 3, \"reads\": 1, \"probe\": 1, \"sleep_ms\": 300, "
                        "\"log\": \"log.txt\"}");
   assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
   FILE *f = fopen(log, "r");
@@ -573,7 +575,7 @@ static void test_prefetch_inputs(void **state) {
     seen++;
   }
   fclose(f);
-  assert_int_equal(seen, 3);
+  assert_int_equal(seen, 2);
   fx_rmdir(d);
 }
 
