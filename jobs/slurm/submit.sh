@@ -12,7 +12,9 @@
 #   SBATCH_OPTIONS go to the array job (e.g. --cpus-per-task=4 --time=4:00:00
 #                  --partition=big); they override array.sbatch's defaults
 #
-# Environment: LAMINA = the lamina binary (default: `lamina` on PATH).
+# Environment: LAMINA = the lamina binary (default: `lamina` on PATH);
+# LAMINA_SUBMIT_POLL_S = seconds between --wait's polls of a resubmitted
+# reduce job (default 5).
 # Prints the two job ids ("array JOBID", "reduce JOBID").
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -25,7 +27,7 @@ while [ $# -gt 0 ]; do
     --array) array=${2:?--array needs a list}; shift 2 ;;
     --wait) wait=1; shift ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) echo "submit.sh: unknown option '$1'" >&2; exit 1 ;;
     *) [ -z "$job" ] || { echo "submit.sh: one job file only" >&2; exit 1; }; job=$1; shift ;;
   esac
@@ -42,28 +44,43 @@ if [ -z "$full" ] || [ -z "$outdir" ]; then
   exit 3
 fi
 
-# Slurm refuses array indices from MaxArraySize up (default 1001) only when
-# sbatch runs, as an "Invalid job array specification": say what to change.
-spec=${array:-$full}
-top=-1
-IFS=, read -ra parts <<<"${spec%%\%*}"  # "3,7-9", "0-99:2", "0-15%4"
-for p in "${parts[@]}"; do
-  s=1
-  [[ $p == *:* ]] && s=${p##*:}
-  p=${p%%:*}; a=${p%%-*}; b=${p##*-}
-  if [[ $a =~ ^[0-9]+$ && $b =~ ^[0-9]+$ && $s =~ ^0*[1-9][0-9]*$ ]]; then
+# The last array index asked for: of "3,7-9", "0-99:2", "0-15%4" (9 digits
+# at most: more is past any cluster's limit)
+last_index() {
+  local top=-1 p s a b t parts
+  IFS=, read -ra parts <<<"${1%%\%*}"
+  for p in "${parts[@]}"; do
+    s=1
+    [[ $p == *:* ]] && s=${p##*:}
+    p=${p%%:*}; a=${p%%-*}; b=${p##*-}
+    [[ $a =~ ^[0-9]{1,9}$ && $b =~ ^[0-9]{1,9}$ && $s =~ ^[0-9]{1,9}$ ]] || continue
+    [ $((10#$s)) -gt 0 ] || continue
     t=$((10#$a + (10#$b - 10#$a) / 10#$s * 10#$s))  # the range's last index
     [ "$t" -gt "$top" ] && top=$t
-  fi
-done
+  done
+  echo "$top"
+}
+top=$(last_index "${array:-$full}")
+blocks=$(($(last_index "$full") + 1))
+if [ "$top" -ge "$blocks" ]; then
+  echo "submit.sh: $job: array index $top names no block: the job has $blocks (indices 0-$((blocks - 1)))." >&2
+  exit 1
+fi
+# Slurm refuses array indices from MaxArraySize up (default 1001) only when
+# sbatch runs, as an "Invalid job array specification": say what to change.
 maxarr=$(scontrol show config 2>/dev/null | sed -n 's/^MaxArraySize *= *\([0-9][0-9]*\).*/\1/p' || true)
 if [ -n "$maxarr" ] && [ "$top" -ge "$maxarr" ]; then
   ntasks=$(sed -n 's/.*valid: \([0-9][0-9]*\) tasks.*/\1/p' <<<"$plan")
-  echo "submit.sh: $job: array index $top is past this cluster's MaxArraySize ($maxarr: indices 0-$((maxarr - 1)))." >&2
-  [ -n "$ntasks" ] && echo "  Set \"block_size\": $(((ntasks + maxarr - 1) / maxarr)) or more at the top level of the job ($ntasks tasks), or submit the indices in parts with --array." >&2
+  if [ "$maxarr" -le 1 ]; then
+    echo "submit.sh: $job: this cluster runs no job arrays (MaxArraySize $maxarr); run the job with \`lamina run\` (--shard I/N) instead." >&2
+  else
+    echo "submit.sh: $job: array index $top is past this cluster's MaxArraySize ($maxarr: indices 0-$((maxarr - 1)))." >&2
+    [ -n "$ntasks" ] && echo "  Set \"block_size\": $(((ntasks + maxarr - 1) / maxarr)) or more at the top level of the job ($ntasks tasks)." >&2
+  fi
   exit 1
 fi
 mkdir -p "$outdir/slurm"
+t_submit=$(date +%s)
 job_abs=$(cd "$(dirname "$job")" && pwd)/$(basename "$job")
 
 arr=$(sbatch --parsable --array="${array:-$full}" \
@@ -71,17 +88,25 @@ arr=$(sbatch --parsable --array="${array:-$full}" \
 arr=${arr%%;*}
 echo "array $arr"
 red_opts=(--parsable --dependency="afterany:$arr" --output="$outdir/slurm/reduce-%j.out")
-# where the cluster says a job may run applies to the reduce job too
+# Where the cluster says a job may run applies to the reduce job too, and to
+# the reduce job it may submit again: that one gets them from the SBATCH_*
+# input variables, which the first one's environment carries.
+red_env=()
 prev=""
 for o in "$@"; do
-  case "$prev" in -p|--partition|-A|--account|-q|--qos|--reservation) red_opts+=("$prev" "$o") ;; esac
-  case "$o" in --partition=*|--account=*|--qos=*|--reservation=*|-p?*|-A?*|-q?*) red_opts+=("$o") ;; esac
+  v="" n=""
+  case "$prev" in -p|--partition) n=PARTITION v=$o ;; -A|--account) n=ACCOUNT v=$o ;;
+                  -q|--qos) n=QOS v=$o ;; --reservation) n=RESERVATION v=$o ;; esac
+  case "$o" in --partition=*) n=PARTITION v=${o#*=} ;; --account=*) n=ACCOUNT v=${o#*=} ;;
+               --qos=*) n=QOS v=${o#*=} ;; --reservation=*) n=RESERVATION v=${o#*=} ;;
+               -p?*) n=PARTITION v=${o#-p} ;; -A?*) n=ACCOUNT v=${o#-A} ;; -q?*) n=QOS v=${o#-q} ;; esac
+  [ -n "$n" ] && red_env+=("SBATCH_$n=$v")
   prev=$o
 done
 [ "$wait" = 1 ] && red_opts+=(--wait)
 set +e
 export LAMINA_REDUCE_SCRIPT="$here/reduce.sbatch"  # for its own resubmission
-red=$(sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr" "$job_abs")
+red=$(env "${red_env[@]}" sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr" "$job_abs")
 rc=$?
 set -e
 if [ -z "$red" ]; then
@@ -93,26 +118,45 @@ red=${red%%;*}
 echo "reduce $red"
 # --wait: a reduce job that found elements queued again resubmitted itself
 # (reduce.sbatch says so in its output) and ended; follow it to the merge.
+poll=${LAMINA_SUBMIT_POLL_S:-5}
 while [ "$wait" = 1 ]; do
   next=$(sed -n 's/.*merging later, in job \([0-9][0-9]*\).*/\1/p' \
            "$outdir/slurm/reduce-$red.out" 2>/dev/null | tail -n 1 || true)
   [ -n "$next" ] || break
   red=$next
-  echo "reduce $red (resubmitted behind requeued elements)"
+  echo "reduce $red (resubmitted behind requeued elements; waiting)"
+  fails=0
   while :; do
-    info=$(scontrol show job -o "$red" 2>/dev/null || true)
+    info=$(scontrol show job -o "$red" 2>&1) || info="error: $info"
     state=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<<"$info")
     case "$state" in
-      PENDING|RUNNING|CONFIGURING|COMPLETING|REQUEUED|REQUEUE_HOLD|REQUEUE_FED|RESIZING|SUSPENDED|STAGE_OUT|SIGNALING) sleep 2 ;;
-      "") echo "submit.sh: reduce job $red is no longer known to Slurm; see $outdir/slurm/reduce-$red.out" >&2
-          exit 3 ;;
+      PENDING|RUNNING|CONFIGURING|COMPLETING|REQUEUED|REQUEUE_HOLD|REQUEUE_FED|RESIZING|SUSPENDED|STOPPED|RESV_DEL_HOLD|STAGE_OUT|SIGNALING)
+        fails=0; sleep "$poll" ;;
+      "") # gone (purged after MinJobAge), or the controller not answering
+        if grep -qi 'invalid job id' <<<"$info"; then
+          echo "submit.sh: reduce job $red is no longer known to Slurm; see $outdir/slurm/reduce-$red.out" >&2
+          exit 3
+        fi
+        fails=$((fails + 1))
+        if [ "$fails" -ge 60 ]; then
+          echo "submit.sh: cannot ask Slurm about reduce job $red: $info" >&2
+          exit 3
+        fi
+        sleep "$poll" ;;
       *) break ;;
     esac
   done
-  code=$(sed -n 's/.*ExitCode=\([0-9]*\):\([0-9]*\).*/\1 \2/p' <<<"$info")
+  code=$(sed -n 's/.* ExitCode=\([0-9]*\):\([0-9]*\).*/\1 \2/p' <<<" $info")
   read -r ec sig <<<"${code:-3 0}"
   rc=$ec
-  [ "$sig" != 0 ] && rc=$((128 + sig))
+  [ "$sig" != 0 ] && rc=$((sig <= 64 ? 128 + sig : 3))
   [ "$state" = COMPLETED ] || [ "$rc" != 0 ] || rc=3  # cancelled, timed out, ...
 done
+# a merge that says it succeeded wrote the report (its output may have been
+# lost, hiding a resubmission)
+if [ "$wait" = 1 ] && [ "$rc" = 0 ] &&
+   { [ ! -f "$outdir/report.jsonl" ] || [ "$(stat -c %Y "$outdir/report.jsonl")" -lt "$t_submit" ]; }; then
+  echo "submit.sh: the reduce job $red ended without writing $outdir/report.jsonl; see $outdir/slurm/reduce-$red.out" >&2
+  rc=3
+fi
 exit $rc

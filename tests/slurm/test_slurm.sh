@@ -65,7 +65,7 @@ export LAMINA
 mkdir -p "$work/big"
 ins=$(for k in $(seq 1 1002); do printf '"builtin:sphere:1@twist=%d",' "$k"; done)
 printf '{"inputs": [%s], "steps": [{"kind": "rebuild"}], "output": {"dir": "out"}}\n' "${ins%,}" >"$work/big/job.json"
-for a in ":1001" "--array 5,995-1004:4:1003"; do
+for a in ":1001" "--array 5,993-1001:4:1001"; do
   top=${a##*:} a=${a%:*}
   rc=0
   # shellcheck disable=SC2086
