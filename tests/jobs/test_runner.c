@@ -559,7 +559,7 @@ static void test_prefetch_inputs(void **state) {
   }
   PATHF(log, sizeof log, "%s/log.txt", d);
   char *job = job_file(d, "job.json",
-                       "{\"tasks\": 3, \"reads\": 1, \"probe\": 1, \"sleep_ms\": 300, "
+                       "{\"tasks\": 3, \"reads\": 1, \"probe\": 1, \"sleep_ms\": 500, "
                        "\"log\": \"log.txt\"}");
   assert_int_equal(RUN(d, "run", job, "--workers", "1", "--quiet"), 0);
   FILE *f = fopen(log, "r");
