@@ -4,13 +4,16 @@
 
 #include "engine/internal.h" /* lam__omp_spin_exec */
 
+#include <signal.h>
 #include <stdlib.h>
 #include <time.h>
 
 /* Each driver's first call: it runs with lamina's OpenMP spin. */
 static inline void bench_start(char **argv) {
+  sigset_t blocked;
   lam__omp_spin_exec(argv);
-  lam__omp_spin_release(1);
+  lam__omp_spin_release(&blocked);
+  sigprocmask(SIG_UNBLOCK, &blocked, NULL);
 }
 
 /* Wall clock (monotonic) and this process's CPU time (user + system: on a

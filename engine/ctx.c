@@ -54,15 +54,13 @@ static int lam__env_int(const char *name, int list) {
   return (ok && v > 0 && v < 1 << 16) ? (int)v : 0;
 }
 
-extern char _start[]; /* the program's entry point (crt1.o) */
-
-/* Whether the file mapped at the program's entry point is path (the
- * program was not started by the dynamic loader as `ld.so PROGRAM`, where
- * /proc/self/exe is the loader). */
+/* Whether the file that maps this code is path: not when the program was
+ * started by the dynamic loader as `ld.so PROGRAM` (/proc/self/exe is the
+ * loader then), nor when the engine is a shared library. */
 static int lam__maps_program(const char *path) {
   FILE *f = fopen("/proc/self/maps", "r");
   if (!f) return 0;
-  uintptr_t at = (uintptr_t)_start;
+  uintptr_t at = (uintptr_t)&lam__maps_program;
   char line[4200];
   int same = 0;
   while (fgets(line, sizeof line, f)) {
@@ -92,13 +90,15 @@ void lam__omp_spin_exec(char **argv) {
   if (!lam__maps_program(self)) return; /* the loader would take argv[1] for the program */
   /* A stop signal would kill the new image before its handlers exist:
    * blocked across the exec (the mask survives it), the ones blocked here
-   * listed for lam__omp_spin_release. */
+   * listed for lam__omp_spin_release, after the pid (which the exec keeps:
+   * an inherited list is not ours). */
   sigset_t stops, old;
   sigemptyset(&stops);
   for (int k = 0; k < LAM__NSTOP; k++) sigaddset(&stops, lam__stop_sigs[k]);
   sigprocmask(SIG_BLOCK, &stops, &old);
-  char list[64] = "";
-  for (int k = 0, len = 0; k < LAM__NSTOP; k++)
+  char list[64];
+  int len = snprintf(list, sizeof list, "%ld:", (long)getpid());
+  for (int k = 0; k < LAM__NSTOP; k++)
     if (!sigismember(&old, lam__stop_sigs[k]))
       len += snprintf(list + len, sizeof list - (size_t)len, "%d,", lam__stop_sigs[k]);
   if (setenv("GOMP_SPINCOUNT", "3000", 1) == 0 && setenv("LAMINA_EXEC_BLOCKED", list, 1) == 0)
@@ -108,21 +108,21 @@ void lam__omp_spin_exec(char **argv) {
   sigprocmask(SIG_SETMASK, &old, NULL);
 }
 
-void lam__omp_spin_release(int unblock) {
+void lam__omp_spin_release(sigset_t *blocked) {
+  sigemptyset(blocked);
   const char *list = getenv("LAMINA_EXEC_BLOCKED");
   if (!list) return;
-  sigset_t set;
-  sigemptyset(&set);
-  for (const char *p = list; *p;) {
-    char *end;
+  char *end;
+  long pid = strtol(list, &end, 10);
+  const char *p = pid == (long)getpid() && *end == ':' ? end + 1 : "";
+  while (*p) {
     long s = strtol(p, &end, 10);
     if (end == p) break;
     for (int k = 0; k < LAM__NSTOP; k++)
-      if (s == lam__stop_sigs[k]) sigaddset(&set, (int)s);
+      if (s == lam__stop_sigs[k]) sigaddset(blocked, (int)s);
     p = *end == ',' ? end + 1 : end;
   }
   unsetenv("LAMINA_EXEC_BLOCKED");
-  if (unblock) sigprocmask(SIG_UNBLOCK, &set, NULL);
 }
 
 /* CPUs we may use: the smallest of the affinity mask, OMP_NUM_THREADS and

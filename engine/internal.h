@@ -7,6 +7,7 @@
 
 #include "lamina.h"
 
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -50,11 +51,11 @@ void lam__oneline(char *s);
  * returns when GOMP_SPINCOUNT or OMP_WAIT_POLICY is already set (the
  * user's, or after the exec), when the program was started by the dynamic
  * loader, or when the exec fails. SIGTERM, SIGINT, SIGHUP and SIGUSR1 stay
- * blocked in the new image until lam__omp_spin_release(1), to be called
- * once its handlers are in place (0: leaves them blocked, for code that
- * unblocks them itself). jobs/RUNNING.md. */
+ * blocked in the new image: lam__omp_spin_release gives the ones the exec
+ * blocked (none without it), to unblock once the handlers are in place.
+ * jobs/RUNNING.md. */
 void lam__omp_spin_exec(char **argv);
-void lam__omp_spin_release(int unblock);
+void lam__omp_spin_release(sigset_t *blocked);
 
 /* Bytes of the valid UTF-8 sequence at u (n bytes available), or 0 for a
  * byte that breaks UTF-8 (a stray continuation, a cut sequence, an

@@ -83,8 +83,11 @@ int main(int argc, char **argv) {
     for (int k = 0; k < 3; k++) sigaction(sigs[k], &sa, NULL);
   }
   /* the stop signals blocked across that exec: `run` unblocks them itself
-   * once its handlers exist */
-  lam__omp_spin_release(argc < 2 || strcmp(argv[1], "run"));
+   * once its handlers exist, and here when it returns (a signal pending
+   * from before them then acts as it would have) */
+  sigset_t blocked;
+  lam__omp_spin_release(&blocked);
+  if (argc < 2 || strcmp(argv[1], "run")) sigprocmask(SIG_UNBLOCK, &blocked, NULL);
   if (argc < 2) {
     fputs(lam_usage, stderr);
     return LAM_EXIT_USAGE;
@@ -109,7 +112,11 @@ int main(int argc, char **argv) {
   if (!strcmp(cmd, "compose")) return lam_cmd_compose(argc - 1, argv + 1);
   if (!strcmp(cmd, "level")) return lam_cmd_level(argc - 1, argv + 1);
   if (!strcmp(cmd, "deform")) return lam_cmd_deform(argc - 1, argv + 1);
-  if (!strcmp(cmd, "run")) return lam_cmd_run(argc - 1, argv + 1);
+  if (!strcmp(cmd, "run")) {
+    int rc = lam_cmd_run(argc - 1, argv + 1);
+    sigprocmask(SIG_UNBLOCK, &blocked, NULL);
+    return rc;
+  }
   if (!strcmp(cmd, "validate")) return lam_cmd_validate(argc - 1, argv + 1);
   if (!strcmp(cmd, "report")) return lam_cmd_report(argc - 1, argv + 1);
   char c[128];

@@ -553,16 +553,18 @@ static int64_t lam__pick(lam__pool *p) {
 /* Read-ahead of an input file the pool hands out soon: the kernel reads it
  * while the workers compute, so a task seldom waits on a cold file (a
  * cluster file system, say). A hint, for regular files only (a builtin
- * mesh's name is none; a device is not even opened), in 8 MiB calls: Linux
- * reads at most its read-ahead window (read_ahead_kb, often 128 KiB) per
- * call. Up to 1 GiB a file. */
+ * mesh's name is none; a device is not even opened), in 128 KiB calls:
+ * Linux reads at most the device's read-ahead window per call (the larger
+ * of read_ahead_kb and max_sectors_kb: 128 KiB and 1280 KiB are common).
+ * Up to 256 MiB a file: the worker's own reads take it from there. */
 static void lam__prefetch(const char *path) {
   struct stat sb;
   if (!path || stat(path, &sb) != 0 || !S_ISREG(sb.st_mode)) return;
   int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) return;
   if (fstat(fd, &sb) == 0 && S_ISREG(sb.st_mode)) {
-    const off_t step = (off_t)8 << 20, end = sb.st_size < ((off_t)1 << 30) ? sb.st_size : (off_t)1 << 30;
+    const off_t step = (off_t)128 << 10, cap = (off_t)256 << 20;
+    const off_t end = sb.st_size < cap ? sb.st_size : cap;
     for (off_t at = 0; at < end; at += step)
       (void)posix_fadvise(fd, at, step, POSIX_FADV_WILLNEED);
   }

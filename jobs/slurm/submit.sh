@@ -49,7 +49,7 @@ fi
 last_index() {
   local top=-1 p s a b t parts
   IFS=, read -ra parts <<<"${1%%\%*}"
-  for p in "${parts[@]}"; do
+  for p in ${parts[@]+"${parts[@]}"}; do  # (an empty array is "unbound" before bash 4.4)
     s=1
     [[ $p == *:* ]] && s=${p##*:}
     p=${p%%:*}; a=${p%%-*}; b=${p##*-}
@@ -71,7 +71,7 @@ fi
 maxarr=$(scontrol show config 2>/dev/null | sed -n 's/^MaxArraySize *= *\([0-9][0-9]*\).*/\1/p' || true)
 if [ -n "$maxarr" ] && [ "$top" -ge "$maxarr" ]; then
   ntasks=$(sed -n 's/.*valid: \([0-9][0-9]*\) tasks.*/\1/p' <<<"$plan")
-  if [ "$maxarr" -le 1 ]; then
+  if [ "$maxarr" -le 0 ]; then
     echo "submit.sh: $job: this cluster runs no job arrays (MaxArraySize $maxarr); run the job with \`lamina run\` (--shard I/N) instead." >&2
   else
     echo "submit.sh: $job: array index $top is past this cluster's MaxArraySize ($maxarr: indices 0-$((maxarr - 1)))." >&2
@@ -80,7 +80,10 @@ if [ -n "$maxarr" ] && [ "$top" -ge "$maxarr" ]; then
   exit 1
 fi
 mkdir -p "$outdir/slurm"
-t_submit=$(date +%s)
+# made before the array: a merged report newer than it is this run's (both
+# times from the file system's clock)
+marker=$(mktemp "$outdir/slurm/.submitted.XXXXXX")
+trap 'rm -f "$marker"' EXIT
 job_abs=$(cd "$(dirname "$job")" && pwd)/$(basename "$job")
 
 arr=$(sbatch --parsable --array="${array:-$full}" \
@@ -106,7 +109,7 @@ done
 [ "$wait" = 1 ] && red_opts+=(--wait)
 set +e
 export LAMINA_REDUCE_SCRIPT="$here/reduce.sbatch"  # for its own resubmission
-red=$(env "${red_env[@]}" sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr" "$job_abs")
+red=$(env ${red_env[@]+"${red_env[@]}"} sbatch "${red_opts[@]}" "$here/reduce.sbatch" "$outdir" "$arr" "$job_abs")
 rc=$?
 set -e
 if [ -z "$red" ]; then
@@ -153,10 +156,16 @@ while [ "$wait" = 1 ]; do
   [ "$state" = COMPLETED ] || [ "$rc" != 0 ] || rc=3  # cancelled, timed out, ...
 done
 # a merge that says it succeeded wrote the report (its output may have been
-# lost, hiding a resubmission)
-if [ "$wait" = 1 ] && [ "$rc" = 0 ] &&
-   { [ ! -f "$outdir/report.jsonl" ] || [ "$(stat -c %Y "$outdir/report.jsonl")" -lt "$t_submit" ]; }; then
-  echo "submit.sh: the reduce job $red ended without writing $outdir/report.jsonl; see $outdir/slurm/reduce-$red.out" >&2
-  rc=3
+# lost, hiding a resubmission); a shared file system may show it late
+if [ "$wait" = 1 ] && [ "$rc" = 0 ]; then
+  for try in 1 2 3 4 5 6; do
+    [ "$outdir/report.jsonl" -nt "$marker" ] && break
+    if [ "$try" = 6 ]; then
+      echo "submit.sh: the reduce job $red ended without writing $outdir/report.jsonl; see $outdir/slurm/reduce-$red.out" >&2
+      rc=3
+    else
+      sleep "$poll"
+    fi
+  done
 fi
 exit $rc

@@ -87,6 +87,9 @@ ok "--array 2-9:4 ends at 6: queued" submit 0 "$work/big.json" --array 0,2-9:4
 ok "a 30-digit index is left to sbatch (no overflow)" submit 0 "$work/small.json" --array 0-999999999999999999999999999999,3
 FAKE_MAX=0 ok "MaxArraySize 0: no arrays here" submit 1 "$work/small.json"
 ok "  and says what to run instead" has "runs no job arrays"
+FAKE_MAX=1 ok "MaxArraySize 1: index 0 only" submit 1 "$work/small.json"
+ok "  so one block of 8" has '"block_size": 8 or more'
+FAKE_MAX=1 ok "  which --array 0 is" submit 0 "$work/small.json" --array 0
 
 # the array's placement goes to the reduce job, and to the one it submits
 ok "placement options" submit 0 "$work/small.json" -- -p big --account=lab -qlow --reservation r1 --mem=1G
