@@ -749,8 +749,12 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   sa.sa_handler = lam__on_signal;
   sigemptyset(&sa.sa_mask);
   lam__last_signal = 0;
-  for (int s = 0; s < 4; s++)
-    sigaction(sigs[s], &sa, &old[s]);
+  for (int s = 0; s < 4; s++) {
+    sigaction(sigs[s], NULL, &old[s]);
+    /* an ignored hangup stays ignored: `nohup lamina run` outlives its
+     * terminal */
+    if (sigs[s] != SIGHUP || old[s].sa_handler != SIG_IGN) sigaction(sigs[s], &sa, NULL);
+  }
   struct sigaction ign = {.sa_handler = SIG_IGN}, oldpipe;
   sigaction(SIGPIPE, &ign, &oldpipe); /* a dead worker's pipe: EPIPE, not death */
   sigset_t stops; /* blocked by lam_cmd_run until here */

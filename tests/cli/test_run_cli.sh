@@ -110,6 +110,24 @@ for f in kref/*.ply; do cmp -s "$f" "kout/$(basename "$f")" || { same=0; echo " 
 ok "resumed outputs identical to the uninterrupted run" [ $same = 1 ]
 ok "the killed run's temporary files are gone" [ "$(ls -A kout | grep -c '\.tmp-')" = 0 ]
 
+# Under nohup (SIGHUP ignored), a hangup leaves the run going: it finishes
+# every task (a SIGHUP stops a run cleanly otherwise, exit 75)
+targets=$(for k in $(seq 1 30); do printf '"builtin:sphere:3@twist=%d", ' "$k"; done)
+cat >hup.json <<EOF
+{"inputs": [${targets%, }], "source": {"stack": "src.h5"}, "steps": [{"kind": "retarget"}],
+ "output": {"dir": "hout", "pattern": "{stem}.ply"}}
+EOF
+(trap '' HUP; exec "$LAMINA" run hup.json --workers 1 --threads 1 --quiet) >/dev/null 2>&1 &
+pid=$!
+for _ in $(seq 1 3000); do
+  recs=(hout/.lamina/tasks/*.json)
+  [ ${#recs[@]} -ge 2 ] && break
+  sleep 0.01
+done
+kill -HUP $pid; rc=0; wait $pid || rc=$?
+ok "a run under nohup outlives a hangup (exit $rc)" [ "$rc" = 0 ]
+ok "  and finishes every task" [ "$(count hout/report.jsonl '"status":"ok"')" = 30 ]
+
 # Shards and merge.
 check "shard 0/2" 4 "$LAMINA" run job.json --shard 0/2 --quiet  # tasks 0-3: 2 fails again
 check "shard 1/2" 4 "$LAMINA" run job.json --shard 1/2 --quiet --force
