@@ -35,6 +35,10 @@ int lam_cli_common_arg(const char *cmd, lam_cli_common *c, int argc, char **argv
 extern const char lam_cli_common_help[];
 
 double lam_cli_now_ms(void); /* monotonic milliseconds */
+/* sigaction(sig, sa, NULL), but an ignored SIGHUP stays ignored: `nohup
+ * lamina ...` outlives its terminal. */
+struct sigaction;
+void lam_cli_catch(int sig, const struct sigaction *sa);
 
 /* jobs/args.c: value parsers return 0 on success, -1 on a bad value. */
 int lam_cli_parse_long(const char *s, long lo, long hi, long *out);

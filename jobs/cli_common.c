@@ -3,6 +3,7 @@
  * clock. Kept out of main.c so the commands in lamina_jobs link into tests. */
 #include "cli.h"
 
+#include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -94,6 +95,12 @@ int lam_cli_common_arg(const char *cmd, lam_cli_common *c, int argc, char **argv
 bad:
   lam_cli_usage_error(cmd, "bad value '%s' for %s", v, a);
   return -1;
+}
+
+void lam_cli_catch(int sig, const struct sigaction *sa) {
+  struct sigaction was;
+  sigaction(sig, NULL, &was);
+  if (sig != SIGHUP || was.sa_handler != SIG_IGN) sigaction(sig, sa, NULL);
 }
 
 double lam_cli_now_ms(void) {

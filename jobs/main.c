@@ -80,12 +80,7 @@ int main(int argc, char **argv) {
     sa.sa_handler = lam__on_signal;
     sigemptyset(&sa.sa_mask);
     const int sigs[] = {SIGINT, SIGTERM, SIGHUP};
-    for (int k = 0; k < 3; k++) {
-      struct sigaction was;
-      sigaction(sigs[k], NULL, &was);
-      /* an ignored hangup stays ignored (nohup) */
-      if (sigs[k] != SIGHUP || was.sa_handler != SIG_IGN) sigaction(sigs[k], &sa, NULL);
-    }
+    for (int k = 0; k < 3; k++) lam_cli_catch(sigs[k], &sa);
   }
   /* the stop signals blocked across that exec: `run` unblocks them itself
    * once its handlers exist, and here when it returns (a signal pending

@@ -562,12 +562,10 @@ static void lam__prefetch(const char *path) {
   if (!path || stat(path, &sb) != 0 || !S_ISREG(sb.st_mode)) return;
   int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) return;
-  if (fstat(fd, &sb) == 0 && S_ISREG(sb.st_mode)) {
-    const off_t step = (off_t)128 << 10, cap = (off_t)256 << 20;
-    const off_t end = sb.st_size < cap ? sb.st_size : cap;
-    for (off_t at = 0; at < end; at += step)
-      (void)posix_fadvise(fd, at, step, POSIX_FADV_WILLNEED);
-  }
+  const off_t step = (off_t)128 << 10, cap = (off_t)256 << 20;
+  const off_t end = sb.st_size < cap ? sb.st_size : cap;
+  for (off_t at = 0; at < end; at += step)
+    (void)posix_fadvise(fd, at, step, POSIX_FADV_WILLNEED);
   close(fd);
 }
 
@@ -751,9 +749,7 @@ int lam_pool_run(const lam_job *j, const int64_t *todo, int64_t n, const lam_poo
   lam__last_signal = 0;
   for (int s = 0; s < 4; s++) {
     sigaction(sigs[s], NULL, &old[s]);
-    /* an ignored hangup stays ignored: `nohup lamina run` outlives its
-     * terminal */
-    if (sigs[s] != SIGHUP || old[s].sa_handler != SIG_IGN) sigaction(sigs[s], &sa, NULL);
+    lam_cli_catch(sigs[s], &sa);
   }
   struct sigaction ign = {.sa_handler = SIG_IGN}, oldpipe;
   sigaction(SIGPIPE, &ign, &oldpipe); /* a dead worker's pipe: EPIPE, not death */
