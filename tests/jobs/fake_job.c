@@ -11,7 +11,8 @@
  *    DIR/in/<t>.off, which must exist), "edit": [t...] (those tasks append to their input while
  *    they run, as a user replacing it mid-run would), "log": FILE (per task run: "S t PID OMP POCL
  * THREADS NS" at its start and "E t NS" at its end, NS a CLOCK_MONOTONIC time; with "probe": 1
- * also "R t P N" after its sleep: P of the N pages of task t+1's input are in the page cache), "limits":
+ * also "R t P N" after its sleep: P of the N pages of task t+1's input are in the page cache,
+ * waiting up to 5 s for all of them), "limits":
  * {"threads": T, "workers": W, "memory_mb": M}} Task t writes DIR/t<t>.txt; with "prepare",
  * DIR/prepared.txt first (the tasks fail without it). */
 #define _GNU_SOURCE
@@ -21,14 +22,14 @@
 
 #include <fcntl.h>
 #include <jansson.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
 #include <limits.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -281,8 +282,12 @@ int lam_job_task_run(lam_job_worker *w, int64_t t, lam_task_result *res) {
     struct timespec ts = {j->sleep_ms / 1000, (long)(j->sleep_ms % 1000) * 1000000L};
     nanosleep(&ts, NULL);
   }
-  if (j->probe && t + 1 < j->n) {
+  if (j->probe && t + 1 < j->n) { /* a busy disk may take longer: up to 5 s */
     long total = 0, in = fake_resident_pages(j->inputs[t + 1], &total);
+    for (int k = 0; k < 500 && in >= 0 && in < total; k++) {
+      nanosleep(&(struct timespec){0, 10000000L}, NULL);
+      in = fake_resident_pages(j->inputs[t + 1], &total);
+    }
     log_line(j, "R %lld %ld %ld\n", (long long)t, in, total);
   }
   if (in_list(j->crash, t)) abort();
