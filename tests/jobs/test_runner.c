@@ -571,7 +571,10 @@ static void test_prefetch_inputs(void **state) {
     long in_cache, pages;
     if (sscanf(line, "R %lld %ld %ld", &t, &in_cache, &pages) != 3) continue;
     assert_int_equal(pages, total);
-    assert_int_equal(in_cache, pages); /* task t+1's input, read ahead */
+    /* task t+1's input, read ahead: 0 without it, 40 % with one call (an
+     * 8 MiB window); the kernel may skip a few pages under load (the whole
+     * suite on 2 cores once left 36 of 5120 out) */
+    assert_true(in_cache >= pages * 9 / 10);
     seen++;
   }
   fclose(f);
